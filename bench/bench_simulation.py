@@ -1,8 +1,8 @@
 """Benchmark (not a test): wall time of the paper's 100 s mission, reported as a ratio to real time.
 
 Side by side in one run: the default simulation, and the same mission with the obstacle task on the
-numpy reference path (compiled=False), the baseline that shows what the compiled kernel buys in the
-whole loop. Usage: python bench/bench_simulation.py [--repeats 5]
+numpy reference path (`controller: {compiled: false}` in the mission), the baseline that shows what
+the compiled kernel buys in the whole loop. Usage: python bench/bench_simulation.py [--repeats 5]
 """
 
 from __future__ import annotations
@@ -10,28 +10,21 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from unittest import mock
 
 from nsbcontrol.mission import load_example
 from nsbcontrol.sim import simulate
-from nsbcontrol.tasks import ObstacleAvoidance
 
 
 def wall(repeats: int, compiled: bool) -> float:
-    mission = load_example("paper")
-    original = ObstacleAvoidance.__init__
-
-    def init(self: ObstacleAvoidance, *args: object, **kwargs: object) -> None:
-        kwargs["compiled"] = compiled
-        original(self, *args, **kwargs)  # type: ignore[arg-type]
-
-    with mock.patch.object(ObstacleAvoidance, "__init__", init):
-        simulate(mission)                       # warm-up: kernel cache, imports
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            simulate(mission)
-            times.append(time.perf_counter() - t0)
+    paper = load_example("paper")
+    controller = paper.controller.model_copy(update={"compiled": compiled})
+    mission = paper.model_copy(update={"controller": controller})
+    simulate(mission)                       # warm-up: kernel cache, imports
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(mission)
+        times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 

@@ -4,7 +4,6 @@ function, and its velocity/projector equal the dense generic ones (found automat
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import pkgutil
 from collections.abc import Callable
 from pathlib import Path
@@ -16,15 +15,21 @@ import nsbcontrol.tasks
 from nsbcontrol import formations
 from nsbcontrol.linalg import Damping, pinv
 from nsbcontrol.obstacles import Circle, Point, Polygon, Polyline, Segment
+from nsbcontrol.registry import TASKS, load_plugin
 from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
 
 from .cases import random_obstacles
 
+EXAMPLES = Path(__file__).parents[1] / "examples"
+#: A plug-in outside the package, registered for mission files: its case is picked up below too.
+PLUGIN = load_plugin(str(EXAMPLES / "custom_task.py"))
+
 
 def _all_task_classes() -> set[type[Task]]:
+    """Every concrete Task subclass of the package, and every task registered for missions."""
     for mod in pkgutil.iter_modules(nsbcontrol.tasks.__path__):
         importlib.import_module(f"nsbcontrol.tasks.{mod.name}")
-    found: set[type[Task]] = set()
+    found: set[type[Task]] = {e.target for e in TASKS if isinstance(e.target, type)}
     todo = list(Task.__subclasses__())
     while todo:
         cls = todo.pop()
@@ -60,6 +65,8 @@ FACTORIES: dict[type[Task], Callable[[np.random.Generator], tuple[Task, np.ndarr
     RigidFormation: _formation,
     ObstacleAvoidance: _obstacle,
 }
+# a task that ships its own random case (``example(rng)``), as the plug-in does, needs no entry here
+FACTORIES.update({cls: cls.example for cls in _all_task_classes() if hasattr(cls, "example")})
 
 
 def test_every_task_has_a_case() -> None:
@@ -113,17 +120,9 @@ def test_closed_forms_equal_dense_defaults(cls: type[Task], damping: Damping | N
         assert task.rank(p) == sum(pinv(lv.J).rank for lv in task.dense_levels(p, t))
 
 
-def _example(name: str):  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).parents[1] / "examples" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_user_task_needs_only_sigma_and_jacobian() -> None:
     """The example's task, defined by sigma and J alone, works through the dense defaults."""
-    LeaderX = _example("custom_task").LeaderX
+    LeaderX = PLUGIN.LeaderX
     task = LeaderX(gain=2.0, target=[1.0])
     p = np.array([[0.25, 0.0], [0.0, 1.0]])
     np.testing.assert_allclose(task.velocity(p), [1.5, 0, 0, 0])    # 2 · (1 − 0.25)
@@ -137,14 +136,14 @@ def test_example_strict_meets_the_middle_level_and_eq6_does_not() -> None:
     from nsbcontrol import compose, formations
     from nsbcontrol.tasks import Barycenter, RigidFormation
 
-    LeaderX = _example("custom_task").LeaderX
+    LeaderX = PLUGIN.LeaderX
     stack = [Barycenter((0.5, 0.5)), LeaderX(gain=1.0, target=[1.2]), RigidFormation(formations.line(3, 0.3))]
     final = {}
     for composition in ("nsb", "strict"):
         p = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
         for _ in range(80):
-            p = p + 0.2 * compose(stack, p, composition=composition).velocity  # type: ignore[arg-type]
-        final[composition] = compose(stack, p, composition=composition)  # type: ignore[arg-type]
+            p = p + 0.2 * compose(stack, p, composition=composition).velocity
+        final[composition] = compose(stack, p, composition=composition)
     for r in final.values():
         assert r.level("barycenter").error_norm < 1e-4                # the top level always holds
     assert final["strict"].level("leader_x").error_norm < 1e-4

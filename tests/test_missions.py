@@ -26,21 +26,49 @@ def nsb(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]
                           timeout=300, cwd=cwd, env={"MPLBACKEND": "Agg", "PATH": "", "COLUMNS": "200"})
 
 
+def nsb_here(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """The `nsb` entry point in this process: (exit code, stdout, stderr)."""
+    from nsbcontrol.cli import main
+
+    old = sys.argv
+    sys.argv = ["nsb", *args]
+    try:
+        main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        sys.argv = old
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 def test_there_are_bad_files() -> None:
     assert len(BAD) >= 10
 
 
-@pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
-def test_bad_mission_gives_its_message_and_exit_2(path: Path) -> None:
+def _check_bad(path: Path, code: int, stderr: str) -> None:
     expect = path.read_text().splitlines()[0].removeprefix("# expect: ")
+    assert code == 2, stderr
+    assert "Traceback" not in stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    assert re.search(expect, lines[0]), f"{lines[0]!r} does not match {expect!r}"
+    assert str(path.name) in lines[0]
+
+
+@pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
+def test_bad_mission_gives_its_message_and_exit_2(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for command in ("validate", "run"):
-        out = nsb(command, str(path))
-        assert out.returncode == 2, out.stdout + out.stderr
-        assert "Traceback" not in out.stderr
-        lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-        assert len(lines) == 1, out.stderr
-        assert re.search(expect, lines[0]), f"{lines[0]!r} does not match {expect!r}"
-        assert str(path.name) in lines[0]
+        code, _, err = nsb_here(capsys, command, str(path), *(["--quiet"] if command == "run" else []))
+        _check_bad(path, code, err)
+
+
+def test_bad_mission_in_a_real_process_exits_2() -> None:
+    """One end-to-end check of the console script's exit code and stderr (the rest run in-process)."""
+    path = next(p for p in BAD if p.stem == "negative_gain")
+    out = nsb("run", str(path))
+    _check_bad(path, out.returncode, out.stderr)
 
 
 def test_missing_file_and_bad_option_exit_2(tmp_path: Path) -> None:

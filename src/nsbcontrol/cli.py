@@ -21,8 +21,17 @@ console = Console()
 err_console = Console(stderr=True)
 
 
-def _mission(ref: str | None) -> Mission:
+PluginOption = Annotated[list[str] | None, typer.Option(
+    "--plugin", help="Import a plug-in first (a .py file or a module) so its tasks, obstacles or "
+                     "robot models can be used; repeatable. Installed plug-ins load by themselves.")]
+
+
+def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     """A mission file, or the name of a shipped mission; the paper's mission by default."""
+    from .registry import load_plugin
+
+    for plugin in plugins or ():
+        load_plugin(plugin)
     if ref is None:
         return load_example("paper")
     path = Path(ref)
@@ -52,6 +61,7 @@ def run(
     mcap: Annotated[bool, typer.Option(help="Write log.mcap (ROS 2, for Foxglove, ros2 bag).")] = True,
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
+    plugin: PluginOption = None,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
     from .sim import simulate
@@ -59,7 +69,7 @@ def run(
 
     if video not in ("gif", "mp4"):
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
-    m = _mission(mission)
+    m = _mission(mission, plugin)
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
@@ -280,9 +290,10 @@ def live(
 
 
 @app.command()
-def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.")]) -> None:
+def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.")],
+             plugin: PluginOption = None) -> None:
     """Check a mission file; print its summary or the first problem."""
-    m = _mission(mission)
+    m = _mission(mission, plugin)
     console.print(f"[green]ok[/green]: {mission}: {m.name!r}, {m.robots.count} {m.robots.model} robots, "
                   f"{len(m.tasks)} tasks, {len(m.obstacles)} obstacles, {len(m.events)} events, "
                   f"{m.duration:g} s")

@@ -1,4 +1,9 @@
-"""Composition of a task stack into robot velocities: the paper's eq. (6) and the strict-priority scheme."""
+"""Composition of a task stack into robot velocities: a registry of schemes, eq. (6) and strict priority.
+
+A composition scheme is a function ``composer(tasks, p, t, damping, path, report) -> Composed``
+registered in :data:`nsbcontrol.registry.COMPOSERS` under its name (``"nsb"``, ``"strict"``; a
+plug-in adds its own through :func:`register_composer` or the ``nsbcontrol.composers`` entry point).
+"""
 
 from __future__ import annotations
 
@@ -13,18 +18,48 @@ from numpy.typing import ArrayLike, NDArray
 from . import _validate as v
 from .errors import ArgumentError, CompositionError
 from .linalg import Damping, as_damping, pinv
+from .registry import COMPOSERS, RegistryError
 from .tasks.base import ActiveObstacle, DenseLevel, Task
 
 FloatArray = NDArray[np.float64]
 
-Composition = Literal["nsb", "strict"]
-COMPOSITIONS: tuple[str, ...] = ("nsb", "strict")
+Composition = str
 Path = Literal["fast", "dense"]
 PATHS: tuple[str, ...] = ("fast", "dense")
 
 
-#: One task's outcome: (task, own velocity, contribution, sigma_tilde, rank); vectors stacked (2n,).
-Row = tuple[Task, FloatArray, FloatArray, FloatArray, int]
+class Row(NamedTuple):
+    """One task's outcome inside a composer; vectors stacked (2n,)."""
+
+    task: Task
+    velocity: FloatArray
+    contribution: FloatArray
+    sigma_tilde: FloatArray
+    rank: int
+
+
+class Composed(NamedTuple):
+    """What a composer returns: the velocity (2n,), one :class:`Row` per task (empty unless a report
+    was asked for), the active obstacle tasks and the path that was used."""
+
+    velocity: FloatArray
+    rows: list[Row]
+    active: tuple[ActiveObstacle, ...]
+    path: str
+
+
+Composer = Callable[[list[Task], FloatArray, float, "Damping | None", str, bool], Composed]
+
+
+def register_composer(name: str, description: str | None = None) -> Callable[[Composer], Composer]:
+    """Decorator: register a composition scheme under ``name`` (``compose(..., composition=name)``,
+    ``controller.composition`` in mission files)."""
+
+    def deco(fn: Composer) -> Composer:
+        COMPOSERS.add(name, None, fn, fn, description)
+        return fn
+
+    return deco
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -97,16 +132,20 @@ def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
     return tasks
 
 
-def _check_options(composition: str, path: str) -> None:
-    if composition not in COMPOSITIONS:
-        raise ArgumentError("composition", f"one of {COMPOSITIONS}", repr(composition))
+def _check_options(composition: str, path: str) -> Composer:
+    try:
+        composer: Composer = COMPOSERS.get(composition).build
+    except RegistryError:
+        raise ArgumentError("composition", f"one of {tuple(COMPOSERS.names())}", repr(composition)) from None
     if path not in PATHS:
         raise ArgumentError("path", f"one of {PATHS}", repr(path))
+    return composer
 
 
 # -- eq. (6), fast ------------------------------------------------------------------------------
 def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None,
               report: bool) -> tuple[FloatArray, list[Row], tuple[ActiveObstacle, ...]]:
+    """Eq. (6) through each task's :meth:`~nsbcontrol.tasks.Task.level` (closed forms)."""
     w = np.zeros(2 * len(p))
     levels = []
     for task in reversed(tasks):
@@ -124,7 +163,7 @@ def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
         c = d.velocity
         for proj in reversed(projections):
             c = proj(c)
-        rows.append((lvl.task, d.velocity, c, d.sigma_tilde, d.rank))
+        rows.append(Row(lvl.task, d.velocity, c, d.sigma_tilde, d.rank))
         projections.append(d.project)
         active.extend(d.active)
     return w, rows, tuple(active)
@@ -190,7 +229,7 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
         for s in reversed(steps):
             vel = s.v + (vel - s.J_pinv @ (s.J @ vel))
         rank = sum(pinv(s.J).rank for s in steps)
-        rows.append((task, vel, _project_dense(higher, vel), _errors(kept), rank))
+        rows.append(Row(task, vel, _project_dense(higher, vel), _errors(kept), rank))
         higher.extend(steps)
         active.extend(k.info for k in kept if k.info is not None)
     return w, rows, tuple(active)
@@ -225,30 +264,43 @@ def _strict_dense(tasks: list[Task], p: FloatArray, t: float,
             J_A = np.vstack([J_A, sub.J])
             N_A = np.eye(n2) - pinv(J_A).exact @ J_A
         own = _nest_dense([s._replace(one_sided=False) for s in subs], np.zeros(n2), damping)[0]
-        rows.append((task, own, v_acc - start, _errors(subs), rank))
+        rows.append(Row(task, own, v_acc - start, _errors(subs), rank))
         active.extend(s.info for s in subs if s.info is not None)
     return v_acc, rows, tuple(active)
 
 
+def _by_vehicle(active: tuple[ActiveObstacle, ...]) -> tuple[ActiveObstacle, ...]:
+    return tuple(sorted(active, key=lambda a: (a.vehicle, a.order)))
+
+
+@register_composer("nsb", "The paper's eq. (6): each level projected onto the null space of the level "
+                          "directly above.")
+def nsb_scheme(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None, path: str,
+               report: bool) -> Composed:
+    if path == "fast":
+        return Composed(*_nsb_fast(tasks, p, t, damping, report), "fast")
+    w, rows, active = _nsb_dense(tasks, p, t, damping)
+    return Composed(w, rows, _by_vehicle(active), "dense")
+
+
+@register_composer("strict", "Strict priority with augmented-Jacobian projectors (dense, O(n³)).")
+def strict_scheme(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None, path: str,
+                  report: bool) -> Composed:
+    w, rows, active = _strict_dense(tasks, p, t, damping)
+    return Composed(w, rows, _by_vehicle(active), "dense")
+
+
 def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str,
          damping: Damping | float | None, path: str, report: bool) -> tuple[
-             FloatArray, FloatArray, list[Row], tuple[ActiveObstacle, ...], Damping | None]:
+             FloatArray, Composed, Damping | None]:
     p = v.positions(positions)
     tasks = _check_stack(stack, p)
-    _check_options(composition, path)
+    composer = _check_options(composition, path)
     damp = as_damping(damping)
     t = float(t)
     if not math.isfinite(t):
         raise ArgumentError("t", "a finite time in s", repr(t))
-    if composition == "nsb" and path == "fast":
-        w, rows, active = _nsb_fast(tasks, p, t, damp, report)
-    elif composition == "nsb":
-        w, rows, active = _nsb_dense(tasks, p, t, damp)
-    else:
-        w, rows, active = _strict_dense(tasks, p, t, damp)
-    if composition == "strict" or path == "dense":   # the fast path reports in this order already
-        active = tuple(sorted(active, key=lambda a: (a.vehicle, a.order)))
-    return p, w, rows, active, damp
+    return p, composer(tasks, p, t, damp, path, report), damp
 
 
 def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
@@ -269,7 +321,7 @@ def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
         path: ``"fast"`` (closed forms, O(n + active obstacle pairs)) or ``"dense"`` (the generic
             SVD path, the reference the fast one is tested against). ``"strict"`` is always dense.
     """
-    w = _run(stack, positions, t, composition, damping, path, report=False)[1]
+    w = _run(stack, positions, t, composition, damping, path, report=False)[1].velocity
     return np.asarray(w).reshape(-1, 2)
 
 
@@ -277,12 +329,11 @@ def compose(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
             composition: Composition = "nsb", damping: Damping | float | None = None,
             path: Path = "fast") -> CompositionResult:
     """Like :func:`nsb_velocity`, returning an inspectable :class:`CompositionResult`."""
-    p, w, rows, active, damp = _run(stack, positions, t, composition, damping, path, report=True)
+    p, out, damp = _run(stack, positions, t, composition, damping, path, report=True)
     n = len(p)
     levels = tuple(
-        LevelReport(task.name, task.kind, _readonly(vel.reshape(n, 2)), _readonly(c.reshape(n, 2)),
-                    _readonly(err), int(rank))
-        for task, vel, c, err, rank in rows)
-    return CompositionResult(_readonly(np.asarray(w).reshape(n, 2)), levels, active,
-                             composition, "dense" if composition == "strict" else path, float(t),
-                             damp)
+        LevelReport(r.task.name, r.task.kind, _readonly(r.velocity.reshape(n, 2)),
+                    _readonly(r.contribution.reshape(n, 2)), _readonly(r.sigma_tilde), int(r.rank))
+        for r in out.rows)
+    return CompositionResult(_readonly(np.asarray(out.velocity).reshape(n, 2)), levels, out.active,
+                             composition, out.path, float(t), damp)

@@ -49,3 +49,11 @@ class RobotIOError(NSBError):
         if port:
             who += f" ({port})" if who else port
         super().__init__(f"{who}: {message}" if who else message)
+
+
+class NSBWarning(UserWarning):
+    """Base class of nsbcontrol's warnings."""
+
+
+class PerformanceWarning(NSBWarning):
+    """Something works but runs on a slower path (e.g. an obstacle type the compiled kernels lack)."""

@@ -234,8 +234,7 @@ class LiveRunner:
         if self.config.on_failure == "halt":
             raise RobotIOError(f"halted: {why}; every robot was stopped", robot)
         if robot not in loop.ctrl.failed:
-            loop.ctrl.events.insert(loop.ctrl.next_event,   # applied by the next step, as a phase
-                                    EventSpec.model_validate({"at": t, "failure": {"robot": robot}}))
+            loop.ctrl.schedule(EventSpec.model_validate({"at": t, "failure": {"robot": robot}}))
 
     def _check_fresh(self, age: np.ndarray, loop: ControlLoop, t: float) -> None:
         for i in np.flatnonzero(~(age <= self.stale_after)):

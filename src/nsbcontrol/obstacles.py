@@ -18,14 +18,18 @@ closest edge; on a point, at a circle's centre or on a zero-length segment, ``+x
 
 from __future__ import annotations
 
+import warnings
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field
 
 from . import _validate as v
-from .errors import TaskDefinitionError
+from .errors import PerformanceWarning, TaskDefinitionError
+from .registry import register_obstacle
+from .spec import XY, Positive, Strict
 
 FloatArray = NDArray[np.float64]
 
@@ -42,7 +46,14 @@ class ObstacleDistance(NamedTuple):
 
 
 class Obstacle(ABC):
-    """A static obstacle; subclasses implement :meth:`distance` vectorised over points."""
+    """A static obstacle; subclasses implement :meth:`distance` vectorised over points.
+
+    To use a new shape in mission files, give it ``kind`` (its key), ``Spec`` (the type of its
+    value, validated by pydantic) and ``from_spec(spec)``, and register it
+    (:func:`nsbcontrol.registry.register_obstacle` or the ``nsbcontrol.obstacles`` entry point).
+    Shapes the compiled kernels do not know run on the numpy path (a :class:`PerformanceWarning`
+    says so).
+    """
 
     #: Solid obstacles report negative distances inside.
     solid: bool = False
@@ -50,14 +61,6 @@ class Obstacle(ABC):
     @abstractmethod
     def distance(self, p: FloatArray) -> ObstacleDistance:
         """Distance, normal and closest point for points ``p`` (k, 2), in metres."""
-
-    def closest_point(self, p: ArrayLike) -> FloatArray:
-        """Closest obstacle point for each of the points ``p`` (k, 2) — or one point (2,)."""
-        arr = v.as_float_array(p, "p")
-        one = arr.ndim == 1
-        pts = v.positions(arr.reshape(1, 2) if one else arr, "p")
-        c = self.distance(pts).closest
-        return c[0] if one else c
 
     @property
     @abstractmethod
@@ -122,8 +125,16 @@ class _Chain(Obstacle):
         return ObstacleDistance(dist, normal, closest)
 
 
+@register_obstacle
 class Point(Obstacle):
     """A dot-like obstacle at ``position`` [x, y] (m): σ_o = ‖p − p_o‖ (section III-C)."""
+
+    kind = "point"
+    Spec = XY
+
+    @classmethod
+    def from_spec(cls, spec: tuple[float, float]) -> Point:
+        return cls(spec)
 
     def __init__(self, position: ArrayLike) -> None:
         self.position = v.point(position, "Point.position", TaskDefinitionError)
@@ -143,10 +154,22 @@ class Point(Obstacle):
         return f"Point(({self.position[0]:g}, {self.position[1]:g}))"
 
 
+class CircleSpec(Strict):
+    center: XY = Field(description="Centre, m.")
+    radius: Positive = Field(description="Radius, m.")
+
+
+@register_obstacle
 class Circle(Obstacle):
     """A solid disc of ``radius`` (m) around ``center``: σ_o is the distance to its rim, negative inside."""
 
     solid = True
+    kind = "circle"
+    Spec = CircleSpec
+
+    @classmethod
+    def from_spec(cls, spec: CircleSpec) -> Circle:
+        return cls(spec.center, spec.radius)
 
     def __init__(self, center: ArrayLike, radius: float) -> None:
         self.center = v.point(center, "Circle.center", TaskDefinitionError)
@@ -167,11 +190,19 @@ class Circle(Obstacle):
         return f"Circle(({self.center[0]:g}, {self.center[1]:g}), radius={self.radius:g})"
 
 
+@register_obstacle
 class Segment(_Chain):
     """A straight segment from ``start`` to ``end`` (m); a linear obstacle of the paper's experiment.
 
     A zero-length segment behaves as a :class:`Point`.
     """
+
+    kind = "segment"
+    Spec = tuple[XY, XY]
+
+    @classmethod
+    def from_spec(cls, spec: tuple[Any, Any]) -> Segment:
+        return cls(*spec)
 
     def __init__(self, start: ArrayLike, end: ArrayLike) -> None:
         a = v.point(start, "Segment.start", TaskDefinitionError)
@@ -191,8 +222,16 @@ def _vertex_array(vertices: ArrayLike, name: str, minimum: int) -> FloatArray:
     return np.array(v.finite(arr, name, TaskDefinitionError))
 
 
+@register_obstacle
 class Polyline(_Chain):
     """An open chain of segments through ``vertices`` (k >= 2, m): distance to the closest edge."""
+
+    kind = "polyline"
+    Spec = Annotated[list[XY], Field(min_length=2)]
+
+    @classmethod
+    def from_spec(cls, spec: list[Any]) -> Polyline:
+        return cls(spec)
 
     def __init__(self, vertices: ArrayLike) -> None:
         super().__init__(_vertex_array(vertices, "Polyline.vertices", 2), closed=False)
@@ -201,6 +240,7 @@ class Polyline(_Chain):
         return f"Polyline({len(self._pts)} vertices)"
 
 
+@register_obstacle
 class Polygon(_Chain):
     """A solid simple polygon with ``vertices`` (k >= 3, either orientation, m).
 
@@ -209,6 +249,12 @@ class Polygon(_Chain):
     """
 
     solid = True
+    kind = "polygon"
+    Spec = Annotated[list[XY], Field(min_length=3)]
+
+    @classmethod
+    def from_spec(cls, spec: list[Any]) -> Polygon:
+        return cls(spec)
 
     def __init__(self, vertices: ArrayLike) -> None:
         pts = _vertex_array(vertices, "Polygon.vertices", 3)
@@ -262,7 +308,8 @@ class Packed(NamedTuple):
 
 
 def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
-    """Pack the built-in obstacle types; ``None`` if any is a user-defined type (numpy path then)."""
+    """Pack the built-in obstacle types; ``None`` if any is another type (the numpy path then, with a
+    :class:`~nsbcontrol.errors.PerformanceWarning` naming it)."""
     shapes: list[tuple[int, int, int]] = []
     params: list[tuple[float, ...]] = []
     edges: list[FloatArray] = []
@@ -282,6 +329,9 @@ def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
             edges.append(np.hstack([ob._a, ob._b, ob._edge_normals]))
             count += k
         else:
+            warnings.warn(f"obstacle {ob!r} ({type(ob).__name__}) is not a shape the compiled kernels "
+                          "know: every obstacle of this task runs on the numpy path (about 8x slower)",
+                          PerformanceWarning, stacklevel=3)
             return None
     return Packed(np.array(shapes, dtype=np.intp).reshape(-1, 3),
                   np.array(params, dtype=np.float64).reshape(-1, 7),

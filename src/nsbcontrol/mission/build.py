@@ -1,61 +1,27 @@
-"""From a validated Mission to the library's objects: robot model, obstacles, shapes, initial poses."""
+"""From a validated Mission to the library's objects: robot model, obstacles, initial poses."""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import formations
 from ..errors import MissionError
-from ..obstacles import Circle, Obstacle, Point, Polygon, Polyline, Segment
-from ..robots import PointRobot, RobotModel, Unicycle, khepera2
-from .schema import Mission, ObstacleSpec, Robots, ShapeSpec
+from ..obstacles import Obstacle
+from ..robots import RobotModel
+from .schema import Mission, Robots
 
 FloatArray = NDArray[np.float64]
 
 
 def build_model(robots: Robots) -> RobotModel:
-    """The robot model of the mission: its preset with the overrides applied."""
-    o = robots.overrides.model_dump(exclude_none=True)
-    if "max_turn_rate_deg" in o:
-        o["max_turn_rate"] = float(np.deg2rad(o.pop("max_turn_rate_deg")))
-    if robots.model == "point":
-        allowed = {"body_radius", "max_speed"}
-        extra = sorted(set(o) - allowed)
-        if extra:
-            raise MissionError(f"the point model takes only {sorted(allowed)}; got {extra}",
-                               field="robots.overrides")
-        return PointRobot(**o)
-    if robots.model == "khepera2":
-        return khepera2(**o)
-    return Unicycle(**o)
+    """The robot model of the mission: its registered preset with the overrides applied."""
+    model: RobotModel = robots.build_model()
+    return model
 
 
-def build_obstacle(spec: ObstacleSpec) -> Obstacle:
-    if spec.point is not None:
-        return Point(spec.point)
-    if spec.circle is not None:
-        return Circle(spec.circle.center, spec.circle.radius)
-    if spec.segment is not None:
-        return Segment(*spec.segment)
-    if spec.polyline is not None:
-        return Polyline(spec.polyline)
-    assert spec.polygon is not None     # guaranteed by the schema's exactly-one rule
-    return Polygon(spec.polygon)
-
-
-def shape_offsets(shape: ShapeSpec, n: int) -> FloatArray:
-    """Offsets (n, 2) of a shape for n robots (angles converted from degrees here)."""
-    if shape.line is not None:
-        return formations.line(n, shape.line.spacing, np.deg2rad(shape.line.angle_deg))
-    if shape.polygon is not None:
-        return formations.polygon(n, radius=shape.polygon.radius, side=shape.polygon.side,
-                                  angle=np.deg2rad(shape.polygon.angle_deg))
-    if shape.grid is not None:
-        return formations.grid(n, shape.grid.columns, shape.grid.spacing,
-                               np.deg2rad(shape.grid.angle_deg))
-    assert shape.offsets is not None
-    return formations.explicit(shape.offsets)
+def build_obstacles(mission: Mission) -> list[Obstacle]:
+    """The mission's static obstacles, each built by its registered shape."""
+    return [o.build() for o in mission.obstacles]
 
 
 def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:

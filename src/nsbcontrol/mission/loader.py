@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import difflib
 import os
 import tempfile
-import types
-import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import ValidationError
 
-from ..errors import MissionError
-from .schema import FieldIssue, Mission
-
-Loc = tuple[int | str, ...]
+from ..errors import MissionError, NSBError
+from ..registry import load_plugin
+from ..spec import Loc, describe_error
+from .schema import Mission
 
 
 def _lines(text: str) -> dict[Loc, int]:
@@ -43,62 +40,6 @@ def _lines(text: str) -> dict[Loc, int]:
     return out
 
 
-def _model_at(loc: Loc) -> type[BaseModel] | None:
-    """The schema model that holds the last key of ``loc``."""
-    current: Any = Mission
-    for part in loc[:-1]:
-        current = _unwrap(current)
-        if isinstance(part, int):
-            args = [a for a in typing.get_args(current) if a is not type(None)]
-            current = args[0] if args else None
-        elif isinstance(current, type) and issubclass(current, BaseModel) and part in current.model_fields:
-            current = current.model_fields[part].annotation
-        else:
-            return None
-    current = _unwrap(current)
-    return current if isinstance(current, type) and issubclass(current, BaseModel) else None
-
-
-def _unwrap(tp: Any) -> Any:
-    """Strip Optional / Annotated down to the model or container type."""
-    while True:
-        origin = typing.get_origin(tp)
-        if origin is typing.Annotated:
-            tp = typing.get_args(tp)[0]
-        elif origin in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(tp) if a is not type(None)]
-            models = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
-            tp = models[0] if models else args[0]
-        else:
-            return tp
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _message(err: Any) -> tuple[Loc, str]:
-    loc: Loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or "-" in p)))
-    if err["type"] == "extra_forbidden":
-        model = _model_at(loc)
-        valid = sorted(model.model_fields) if model else []
-        hint = difflib.get_close_matches(str(loc[-1]), valid, n=1)
-        msg = f"unknown key {str(loc[-1])!r}"
-        msg += f"; did you mean {hint[0]!r}?" if hint else ""
-        msg += f" (valid keys: {', '.join(valid)})" if valid else ""
-        return loc, msg
-    msg = err["msg"].removeprefix("Value error, ")
-    issue = (err.get("ctx") or {}).get("error")
-    if isinstance(issue, FieldIssue):
-        return (*loc, *issue.loc), str(issue)
-    if err["type"] == "missing":
-        return loc, "missing required field"
-    if "input" in err and err["type"] not in ("value_error",):
-        msg += f" (got {_describe(err['input'])})"
-    return loc, msg
-
-
 def _dotted(loc: Loc) -> str:
     out = ""
     for p in loc:
@@ -111,10 +52,11 @@ def parse_mission(data: Any, source: str = "mission", text: str | None = None) -
     if not isinstance(data, dict):
         raise MissionError("expected a mapping of mission fields at the top level, got "
                            f"{type(data).__name__}", source, 1)
+    data = _load_plugins(data, source, text)
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        loc, msg = _message(exc.errors()[0])
+        loc, msg = describe_error(exc.errors()[0], Mission)
         lines = _lines(text) if text is not None else {}
         line = None
         for k in range(len(loc), -1, -1):
@@ -122,6 +64,27 @@ def parse_mission(data: Any, source: str = "mission", text: str | None = None) -
                 line = lines[loc[:k]]
                 break
         raise MissionError(msg, source, line, _dotted(loc) or None) from None
+
+
+def _load_plugins(data: dict[str, Any], source: str, text: str | None) -> dict[str, Any]:
+    """Import the mission's ``plugins`` before its tasks are validated; a relative ``.py`` path is
+    taken from the mission file's folder (and written back absolute, so a resolved copy of the
+    mission elsewhere still finds it)."""
+    plugins = data.get("plugins")
+    if plugins is None:
+        return data
+    line = _lines(text).get(("plugins",)) if text is not None else None
+    if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
+        raise MissionError("expected a list of plug-ins (.py files or module names)", source, line, "plugins")
+    base = Path(source).parent if Path(source).is_file() else Path.cwd()
+    resolved = [str((base / p).resolve()) if p.endswith(".py") and not Path(p).is_absolute() else p
+                for p in plugins]
+    for k, ref in enumerate(resolved):
+        try:
+            load_plugin(ref)
+        except NSBError as exc:
+            raise MissionError(str(exc), source, line, f"plugins[{k}]") from None
+    return {**data, "plugins": resolved}
 
 
 def load_mission(path: str | os.PathLike[str]) -> Mission:

@@ -12,7 +12,23 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from .schema import Mission
+from ..registry import ROBOTS, Registry
+from ..spec import OneOf
+from .schema import Mission, Robots
+
+
+def _builtin(registry: Registry[Any]) -> list[Any]:
+    """The package's own entries (the generated reference does not depend on the plug-ins loaded)."""
+    return [e for e in registry if str(getattr(e.target, "__module__", "")).startswith("nsbcontrol.")]
+
+
+def _registry_of(model: type[BaseModel]) -> Registry[Any] | None:
+    """The registry whose specs a model's entries take (one-key entries, the robot overrides)."""
+    if issubclass(model, OneOf):
+        return model.registry
+    if model is Robots:
+        return ROBOTS
+    return None
 
 
 def _type_name(tp: Any) -> str:
@@ -29,6 +45,8 @@ def _type_name(tp: Any) -> str:
         return f"[{inner}{', …' if origin is list else ''}]"
     if isinstance(tp, type) and issubclass(tp, BaseModel):
         return f"[{tp.__name__}](#{tp.__name__.lower()})"
+    if tp is Any:
+        return "the model's overrides (below)"
     return {float: "number", int: "integer", str: "text", bool: "true/false"}.get(tp, str(tp))
 
 
@@ -40,8 +58,13 @@ def _models(root: type[BaseModel]) -> list[type[BaseModel]]:
             if tp in seen:
                 return
             seen.append(tp)
-            for f in tp.model_fields.values():
-                visit(f.annotation)
+            registry = _registry_of(tp)
+            if registry is not None:
+                for entry in _builtin(registry):
+                    visit(entry.spec)
+            if not issubclass(tp, OneOf):
+                for f in tp.model_fields.values():
+                    visit(f.annotation)
         for a in typing.get_args(tp):
             visit(a)
 
@@ -72,11 +95,22 @@ def reference() -> str:
         lines += [f"## {model.__name__}", ""]
         doc = (model.__doc__ or "").strip()
         if doc and not doc.startswith("Usage docs"):
-            lines += [doc.splitlines()[0], ""]
+            lines += [" ".join(doc.split("\n\n")[0].split()), ""]
+        registry = _registry_of(model)
+        if issubclass(model, OneOf):
+            lines += ["| key | value | meaning |", "|---|---|---|"]
+            for entry in _builtin(registry) if registry else ():
+                lines.append(f"| `{entry.name}` | {_type_name(entry.spec)} | "
+                             f"{entry.description.replace('|', '/')} |")
+            lines.append("")
+            continue
         lines += ["| key | type | default | meaning |", "|---|---|---|---|"]
         for name, f in model.model_fields.items():
             lines.append(f"| `{name}` | {_type_name(f.annotation)} | {_default(f)} | "
                          f"{(f.description or '').replace('|', '/')} |")
+        if registry is not None:
+            lines += ["", "`model` takes: " + ", ".join(
+                f"`{e.name}` (overrides: {_type_name(e.spec)})" for e in _builtin(registry)) + "."]
         lines.append("")
     return "\n".join(lines)
 

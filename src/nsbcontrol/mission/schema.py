@@ -9,33 +9,26 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-XY = tuple[Finite, Finite]
+from ..registry import COMPOSERS, OBSTACLES, ROBOTS, TASKS
+from ..spec import (
+    XY,
+    FieldIssue,
+    Finite,
+    Gain,
+    NonNegative,
+    OneOf,
+    Positive,
+    Strict,
+    describe_error,
+    exactly_one,
+    validate_spec,
+)
+from ..tasks.rigid_formation import ShapeSpec
 
-
-class FieldIssue(ValueError):
-    """A cross-field problem found by a model validator, with the path of the field at fault
-    (relative to the model), so the error message can name it and its line."""
-
-    def __init__(self, loc: tuple[int | str, ...], message: str) -> None:
-        super().__init__(message)
-        self.loc = loc
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-
-def _exactly_one(model: BaseModel, fields: tuple[str, ...]) -> None:
-    given = [f for f in fields if getattr(model, f) is not None]
-    if len(given) != 1:
-        raise ValueError(f"give exactly one of {', '.join(fields)} (got {len(given)}: "
-                         f"{', '.join(given) or 'none'})")
-
+__all__ = ["XY", "ControllerSpec", "EventSpec", "FieldIssue", "Finite", "Mission", "NonNegative",
+           "ObstacleSpec", "Positive", "Robots", "ShapeSpec", "Strict", "TaskSpec", "describe_error"]
 
 # -- timing and sensing -------------------------------------------------------------------------
 class Timing(Strict):
@@ -75,23 +68,6 @@ class Sensing(Strict):
 
 
 # -- robots -------------------------------------------------------------------------------------
-class ModelOverrides(Strict):
-    """Overrides of the robot model's parameters (unset: the preset's value)."""
-
-    body_radius: NonNegative | None = Field(None, description="Body radius, m.")
-    wheel_base: Positive | None = Field(None, description="Distance between the wheels, m.")
-    max_speed: Positive | None = Field(None, description="Linear speed limit, m/s.")
-    max_turn_rate_deg: Positive | None = Field(None, description="Turn-rate limit, deg/s.")
-    heading_controller: Literal["heading", "point_ahead", "robotarium"] | None = Field(
-        None, description="From NSB velocity to (v, ω).")
-    heading_gain: Positive | None = Field(None, description="k_θ of the heading controller, 1/s.")
-    look_ahead: Positive | None = Field(None, description="ℓ of the point_ahead controller, m.")
-    saturation: Literal["scale", "clip"] | None = Field(None, description="How v and ω are limited.")
-    speed_unit: Positive | None = Field(None, description="Wheel speed of one integer command unit, m/s.")
-    max_units: Annotated[int, Field(ge=1)] | None = Field(None, description="Largest wheel command, units.")
-    wheel_lag: Positive | None = Field(None, description="Time constant of the wheel-speed loop, s.")
-
-
 class RandomInitial(Strict):
     """Initial positions drawn uniformly in a box, at least min_spacing apart."""
 
@@ -114,16 +90,32 @@ class Initial(Strict):
 
     @model_validator(mode="after")
     def _one(self) -> Initial:
-        _exactly_one(self, ("poses", "random"))
+        exactly_one(self, ("poses", "random"))
         return self
 
 
 class Robots(Strict):
-    model: Literal["khepera2", "unicycle", "point"] = Field("khepera2", description="Robot model preset.")
+    model: str = Field("khepera2", description="Robot model, a registered name: khepera2, unicycle, "
+                                               "point or a plug-in's.")
     count: Annotated[int, Field(ge=1)] = Field(description="Number of robots.")
-    overrides: ModelOverrides = Field(default_factory=ModelOverrides,  # type: ignore[arg-type]
-                                      description="Changes to the preset.")
+    overrides: Any = Field(None, description="Changes to the model's parameters: the keys of its "
+                                             "overrides spec (UnicycleOverrides, PointOverrides).")
     initial: Initial = Field(description="Initial poses.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _model_overrides(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        model = data.get("model", "khepera2")
+        if not isinstance(model, str) or model not in ROBOTS:
+            raise FieldIssue(("model",), ROBOTS.unknown(str(model)))
+        spec = ROBOTS.get(model).spec
+        return {**data, "overrides": validate_spec(spec, data.get("overrides") or {}, ("overrides",))}
+
+    def build_model(self) -> Any:
+        """The robot model: the registered preset with the overrides applied."""
+        return ROBOTS.get(self.model).build(self.overrides)
 
     @model_validator(mode="after")
     def _counts(self) -> Robots:
@@ -133,111 +125,52 @@ class Robots(Strict):
         return self
 
 
-# -- obstacles ----------------------------------------------------------------------------------
-class CircleSpec(Strict):
-    center: XY = Field(description="Centre, m.")
-    radius: Positive = Field(description="Radius, m.")
+# -- obstacles and tasks: one key each, from the registries -------------------------------------
+class ObstacleSpec(OneOf):
+    """One static obstacle: exactly one key, a registered shape (point, circle, segment, polyline,
+    polygon or a plug-in's)."""
+
+    registry = OBSTACLES
 
 
-class ObstacleSpec(Strict):
-    """One static obstacle: exactly one key."""
+class TaskSpec(OneOf):
+    """One task of the stack: exactly one key, a registered task. The list is in priority order,
+    highest first."""
 
-    point: XY | None = Field(None, description="A dot-like obstacle [x, y], m.")
-    circle: CircleSpec | None = Field(None, description="A solid disc.")
-    segment: tuple[XY, XY] | None = Field(None, description="A segment [[x0, y0], [x1, y1]], m.")
-    polyline: Annotated[list[XY], Field(min_length=2)] | None = Field(None, description="An open chain of vertices, m.")
-    polygon: Annotated[list[XY], Field(min_length=3)] | None = Field(None, description="A solid polygon's vertices, m.")
-
-    @model_validator(mode="after")
-    def _one(self) -> ObstacleSpec:
-        _exactly_one(self, ("point", "circle", "segment", "polyline", "polygon"))
-        return self
+    registry = TASKS
 
 
-# -- formations and tasks -----------------------------------------------------------------------
-class LineShape(Strict):
-    spacing: Positive = Field(description="Distance between neighbours, m.")
-    angle_deg: Finite = Field(0.0, description="Direction of the line from the x axis, deg (CCW).")
+class DampingSpec(Strict):
+    """Damped least squares: fixed μ, or variable up to μ while the smallest singular value is below ε."""
+
+    mu: NonNegative = Field(description="Damping factor μ (units of the Jacobians' singular values).")
+    epsilon: Positive | None = Field(None, description="Variable damping: act only below this singular value.")
 
 
-class PolygonShape(Strict):
-    radius: Positive | None = Field(None, description="Circumradius, m.")
-    side: Positive | None = Field(None, description="Neighbour distance, m.")
-    angle_deg: Finite = Field(0.0, description="Angle of robot 0 from the x axis, deg.")
+class ControllerSpec(Strict):
+    """How the stack is composed into velocities (see nsb_velocity)."""
 
-    @model_validator(mode="after")
-    def _one(self) -> PolygonShape:
-        _exactly_one(self, ("radius", "side"))
-        return self
-
-
-class GridShape(Strict):
-    columns: Annotated[int, Field(ge=1)] = Field(description="Robots per row.")
-    spacing: Positive = Field(description="Distance between neighbours, m.")
-    angle_deg: Finite = Field(0.0, description="Rotation of the grid, deg.")
-
-
-class ShapeSpec(Strict):
-    """A formation shape: exactly one key. Offsets are in the barycenter frame."""
-
-    line: LineShape | None = Field(None, description="Robots on a line (the paper's shape).")
-    polygon: PolygonShape | None = Field(None, description="A regular polygon (circle).")
-    grid: GridShape | None = Field(None, description="Rows of robots.")
-    offsets: list[XY] | None = Field(None, description="Explicit offsets, one [x, y] per robot, m.")
+    composition: str = Field("nsb", description="Composition scheme, a registered name: nsb (eq. 6) or strict.")
+    damping: NonNegative | DampingSpec | None = Field(
+        None, description="Damped least squares: a fixed μ, or {mu, epsilon}; none by default.")
+    path: Literal["fast", "dense"] = Field("fast", description="Closed forms (fast) or the generic SVD path (dense).")
+    compiled: bool = Field(True, description="Compiled kernels for the obstacle tasks (false: the numpy reference).")
 
     @model_validator(mode="after")
-    def _one(self) -> ShapeSpec:
-        _exactly_one(self, ("line", "polygon", "grid", "offsets"))
+    def _known(self) -> ControllerSpec:
+        if self.composition not in COMPOSERS:
+            raise FieldIssue(("composition",), COMPOSERS.unknown(self.composition))
         return self
 
+    def damping_object(self) -> Any:
+        """The :class:`~nsbcontrol.linalg.Damping` (or None) this spec describes."""
+        from ..linalg import Damping
 
-Gain = Positive | Annotated[list[Positive], Field(min_length=1)]
-
-
-class ObstacleAvoidanceSpec(Strict):
-    safety_distance: Positive = Field(0.16, description="d = σ_o,d, m.")
-    gain: Positive = Field(0.5, description="λ_o, 1/s.")
-    avoid_robots: bool = Field(True, description="Also avoid the other robots.")
-    activation: Literal["advancing", "distance"] = Field("advancing", description="Activation rule (see the library).")
-    name: str | None = Field(None, description="Label; defaults to obstacle_avoidance.")
-
-
-class BarycenterSpec(Strict):
-    target: XY = Field(description="σ_b,d, m.")
-    gain: Gain = Field(1.0, description="Λ_b: scalar or [λx, λy], 1/s.")
-    name: str | None = Field(None, description="Label; defaults to barycenter.")
-
-
-class RigidFormationSpec(Strict):
-    shape: ShapeSpec = Field(description="The formation, relative to the barycenter.")
-    gain: Gain = Field(1.0, description="Λ_f: scalar or 2n entries (interleaved), 1/s.")
-    name: str | None = Field(None, description="Label; defaults to rigid_formation.")
-
-
-class TaskSpec(Strict):
-    """One task of the stack: exactly one key. The list is in priority order, highest first."""
-
-    obstacle_avoidance: ObstacleAvoidanceSpec | None = Field(None, description="Section III-C.")
-    barycenter: BarycenterSpec | None = Field(None, description="Section III-A.")
-    rigid_formation: RigidFormationSpec | None = Field(None, description="Section III-B.")
-
-    @model_validator(mode="after")
-    def _one(self) -> TaskSpec:
-        _exactly_one(self, ("obstacle_avoidance", "barycenter", "rigid_formation"))
-        return self
-
-    @property
-    def kind(self) -> str:
-        return next(k for k in ("obstacle_avoidance", "barycenter", "rigid_formation")
-                    if getattr(self, k) is not None)
-
-    @property
-    def spec(self) -> Any:
-        return getattr(self, self.kind)
-
-    @property
-    def name(self) -> str:
-        return self.spec.name or self.kind
+        if self.damping is None:
+            return None
+        if isinstance(self.damping, DampingSpec):
+            return Damping(self.damping.mu, self.damping.epsilon)
+        return Damping(float(self.damping))
 
 
 # -- events -------------------------------------------------------------------------------------
@@ -249,7 +182,7 @@ class FormationEvent(Strict):
 
     @model_validator(mode="after")
     def _one(self) -> FormationEvent:
-        _exactly_one(self, ("shape", "permute"))
+        exactly_one(self, ("shape", "permute"))
         return self
 
 
@@ -261,7 +194,7 @@ class BarycenterEvent(Strict):
 
     @model_validator(mode="after")
     def _one(self) -> BarycenterEvent:
-        _exactly_one(self, ("target", "waypoints"))
+        exactly_one(self, ("target", "waypoints"))
         if self.waypoints is not None and any(
                 b[0] <= a[0] for a, b in zip(self.waypoints, self.waypoints[1:], strict=False)):
             raise ValueError("waypoint times must increase")
@@ -270,7 +203,7 @@ class BarycenterEvent(Strict):
 
 class GainEvent(Strict):
     task: str = Field(description="Name of the task.")
-    gain: Gain = Field(description="New gain, 1/s.")
+    gain: Gain = Field(description="New gain, 1/s (validated as the task's own gain field).")
 
 
 class FailureEvent(Strict):
@@ -289,7 +222,7 @@ class EventSpec(Strict):
 
     @model_validator(mode="after")
     def _one(self) -> EventSpec:
-        _exactly_one(self, ("formation", "barycenter", "gain", "priorities", "failure"))
+        exactly_one(self, ("formation", "barycenter", "gain", "priorities", "failure"))
         return self
 
     @property
@@ -312,6 +245,7 @@ class Mission(Strict):
     name: str = Field("mission", description="Short name, used for the run folder.")
     description: str = Field("", description="What the mission shows.")
     nsbcontrol: str | None = Field(None, description="Version of nsbcontrol that wrote the file (informational).")
+    plugins: list[str] = Field(default_factory=list, description="Plug-ins imported before the rest is read: .py files (relative to this file) or module names.")
     duration: Positive = Field(description="Simulated time, s.")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="Seed of every random draw (initial poses, noise).")
     timing: Timing = Field(default_factory=Timing, description="Loop rates.")  # type: ignore[arg-type]
@@ -319,6 +253,8 @@ class Mission(Strict):
     sensing: Sensing = Field(default_factory=Sensing, description="Pose measurements.")  # type: ignore[arg-type]
     obstacles: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] = Field(description="The task stack, highest priority first.")
+    controller: ControllerSpec = Field(default_factory=ControllerSpec,  # type: ignore[arg-type]
+                                       description="Composition scheme and numerics.")
     events: list[EventSpec] = Field(default_factory=list, description="Timed changes, in any order.")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="Thresholds of the run's metrics.")  # type: ignore[arg-type]
 
@@ -327,17 +263,24 @@ class Mission(Strict):
         names = [t.name for t in self.tasks]
         if len(set(names)) != len(names):
             raise FieldIssue(("tasks",), f"task names must be unique, got {names}")
-        for kind in ("rigid_formation", "barycenter"):
-            where = [k for k, t in enumerate(self.tasks) if t.kind == kind]
-            if len(where) > 1:
-                raise FieldIssue(("tasks", where[1]), f"at most one {kind} task")
         n = self.robots.count
+        for k, t in enumerate(self.tasks):
+            if getattr(t.spec, "unique", False):
+                first = next(i for i, u in enumerate(self.tasks) if u.kind == t.kind)
+                if first != k:
+                    raise FieldIssue(("tasks", k), f"at most one {t.kind} task")
+            check = getattr(t.spec, "check_team", None)
+            if check is not None:
+                try:
+                    check(n)
+                except FieldIssue as issue:
+                    raise FieldIssue(("tasks", k, t.kind, *issue.loc), str(issue)) from None
+        kinds = {t.kind for t in self.tasks}
         for k, ev in enumerate(self.events):
             if ev.at > self.duration:
                 raise FieldIssue(("events", k, "at"), f"{ev.at:g} s is after the end ({self.duration:g} s)")
-            if ev.gain is not None and ev.gain.task not in names:
-                raise FieldIssue(("events", k, "gain", "task"),
-                                 f"no task named {ev.gain.task!r}; tasks: {names}")
+            if ev.gain is not None:
+                self._check_gain_event(k, ev.gain, names)
             if ev.priorities is not None and sorted(ev.priorities) != sorted(names):
                 raise FieldIssue(("events", k, "priorities"), f"must list every task once: {names}")
             if ev.failure is not None and ev.failure.robot >= n:
@@ -347,26 +290,14 @@ class Mission(Strict):
                     sorted(ev.formation.permute) != list(range(n)):
                 raise FieldIssue(("events", k, "formation", "permute"),
                                  f"must be a permutation of 0..{n - 1}")
-            if ev.formation is not None and ev.formation.shape is not None and \
-                    ev.formation.shape.offsets is not None and len(ev.formation.shape.offsets) != n:
-                raise FieldIssue(("events", k, "formation", "shape", "offsets"),
-                                 f"{len(ev.formation.shape.offsets)} rows for {n} robots")
-            if (ev.formation is not None or ev.barycenter is not None) and not any(
-                    t.kind == ("rigid_formation" if ev.formation else "barycenter") for t in self.tasks):
-                raise FieldIssue(("events", k), f"the stack has no {ev.kind} task to change")
-        for k, t in enumerate(self.tasks):
-            if t.rigid_formation is not None:
-                off = t.rigid_formation.shape.offsets
-                if off is not None and len(off) != n:
-                    raise FieldIssue(("tasks", k, "rigid_formation", "shape", "offsets"),
-                                     f"{len(off)} rows for {n} robots")
-                g = t.rigid_formation.gain
-                if isinstance(g, list) and len(g) != 2 * n:
-                    raise FieldIssue(("tasks", k, "rigid_formation", "gain"),
-                                     f"{len(g)} entries; expected one number or {2 * n} (2 per robot)")
-            if t.barycenter is not None and isinstance(t.barycenter.gain, list) and len(t.barycenter.gain) != 2:
-                raise FieldIssue(("tasks", k, "barycenter", "gain"),
-                                 f"{len(t.barycenter.gain)} entries; expected one number or 2")
+            if ev.formation is not None and ev.formation.shape is not None:
+                try:
+                    ev.formation.shape.check_team(n)
+                except FieldIssue as issue:
+                    raise FieldIssue(("events", k, "formation", "shape", *issue.loc), str(issue)) from None
+            needs = {"formation": "rigid_formation", "barycenter": "barycenter"}.get(ev.kind)
+            if needs is not None and needs not in kinds:
+                raise FieldIssue(("events", k), f"the stack has no {needs} task to change")
         if self.robots.initial.random is not None:
             (x0, y0), (x1, y1) = self.robots.initial.random.region
             spacing = self.robots.initial.random.min_spacing
@@ -376,3 +307,18 @@ class Mission(Strict):
                 raise FieldIssue(("robots", "initial", "random"),
                                  f"{n} robots do not fit {spacing:g} m apart in the region")
         return self
+
+    def _check_gain_event(self, k: int, ev: GainEvent, names: list[str]) -> None:
+        if ev.task not in names:
+            raise FieldIssue(("events", k, "gain", "task"), f"no task named {ev.task!r}; tasks: {names}")
+        spec = self.tasks[names.index(ev.task)].spec
+        if not isinstance(spec, BaseModel) or "gain" not in type(spec).model_fields:
+            raise FieldIssue(("events", k, "gain", "task"), f"task {ev.task!r} has no gain")
+        changed = validate_spec(type(spec), {**spec.model_dump(), "gain": ev.gain},
+                                ("events", k, "gain"))
+        check = getattr(changed, "check_team", None)
+        if check is not None:
+            try:
+                check(self.robots.count)
+            except FieldIssue as issue:
+                raise FieldIssue(("events", k, "gain", *issue.loc), str(issue)) from None

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .unicycle import Unicycle
+from ..registry import ROBOTS
+from .unicycle import Unicycle, UnicycleOverrides
 
 #: Body diameter with the Bluetooth turret, m (the paper: "approximative dimension of 8 cm").
 BODY_DIAMETER = 0.08
@@ -28,3 +29,11 @@ def khepera2(**overrides: object) -> Unicycle:
                                      speed_unit=SPEED_UNIT, max_units=MAX_UNITS)
     params.update(overrides)
     return Unicycle(**params)  # type: ignore[arg-type]
+
+
+def _from_spec(spec: UnicycleOverrides) -> Unicycle:
+    return khepera2(**spec.parameters())
+
+
+ROBOTS.add("khepera2", UnicycleOverrides, _from_spec, khepera2,
+           "The Khepera II (K-Team), the paper's robot: a unicycle with SerCom wheel-speed units.")

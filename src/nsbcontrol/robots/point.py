@@ -5,11 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field
 
 from .. import _validate as val
+from ..registry import register_robot
+from ..spec import NonNegative, Positive, Strict
 from .base import Command, FloatArray, RobotModel
 
 
+class PointOverrides(Strict):
+    """Overrides of the point robot's parameters (unset: the default)."""
+
+    body_radius: NonNegative | None = Field(None, description="Body radius, m.")
+    max_speed: Positive | None = Field(None, description="Speed limit, m/s.")
+
+
+@register_robot
 @dataclass(frozen=True)
 class PointRobot(RobotModel):
     """A holonomic point of radius ``body_radius`` (m), speed limited to ``max_speed`` (m/s).
@@ -21,6 +32,11 @@ class PointRobot(RobotModel):
     body_radius: float = 0.04
     max_speed: float = np.inf
     kind = "point"
+    Spec = PointOverrides
+
+    @classmethod
+    def from_spec(cls, spec: PointOverrides) -> PointRobot:
+        return cls(**spec.model_dump(exclude_none=True))
 
     def __post_init__(self) -> None:
         val.positive_scalar(self.body_radius, "point.body_radius", allow_zero=True)

@@ -4,18 +4,46 @@ wheel speeds and exact integration of constant (v, ω)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field
 
 from .. import _validate as val
 from ..errors import ArgumentError
+from ..registry import register_robot
+from ..spec import NonNegative, Positive, Strict
 from .base import BoolArray, Command, FloatArray, RobotModel, wrap_angle
 
 HEADING_CONTROLLERS = ("heading", "point_ahead", "robotarium")
 SATURATIONS = ("scale", "clip")
 
 
+class UnicycleOverrides(Strict):
+    """Overrides of a differential-drive model's parameters (unset: the preset's value)."""
+
+    body_radius: NonNegative | None = Field(None, description="Body radius, m.")
+    wheel_base: Positive | None = Field(None, description="Distance between the wheels, m.")
+    max_speed: Positive | None = Field(None, description="Linear speed limit, m/s.")
+    max_turn_rate_deg: Positive | None = Field(None, description="Turn-rate limit, deg/s.")
+    heading_controller: Literal["heading", "point_ahead", "robotarium"] | None = Field(
+        None, description="From NSB velocity to (v, ω).")
+    heading_gain: Positive | None = Field(None, description="k_θ of the heading controller, 1/s.")
+    look_ahead: Positive | None = Field(None, description="ℓ of the point_ahead controller, m.")
+    saturation: Literal["scale", "clip"] | None = Field(None, description="How v and ω are limited.")
+    speed_unit: Positive | None = Field(None, description="Wheel speed of one integer command unit, m/s.")
+    max_units: Annotated[int, Field(ge=1)] | None = Field(None, description="Largest wheel command, units.")
+    wheel_lag: Positive | None = Field(None, description="Time constant of the wheel-speed loop, s.")
+
+    def parameters(self) -> dict[str, Any]:
+        """The overrides set, as model arguments in SI (degrees converted here, once)."""
+        o = self.model_dump(exclude_none=True)
+        if "max_turn_rate_deg" in o:
+            o["max_turn_rate"] = float(np.deg2rad(o.pop("max_turn_rate_deg")))
+        return o
+
+
+@register_robot
 @dataclass(frozen=True)
 class Unicycle(RobotModel):
     """A differential-drive robot: ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω``; wheels ``v_R,L = v ± ω L/2``.
@@ -50,6 +78,11 @@ class Unicycle(RobotModel):
     max_units: int = 127
     wheel_lag: float | None = None
     kind = "unicycle"
+    Spec = UnicycleOverrides
+
+    @classmethod
+    def from_spec(cls, spec: UnicycleOverrides) -> Unicycle:
+        return cls(**spec.parameters())
 
     def __post_init__(self) -> None:
         name = self.kind

@@ -5,40 +5,18 @@ Shared by the simulator and (later) the live runner, so both run the same per-st
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 from numpy.typing import NDArray
 
 from ..compose import CompositionResult, compose
 from ..errors import MissionError
-from ..mission.build import build_obstacle, shape_offsets
-from ..mission.schema import EventSpec, Mission, ShapeSpec
+from ..mission.build import build_obstacles
+from ..mission.schema import EventSpec, Mission, ShapeSpec, TaskSpec
 from ..obstacles import Obstacle, Point
-from ..tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
+from ..tasks import Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-
-
-def waypoint_target(waypoints: list[tuple[float, float, float]]) -> tuple[
-        Callable[[float], FloatArray], Callable[[float], FloatArray]]:
-    """A piecewise-linear target through [t, x, y] waypoints and its rate (the segment's slope);
-    held at the first and last waypoint outside their times."""
-    w = np.asarray(waypoints, dtype=np.float64)
-    ts = w[:, 0]
-
-    def target(t: float) -> FloatArray:
-        return np.array([np.interp(t, ts, w[:, 1]), np.interp(t, ts, w[:, 2])])
-
-    def rate(t: float) -> FloatArray:
-        if t < ts[0] or t >= ts[-1]:
-            return np.zeros(2)
-        k = int(np.searchsorted(ts, t, side="right")) - 1
-        slope: FloatArray = (w[k + 1, 1:] - w[k, 1:]) / (ts[k + 1] - ts[k])
-        return slope
-
-    return target, rate
 
 
 class MissionController:
@@ -53,24 +31,32 @@ class MissionController:
         self.mission = mission
         self.n = mission.robots.count
         self.order = [t.name for t in mission.tasks]
-        self.specs = {t.name: t for t in mission.tasks}
-        self.gains = {t.name: t.spec.gain for t in mission.tasks}
-        self.obstacles: list[Obstacle] = [build_obstacle(o) for o in mission.obstacles]
+        #: The current spec of each task, by name (events change gains and targets here).
+        self.specs: dict[str, TaskSpec] = {t.name: t for t in mission.tasks}
+        self.obstacles: list[Obstacle] = build_obstacles(mission)
         self.failed: dict[int, FloatArray] = {}
-        formation = next((t.rigid_formation for t in mission.tasks if t.rigid_formation), None)
-        self.shape: ShapeSpec | None = formation.shape if formation else None
+        formation = self._of_kind("rigid_formation")
+        self.shape: ShapeSpec | None = formation.spec.shape if formation else None
         self.explicit: FloatArray | None = None
         if self.shape is not None:
-            self.slot_offsets = shape_offsets(self.shape, self.n)
+            self.slot_offsets = self.shape.offsets_for(self.n)
             if self.shape.offsets is not None:
                 self.explicit = self.slot_offsets.copy()
         self.slots = np.arange(self.n)
-        bary = next((t.barycenter for t in mission.tasks if t.barycenter), None)
-        self.target: tuple[float, float] | None = bary.target if bary else None
-        self.waypoints: list[tuple[float, float, float]] | None = None
-        self.events = sorted(mission.events, key=lambda e: e.at)
-        self.next_event = 0
+        self._events = sorted(mission.events, key=lambda e: e.at)
+        self._next_event = 0
         self._stack: list[Task] | None = None
+        c = mission.controller
+        self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
+
+    def _of_kind(self, kind: str) -> TaskSpec | None:
+        return next((t for t in self.specs.values() if t.kind == kind), None)
+
+    def _update(self, kind_or_name: str, **changes: object) -> None:
+        entry = self.specs.get(kind_or_name) or self._of_kind(kind_or_name)
+        if entry is None:   # the schema checks that the task exists
+            raise MissionError(f"no task {kind_or_name!r} to change", field="events")
+        self.specs[entry.name] = entry.model_copy(update={"spec": entry.spec.model_copy(update=changes)})
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -88,10 +74,18 @@ class MissionController:
     def due_events(self, t: float) -> list[EventSpec]:
         """Events whose time has come (``at <= t``), in time order, not yet applied."""
         out = []
-        while self.next_event < len(self.events) and self.events[self.next_event].at <= t + 1e-9:
-            out.append(self.events[self.next_event])
-            self.next_event += 1
+        while self._next_event < len(self._events) and self._events[self._next_event].at <= t + 1e-9:
+            out.append(self._events[self._next_event])
+            self._next_event += 1
         return out
+
+    def schedule(self, event: EventSpec) -> None:
+        """Add an event (e.g. a failure found by the live runner); it is due from its ``at`` on,
+        after the events already due at that time."""
+        k = self._next_event
+        while k < len(self._events) and self._events[k].at <= event.at + 1e-9:
+            k += 1
+        self._events.insert(k, event)
 
     def apply(self, event: EventSpec, positions: FloatArray | None = None) -> None:
         """Apply one event; ``positions`` (n, 2), the robots' latest measured positions, are
@@ -101,11 +95,11 @@ class MissionController:
             self._reform(event)
         elif event.barycenter is not None:
             if event.barycenter.target is not None:
-                self.target, self.waypoints = event.barycenter.target, None
+                self._update("barycenter", target=event.barycenter.target, waypoints=None)
             else:
-                self.waypoints = event.barycenter.waypoints
+                self._update("barycenter", waypoints=event.barycenter.waypoints)
         elif event.gain is not None:
-            self.gains[event.gain.task] = event.gain.gain
+            self._update(event.gain.task, gain=event.gain.gain)
         elif event.priorities is not None:
             self.order = list(event.priorities)
         elif event.failure is not None:
@@ -116,16 +110,17 @@ class MissionController:
 
     def _reform(self, event: EventSpec) -> None:
         f = event.formation
-        assert f is not None and self.shape is not None
+        if f is None or self.shape is None:   # the schema checks that a formation task exists
+            raise MissionError("a formation event needs a rigid_formation task", field="events")
         act = self.active
         if f.shape is not None:
             self.shape = f.shape
             if f.shape.offsets is not None:
-                self.explicit = shape_offsets(f.shape, self.n)
+                self.explicit = f.shape.offsets_for(self.n)
                 self.slot_offsets = self.explicit[act] - self.explicit[act].mean(axis=0)
             else:
                 self.explicit = None
-                self.slot_offsets = shape_offsets(f.shape, len(act))
+                self.slot_offsets = f.shape.offsets_for(len(act))
             self.slots = np.full(self.n, -1)
             self.slots[act] = np.arange(len(act))
             return
@@ -153,41 +148,25 @@ class MissionController:
             kept = self.slot_offsets[np.sort(self.slots[act])]
             self.slot_offsets = kept - kept.mean(axis=0)
         elif len(act):
-            self.slot_offsets = shape_offsets(self.shape, len(act))
+            self.slot_offsets = self.shape.offsets_for(len(act))
         self.slots = np.full(self.n, -1)
         self.slots[act] = rank
 
     # -- the stack -----------------------------------------------------------------------------
-    def stack(self) -> list[Task]:
-        """The task stack for the active robots, highest priority first."""
-        if self._stack is not None:
-            return self._stack
+    def context(self) -> TaskContext:
+        """What the tasks are built from besides their specs, for the robots still working."""
         act = self.active
-        tasks: list[Task] = []
-        for name in self.order:
-            spec = self.specs[name]
-            if spec.obstacle_avoidance is not None:
-                s = spec.obstacle_avoidance
-                extra: list[Obstacle] = [Point(p) for p in self.failed.values()]  # still an obstacle
-                tasks.append(ObstacleAvoidance(self.obstacles + extra, s.safety_distance,
-                                               float(self.gains[name]), s.avoid_robots, s.activation,
-                                               name=name))
-            elif spec.barycenter is not None:
-                if self.waypoints is not None:
-                    target, rate = waypoint_target(self.waypoints)
-                    tasks.append(Barycenter(target, self.gains[name], target_rate=rate, name=name))
-                else:
-                    assert self.target is not None
-                    tasks.append(Barycenter(self.target, self.gains[name], name=name))
-            else:
-                gain = self.gains[name]
-                if isinstance(gain, list):      # 2n entries for the whole team: keep the active
-                    gain = list(np.asarray(gain).reshape(-1, 2)[act].reshape(-1))
-                offsets = self.formation_offsets()
-                assert offsets is not None
-                tasks.append(RigidFormation(offsets, gain, name=name))
-        self._stack = tasks
-        return tasks
+        extra = tuple(Point(p) for p in self.failed.values())     # a failed robot stays an obstacle
+        return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
+                           self.mission.controller.compiled)
+
+    def stack(self) -> list[Task]:
+        """The task stack for the active robots, highest priority first (each task built by its
+        registered kind from its current spec)."""
+        if self._stack is None:
+            ctx = self.context()
+            self._stack = [self.specs[name].build(ctx) for name in self.order]
+        return self._stack
 
     def compose(self, t: float, points: FloatArray) -> tuple[FloatArray, CompositionResult | None]:
         """One NSB step: velocities (n, 2) for all robots (zero for the failed ones) from the
@@ -196,6 +175,6 @@ class MissionController:
         act = self.active
         if len(act) == 0:
             return u, None
-        result = compose(self.stack(), points[act], t)
+        result = compose(self.stack(), points[act], t, self.composition, self.damping, self.path)
         u[act] = result.velocity
         return u, result

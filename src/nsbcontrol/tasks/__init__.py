@@ -1,7 +1,7 @@
 """NSB tasks: the paper's three (section III) on one base class that users can extend."""
 
 from .barycenter import Barycenter
-from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, Target, Task
+from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, Target, Task, TaskContext
 from .obstacle_avoidance import ObstacleAvoidance
 from .rigid_formation import RigidFormation
 
@@ -16,4 +16,5 @@ __all__ = [
     "RigidFormation",
     "Target",
     "Task",
+    "TaskContext",
 ]

@@ -3,16 +3,63 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Annotated, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, model_validator
 
 from ..linalg import Damping, mean_rows
-from .base import Level, Target, Task
+from ..registry import register_task
+from ..spec import XY, FieldIssue, Finite, Gain, NonNegative, TaskSpecBase
+from .base import Level, Target, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
+Waypoints = list[tuple[float, float, float]]
 
 
+class BarycenterSpec(TaskSpecBase):
+    """The barycenter task in a mission file (section III-A)."""
+
+    unique: ClassVar[bool] = True
+
+    target: XY = Field(description="σ_b,d, m.")
+    gain: Gain = Field(1.0, description="Λ_b: scalar or [λx, λy], 1/s.")
+    waypoints: Annotated[list[tuple[NonNegative, Finite, Finite]], Field(min_length=2)] | None = Field(
+        None, description="[[t, x, y], …]: a piecewise-linear target in absolute time (s, m) that "
+                          "replaces target, its slope used as feed-forward.")
+
+    @model_validator(mode="after")
+    def _check(self) -> BarycenterSpec:
+        if isinstance(self.gain, list) and len(self.gain) != 2:
+            raise FieldIssue(("gain",), f"{len(self.gain)} entries; expected one number or 2")
+        if self.waypoints is not None and any(
+                b[0] <= a[0] for a, b in zip(self.waypoints, self.waypoints[1:], strict=False)):
+            raise FieldIssue(("waypoints",), "waypoint times must increase")
+        return self
+
+
+def waypoint_target(waypoints: Waypoints) -> tuple[
+        Callable[[float], FloatArray], Callable[[float], FloatArray]]:
+    """A piecewise-linear target through [t, x, y] waypoints and its rate (the segment's slope);
+    held at the first and last waypoint outside their times."""
+    w = np.asarray(waypoints, dtype=np.float64)
+    ts = w[:, 0]
+
+    def target(t: float) -> FloatArray:
+        return np.array([np.interp(t, ts, w[:, 1]), np.interp(t, ts, w[:, 2])])
+
+    def rate(t: float) -> FloatArray:
+        if t < ts[0] or t >= ts[-1]:
+            return np.zeros(2)
+        k = int(np.searchsorted(ts, t, side="right")) - 1
+        slope: FloatArray = (w[k + 1, 1:] - w[k, 1:]) / (ts[k + 1] - ts[k])
+        return slope
+
+    return target, rate
+
+
+@register_task
 class Barycenter(Task):
     """Barycenter of the platoon, section III-A.
 
@@ -30,6 +77,14 @@ class Barycenter(Task):
     """
 
     kind = "barycenter"
+    Spec = BarycenterSpec
+
+    @classmethod
+    def from_spec(cls, spec: BarycenterSpec, ctx: TaskContext) -> Barycenter:
+        if spec.waypoints is not None:
+            target, rate = waypoint_target(spec.waypoints)
+            return cls(target, spec.gain, target_rate=rate, name=spec.name)
+        return cls(spec.target, spec.gain, name=spec.name)
 
     def __init__(self, target: ArrayLike | Callable[[float], ArrayLike], gain: ArrayLike = 1.0,
                  target_rate: Callable[[float], ArrayLike] | None = None,

@@ -17,7 +17,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,7 +26,28 @@ from .. import _validate as v
 from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, pinv
 
+if TYPE_CHECKING:
+    from ..obstacles import Obstacle
+
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """What a task built from a mission file may use besides its own spec (``from_spec(spec, ctx)``).
+
+    ``n`` robots are working, ``active`` (n,) are their indices in the team; ``obstacles`` are the
+    static obstacles (and failed robots, which stay where they stopped); ``formation_offsets``
+    (n, 2) is the current formation slot of each working robot (None without a formation);
+    ``compiled`` selects the compiled kernels (the mission's ``controller.compiled``).
+    """
+
+    n: int
+    active: IntArray
+    obstacles: tuple[Obstacle, ...] = ()
+    formation_offsets: FloatArray | None = None
+    compiled: bool = True
 
 
 class Desired(NamedTuple):

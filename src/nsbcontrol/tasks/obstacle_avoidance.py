@@ -8,6 +8,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 from scipy.spatial import cKDTree
 
 from .. import _kernels
@@ -15,7 +16,9 @@ from .. import _validate as v
 from ..errors import TaskDefinitionError
 from ..linalg import Damping
 from ..obstacles import Obstacle, pack
-from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, Task
+from ..registry import register_task
+from ..spec import Positive, TaskSpecBase
+from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -74,6 +77,17 @@ class Candidates:
         return len(self.ints)
 
 
+class ObstacleAvoidanceSpec(TaskSpecBase):
+    """The obstacle- and collision-avoidance task in a mission file (section III-C)."""
+
+    safety_distance: Positive = Field(0.16, description="d = σ_o,d, m.")
+    gain: Positive = Field(0.5, description="λ_o, 1/s.")
+    avoid_robots: bool = Field(True, description="Also avoid the other robots.")
+    activation: Literal["advancing", "distance"] = Field(
+        "advancing", description="Activation rule (see the library).")
+
+
+@register_task
 class ObstacleAvoidance(Task):
     """Obstacle and collision avoidance, section III-C — a task per vehicle and obstacle.
 
@@ -114,6 +128,12 @@ class ObstacleAvoidance(Task):
     """
 
     kind = "obstacle_avoidance"
+    Spec = ObstacleAvoidanceSpec
+
+    @classmethod
+    def from_spec(cls, spec: ObstacleAvoidanceSpec, ctx: TaskContext) -> ObstacleAvoidance:
+        return cls(ctx.obstacles, spec.safety_distance, spec.gain, spec.avoid_robots, spec.activation,
+                   name=spec.name, compiled=ctx.compiled)
 
     def __init__(self, obstacles: Sequence[Obstacle] = (), safety_distance: float = 0.16,
                  gain: float = 0.5, avoid_robots: bool = False,

@@ -2,17 +2,97 @@
 
 from __future__ import annotations
 
+from typing import Annotated, ClassVar
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, model_validator
 
 from .. import _validate as v
+from .. import formations
 from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, mean_rows
-from .base import Desired, Level, Task
+from ..registry import register_task
+from ..spec import XY, FieldIssue, Finite, Gain, Positive, Strict, TaskSpecBase, exactly_one
+from .base import Desired, Level, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 
 
+# -- formation shapes in mission files -------------------------------------------------------------
+class LineShape(Strict):
+    spacing: Positive = Field(description="Distance between neighbours, m.")
+    angle_deg: Finite = Field(0.0, description="Direction of the line from the x axis, deg (CCW).")
+
+
+class PolygonShape(Strict):
+    radius: Positive | None = Field(None, description="Circumradius, m.")
+    side: Positive | None = Field(None, description="Neighbour distance, m.")
+    angle_deg: Finite = Field(0.0, description="Angle of robot 0 from the x axis, deg.")
+
+    @model_validator(mode="after")
+    def _one(self) -> PolygonShape:
+        exactly_one(self, ("radius", "side"))
+        return self
+
+
+class GridShape(Strict):
+    columns: Annotated[int, Field(ge=1)] = Field(description="Robots per row.")
+    spacing: Positive = Field(description="Distance between neighbours, m.")
+    angle_deg: Finite = Field(0.0, description="Rotation of the grid, deg.")
+
+
+class ShapeSpec(Strict):
+    """A formation shape: exactly one key. Offsets are in the barycenter frame."""
+
+    line: LineShape | None = Field(None, description="Robots on a line (the paper's shape).")
+    polygon: PolygonShape | None = Field(None, description="A regular polygon (circle).")
+    grid: GridShape | None = Field(None, description="Rows of robots.")
+    offsets: list[XY] | None = Field(None, description="Explicit offsets, one [x, y] per robot, m.")
+
+    @model_validator(mode="after")
+    def _one(self) -> ShapeSpec:
+        exactly_one(self, ("line", "polygon", "grid", "offsets"))
+        return self
+
+    def check_team(self, n: int) -> None:
+        if self.offsets is not None and len(self.offsets) != n:
+            raise FieldIssue(("offsets",), f"{len(self.offsets)} rows for {n} robots")
+
+    def offsets_for(self, n: int) -> FloatArray:
+        """Offsets (n, 2) of this shape for n robots (angles converted from degrees here)."""
+        if self.line is not None:
+            return formations.line(n, self.line.spacing, np.deg2rad(self.line.angle_deg))
+        if self.polygon is not None:
+            return formations.polygon(n, radius=self.polygon.radius, side=self.polygon.side,
+                                      angle=np.deg2rad(self.polygon.angle_deg))
+        if self.grid is not None:
+            return formations.grid(n, self.grid.columns, self.grid.spacing,
+                                   np.deg2rad(self.grid.angle_deg))
+        if self.offsets is None:   # the exactly-one rule of the model guarantees one key
+            raise TaskDefinitionError("shape", "one of line, polygon, grid, offsets", "none")
+        return formations.explicit(self.offsets)
+
+
+class RigidFormationSpec(TaskSpecBase):
+    """The rigid-formation task in a mission file (section III-B)."""
+
+    unique: ClassVar[bool] = True
+
+    shape: ShapeSpec = Field(description="The formation, relative to the barycenter.")
+    gain: Gain = Field(1.0, description="Λ_f: scalar or 2n entries (interleaved), 1/s.")
+
+    def check_team(self, n: int) -> None:
+        try:
+            self.shape.check_team(n)
+        except FieldIssue as issue:
+            raise FieldIssue(("shape", *issue.loc), str(issue)) from None
+        if isinstance(self.gain, list) and len(self.gain) != 2 * n:
+            raise FieldIssue(("gain",), f"{len(self.gain)} entries; expected one number or {2 * n} "
+                                        "(2 per robot)")
+
+
+@register_task
 class RigidFormation(Task):
     """Rigid formation relative to the barycenter, section III-B.
 
@@ -32,6 +112,17 @@ class RigidFormation(Task):
     """
 
     kind = "rigid_formation"
+    Spec = RigidFormationSpec
+
+    @classmethod
+    def from_spec(cls, spec: RigidFormationSpec, ctx: TaskContext) -> RigidFormation:
+        """Offsets from the context (the slots of the working robots), else from the shape."""
+        gain = spec.gain
+        if isinstance(gain, list):      # 2 entries per robot of the whole team: keep the working ones
+            gain = list(np.asarray(gain).reshape(-1, 2)[ctx.active].reshape(-1))
+        offsets = (ctx.formation_offsets if ctx.formation_offsets is not None
+                   else spec.shape.offsets_for(ctx.n))
+        return cls(offsets, gain, name=spec.name)
 
     def __init__(self, offsets: ArrayLike, gain: ArrayLike = 1.0, name: str | None = None) -> None:
         super().__init__(gain=gain, name=name)

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from ..errors import NSBError
 from ..mission import Mission, load_mission
-from ..mission.build import build_model, build_obstacle
+from ..mission.build import build_model, build_obstacles
 from ..obstacles import Obstacle
 from ..robots import RobotModel
 
@@ -45,8 +45,8 @@ class RunData:
     @property
     def safety_distance(self) -> float | None:
         for t in self.mission.tasks:
-            if t.obstacle_avoidance is not None:
-                return float(t.obstacle_avoidance.safety_distance)
+            if t.kind == "obstacle_avoidance":
+                return float(t.spec.safety_distance)
         return None
 
     @property
@@ -81,7 +81,7 @@ class RunData:
         measured = np.stack([col("x_measured"), col("y_measured"), col("theta_measured")], axis=2)
         active: list[Any] = table.column("active_obstacles").to_pylist()
         return cls(folder, mission, summary, build_model(mission.robots),
-                   [build_obstacle(o) for o in mission.obstacles], col("t")[:, 0], pose, measured, col("v"),
+                   build_obstacles(mission), col("t")[:, 0], pose, measured, col("v"),
                    col("omega"), col("failed", bool), col("true_formation_error"),
                    np.stack([col("barycenter_target_x")[:, 0], col("barycenter_target_y")[:, 0]], axis=1),
                    [active[j * n:(j + 1) * n] for j in range(J)])
