@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
@@ -27,8 +28,10 @@ from nsbcontrol.io.robot_io import SerialRobots
 from nsbcontrol.io.udp import PoseStreamer, UdpPoseSource, decode, encode
 from nsbcontrol.live import LiveRunner, RobotsFile
 from nsbcontrol.mission import load_example
+from nsbcontrol.robots import Command
 from nsbcontrol.sim import simulate
 from nsbcontrol.sim.engine import start_poses
+from nsbcontrol.world import FakeClock, PoseSample, RobotIO
 
 
 def wait_until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
@@ -275,19 +278,60 @@ def test_start_checks_refuse_to_move_without_poses(rig: Rig, tmp_path: Path) -> 
     assert all(not any(c.startswith("D,") and c != "D,0,0" for c in e.received) for e in rig.emus)
 
 
-def test_live_run_reaches_the_formation_like_the_simulation(rig: Rig, tmp_path: Path) -> None:
-    """The issue's acceptance run: 40 s in real time against five emulators and the streamer."""
-    summary = LiveRunner(rig.mission, rig.io(), rig.config(), tmp_path / "live").run(duration=40.0)
+class Replay(RobotIO):
+    """An in-memory world that plays back a simulation's measured poses, one step per command,
+    and keeps what it was sent: no ports, no sockets, no clock."""
+
+    def __init__(self, measured: np.ndarray) -> None:
+        self.measured, self.k, self.n = measured, 0, measured.shape[1]
+        self.sent: list[np.ndarray] = []
+        self.stops = 0
+
+    def poses(self) -> PoseSample:
+        k = min(self.k, len(self.measured) - 1)
+        return PoseSample(self.measured[k].copy(), np.zeros(self.n), np.zeros(self.n))
+
+    def send(self, command: Command, robots: np.ndarray | None = None) -> None:
+        if robots is None or robots[0] == 0:      # the live runner sends robot by robot
+            self.sent.append(command.actuators.copy())
+            self.k += 1
+
+    def stop(self, robots: np.ndarray | None = None) -> list[RobotIOError]:
+        self.stops += 1
+        return []
+
+
+def test_live_driver_on_the_simulations_poses_gives_the_simulations_log(tmp_path: Path) -> None:
+    """Sim and live run on one loop driver: fed the poses the simulator measured, the live runner
+    (a fake clock, an in-memory world) computes the same commands and logs the same rows."""
+    mission = load_example("paper").model_copy(update={"duration": 60.0})
+    sim = simulate(mission)
+    world = Replay(sim.log.measured)
+    config = RobotsFile.model_validate({"robots": {i: {"port": f"/dev/null{i}"} for i in range(5)}})
+    summary = LiveRunner(mission, world, config, tmp_path / "live").run(clock=FakeClock())
+    live = pq.read_table(tmp_path / "live" / "log.parquet")
+    simt = sim.log.table()
+    assert live.num_rows == simt.num_rows == 300 * 5
+    for name in ("t", "x_measured", "y_measured", "theta_measured", "u_x", "u_y", "v", "omega",
+                 "wheel_left_units", "wheel_right_units", "formation_error", "barycenter_error_x",
+                 "obstacle_error", "active_obstacles", "phase"):
+        assert live.column(name).equals(simt.column(name)), name
+    assert live.column("x").null_count == live.num_rows           # a live run has no true poses
+    np.testing.assert_array_equal(np.array(world.sent), sim.log.wheels)
+    assert world.stops == 1 and summary["halted"] is None
+    # the phases converge on the measured poses where the world has no truth
+    assert summary["phases"][0]["reached_at"] is not None and summary["phases"][1]["event"] == "formation"
+
+
+def test_live_run_in_real_time_against_emulators(rig: Rig, tmp_path: Path) -> None:
+    """A short real-time smoke test: five emulators, the streamer, the wall clock."""
+    summary = LiveRunner(rig.mission, rig.io(), rig.config(), tmp_path / "live").run(duration=4.0)
     sim = simulate(rig.mission)
-    j = round(39.8 / 0.2)
-    live_table = __import__("pyarrow.parquet", fromlist=["x"]).read_table(tmp_path / "live" / "log.parquet")
-    assert live_table.num_rows == 200 * 5
-    live_f = np.asarray(live_table.column("true_formation_error").to_numpy(zero_copy_only=False)).reshape(200, 5)
-    live_b = np.asarray(live_table.column("true_barycenter_error").to_numpy(zero_copy_only=False)).reshape(200, 5)[:, 0]
-    assert abs(np.nanmax(live_f[j]) - np.nanmax(sim.log.true_formation_error[j])) < 0.03
-    assert abs(live_b[j] - sim.log.true_barycenter_error[j]) < 0.03
-    assert summary["halted"] is None and summary["loop"]["steps"] == 200
-    assert summary["phases"][0]["reached_at"] is not None
+    live_table = pq.read_table(tmp_path / "live" / "log.parquet")
+    assert live_table.num_rows == 20 * 5
+    live_f = np.asarray(live_table.column("formation_error").to_numpy(zero_copy_only=False)).reshape(20, 5)
+    assert np.nanmax(np.abs(live_f[19] - sim.log.formation_error[19])) < 0.05
+    assert summary["halted"] is None and summary["loop"]["steps"] == 20
     from nsbcontrol.viz import render
 
     written = render(tmp_path / "live")                 # nsb report works on a live run folder
@@ -298,8 +342,8 @@ def test_ros2_message_mapping_without_ros() -> None:
     """The ROS 2 transport's mapping, checked on plain objects shaped like the messages."""
     from types import SimpleNamespace as NS
 
+    from nsbcontrol.export.ros_msgs import pose_stamped
     from nsbcontrol.io.ros2 import pose_from_msg, twist_fields
-    from nsbcontrol.io.ros_msgs import pose_stamped
 
     for theta in (-3.0, -0.5, 0.0, 1.2, 3.1):
         d = pose_stamped(12.25, 0.4, -0.7, theta)
@@ -324,6 +368,27 @@ def test_core_never_imports_ros() -> None:
     code = "import sys, nsbcontrol, nsbcontrol.sim, nsbcontrol.live; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_import_and_simulate_without_termios_and_fcntl() -> None:
+    """As on Windows: no termios, no fcntl. The package imports, simulates and writes a run folder,
+    and no transport module is loaded until a live run asks for one."""
+    code = """
+import sys, tempfile
+sys.modules["termios"] = sys.modules["fcntl"] = sys.modules["tty"] = None   # import raises ImportError
+import nsbcontrol
+from nsbcontrol.mission import load_example
+from nsbcontrol.sim.output import write_run
+m = load_example("paper").model_copy(update={"duration": 2.0})
+result = nsbcontrol.simulate(m)
+write_run(result, tempfile.mkdtemp())
+import nsbcontrol.cli, nsbcontrol.live
+print(len(result.log.t), sorted(k for k in sys.modules if k.startswith("nsbcontrol.io")))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["10", "[]"]
 
 
 def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:

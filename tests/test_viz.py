@@ -129,7 +129,7 @@ def test_mcap_round_trip_with_an_independent_reader(run_dir: Path) -> None:
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_typestore
 
-    from nsbcontrol.io.mcap_log import write_mcap
+    from nsbcontrol.export.mcap import write_mcap
 
     run = RunData.load(run_dir)
     path = write_mcap(run)

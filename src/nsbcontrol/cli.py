@@ -89,7 +89,7 @@ def run(
             write_figures(data)
             write_report(data)
         if mcap:
-            from .io.mcap_log import write_mcap
+            from .export.mcap import write_mcap
 
             write_mcap(data)
         if animate:
@@ -149,7 +149,7 @@ def report_cmd(
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
 ) -> None:
     """Rebuild every figure, report.html and log.mcap of a run folder from its saved log."""
-    from .io.mcap_log import write_mcap
+    from .export.mcap import write_mcap
     from .viz import RunData, write_figures, write_report
 
     data = RunData.load(run_dir)

@@ -25,13 +25,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from . import __version__
 from .errors import MissionError, RobotIOError
-from .io.robot_io import RobotIO
+from .files import write_atomic
 from .mission.build import build_model
-from .mission.loader import dump_mission, write_atomic
+from .mission.loader import dump_mission
 from .mission.schema import EventSpec, Mission
 from .sim.engine import summarize
-from .sim.loop import ControlLoop
+from .sim.loop import ControlLoop, run_loop
 from .sim.output import write_summary
+from .world import Clock, RobotIO, WallClock
 
 
 class _Strict(BaseModel):
@@ -96,25 +97,6 @@ def load_robots_file(path: str | Path) -> RobotsFile:
         raise MissionError(err["msg"].removeprefix("Value error, "), str(p), field=field) from None
 
 
-class LoopStats:
-    """Period, jitter and missed deadlines of the control loop."""
-
-    def __init__(self, period: float) -> None:
-        self.period = period
-        self.starts: list[float] = []
-        self.missed = 0
-        self.compute: list[float] = []
-
-    def report(self) -> dict[str, Any]:
-        p = np.diff(self.starts) if len(self.starts) > 1 else np.zeros(0)
-        return {"target_period": self.period, "steps": len(self.starts),
-                "mean_period": float(p.mean()) if p.size else None,
-                "jitter": float(p.std()) if p.size else None,
-                "max_period": float(p.max()) if p.size else None,
-                "missed_deadlines": self.missed,
-                "max_compute": float(max(self.compute)) if self.compute else None}
-
-
 @contextmanager
 def stop_on_signals() -> Iterator[threading.Event]:
     """SIGINT/SIGTERM set the returned event (the loop then stops the robots and exits)."""
@@ -144,7 +126,6 @@ class LiveRunner:
         self.model = build_model(mission.robots)
         self.T = mission.timing.control_period
         self.stale_after = config.stale_periods * mission.timing.measurement_period
-        self.stats = LoopStats(self.T)
         self.halted: str | None = None
 
     def _wait_for_poses(self) -> None:
@@ -157,7 +138,9 @@ class LiveRunner:
         raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for robot(s) "
                            f"{stale.tolist()}; nothing was moved")
 
-    def run(self, duration: float | None = None) -> dict[str, Any]:
+    def run(self, duration: float | None = None, clock: Clock | None = None) -> dict[str, Any]:
+        """Run for ``duration`` s (default: the mission's) on ``clock`` (default: the wall clock,
+        stopped by SIGINT/SIGTERM); returns the summary, also written to ``summary.json``."""
         duration = self.mission.duration if duration is None else min(duration, self.mission.duration)
         m = self.mission.model_copy(update={"duration": duration})
         steps = round(duration / self.T)
@@ -165,53 +148,43 @@ class LiveRunner:
         write_atomic(self.out / "mission.yaml", dump_mission(   # the mission as given, not cut short
             self.mission.model_copy(update={"nsbcontrol": __version__}),
             f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n"))
-        check = getattr(self.io, "check", None)
-        if check is not None:
-            check()                         # every robot answers before anything moves
+        self.io.check()                     # every robot answers before anything moves
         self._wait_for_poses()
         start = self.io.poses().poses.copy()
-        loop = ControlLoop(m, self.model, steps, start)
+        loop = ControlLoop(m, self.model, steps, start, truth=False)
         loop.ctrl.compose(0.0, self.model.control_points(start))   # warm the kernels: no late first step
         monitor = loop.safety_monitor()
         log_path = self.out / "log.parquet"
         last_flush = time.monotonic()
         wall = time.perf_counter()
         done = 0
+
+        def flush(count: int, t: float) -> None:
+            nonlocal done, last_flush
+            done = count
+            if time.monotonic() - last_flush >= 1.0:       # incremental: lose ≤ ~1 s
+                self._flush(loop, log_path, done)
+                last_flush = time.monotonic()
+
         with stop_on_signals() as stop:
-            t0 = time.monotonic()
+            if clock is None:
+                clock = WallClock(self.T, stop)
             try:
-                for j in range(steps):
-                    deadline = t0 + j * self.T
-                    now = time.monotonic()
-                    if now > deadline + 0.5 * self.T:
-                        self.stats.missed += 1
-                    elif stop.wait(max(0.0, deadline - now)):
-                        self.halted = "stopped by a signal"
-                        break
-                    if stop.is_set():
-                        self.halted = "stopped by a signal"
-                        break
-                    began = time.monotonic()
-                    self.stats.starts.append(began)
-                    sample = self.io.poses()
-                    self._check_fresh(sample.age, loop, j * self.T)
-                    cmd = loop.step(j, j * self.T, sample.poses)
-                    self._send(cmd, loop, j * self.T)
-                    monitor.observe(j * self.T - self.T, self.T, sample.poses[None, :, :2])
-                    self.stats.compute.append(time.monotonic() - began)
-                    done = j + 1
-                    if time.monotonic() - last_flush >= 1.0:       # incremental: lose ≤ ~1 s
-                        self._flush(loop, log_path, done)
-                        last_flush = time.monotonic()
+                done = run_loop(loop, self.io, clock, monitor,
+                                on_sample=lambda j, t, sample: self._check_fresh(sample.age, loop, t),
+                                send=lambda cmd, t: self._send(cmd, loop, t), after_step=flush)
+                if done < steps or stop.is_set():
+                    self.halted = "stopped by a signal"
             except RobotIOError as exc:
                 self.halted = str(exc)
             finally:
                 failed = self.io.stop()
                 self._flush(loop, log_path, done)
-        loop.log = loop.log._rows(slice(0, done))
+        loop.log = loop.log.rows(0, done)
         summary = summarize(m, loop, monitor, start, wall) if done else {}
-        summary.update({"live": True, "loop": self.stats.report(), "halted": self.halted,
-                        "stop_failures": [str(e) for e in failed]})
+        summary.update({"live": True,
+                        "loop": {**clock.report(), "steps": done} if isinstance(clock, WallClock) else None,
+                        "halted": self.halted, "stop_failures": [str(e) for e in failed]})
         write_summary(self.out / "summary.json", summary)
         return summary
 

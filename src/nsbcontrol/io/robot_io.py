@@ -1,43 +1,21 @@
-"""The boundary between the controller and the robots: poses in, commands out.
+"""Khepera II robots on serial links with poses from UDP, as a :class:`~nsbcontrol.world.RobotIO`.
 
-:class:`RobotIO` is what :class:`~nsbcontrol.sim.loop.ControlLoop` needs from a world. The
-simulator implements it (:class:`~nsbcontrol.sim.engine.SimulatedRobots`), and so do real Khepera
-II robots on serial ports with poses from UDP (:class:`SerialRobots`): both worlds run the same
-per-step code.
+The simulator (:class:`~nsbcontrol.sim.world.SimulatedRobots`) is the other world the same loop
+driver runs on.
 """
 
 from __future__ import annotations
-
-from abc import ABC, abstractmethod
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RobotIOError
 from ..robots import Command
+from ..world import PoseSample, RobotIO
 from .khepera2 import Khepera2
-from .udp import PoseSample, UdpPoseSource
+from .udp import UdpPoseSource
 
-
-class RobotIO(ABC):
-    """n robots: their latest timestamped poses, and their commands."""
-
-    n: int
-
-    @abstractmethod
-    def poses(self) -> PoseSample:
-        """The latest measured poses (n, 3) with their stamps and ages (s)."""
-
-    @abstractmethod
-    def send(self, command: Command, robots: NDArray[np.intp] | None = None) -> None:
-        """Send each robot (default: all) its command for the coming control period."""
-
-    @abstractmethod
-    def stop(self, robots: NDArray[np.intp] | None = None) -> list[RobotIOError]:
-        """Zero speeds to the robots (default: all); returns the links that failed (never raises)."""
-
-    def close(self) -> None:  # noqa: B027 - nothing to release by default
-        """Release ports and sockets."""
+__all__ = ["PoseSample", "RobotIO", "SerialRobots"]
 
 
 class SerialRobots(RobotIO):

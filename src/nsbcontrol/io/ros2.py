@@ -18,10 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RobotIOError
+from ..export.ros_msgs import twist
 from ..robots import Command
-from .robot_io import RobotIO
-from .ros_msgs import twist
-from .udp import PoseSample
+from ..world import PoseSample, RobotIO
 
 
 def pose_from_msg(msg: Any) -> tuple[float, float, float, float]:

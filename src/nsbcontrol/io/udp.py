@@ -18,12 +18,12 @@ import struct
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RobotIOError
+from ..world import PoseSample
 
 MAGIC = b"NSBP"
 VERSION = 1
@@ -54,16 +54,6 @@ def decode(data: bytes, n: int) -> dict[int, tuple[float, float, float, float]]:
             raise ValueError(f"robot {i} out of range or a value not finite")
         out[i] = (x, y, th, st)
     return out
-
-
-@dataclass
-class PoseSample:
-    """The latest poses (n, 3), their stamps (n,) and their age on the receiver's clock (n,), s
-    (inf for a robot never seen)."""
-
-    poses: FloatArray
-    stamps: FloatArray
-    age: FloatArray
 
 
 class UdpPoseSource:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -116,21 +115,3 @@ def dump_mission(mission: Mission, header: str = "") -> str:
     data = mission.model_dump(mode="json", exclude_none=True)
     body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     return (header if header.endswith("\n") or not header else header + "\n") + body
-
-
-def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> None:
-    """Write a file so a reader never sees it half-written (temporary file, then rename)."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(text.encode("utf-8") if isinstance(text, str) else text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)     # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

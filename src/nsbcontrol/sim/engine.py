@@ -18,15 +18,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..errors import RobotIOError
-from ..io.robot_io import RobotIO
-from ..io.udp import PoseSample
 from ..mission.build import build_model, initial_poses
 from ..mission.schema import Mission
-from ..robots import Command, RobotModel, wrap_angle
+from ..robots import RobotModel
 from .log import Log
-from .loop import ControlLoop
+from .loop import ControlLoop, run_loop
 from .metrics import SafetyMonitor, reached_at, stall_episodes
+from .world import SimulatedRobots
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[float, float], None]
@@ -39,73 +37,6 @@ class SimulationResult:
     mission: Mission
     log: Log
     summary: dict[str, Any]
-
-
-def _measure(poses: FloatArray, mission: Mission, rng: np.random.Generator) -> FloatArray:
-    noise = mission.sensing.noise
-    if noise.kind == "none":
-        return poses.copy()
-    scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
-    if noise.kind == "uniform":
-        draw = rng.uniform(-1.0, 1.0, poses.shape)
-    else:
-        draw = rng.standard_normal(poses.shape)
-    out: FloatArray = poses + draw * scale
-    out[:, 2] = wrap_angle(out[:, 2])
-    return out
-
-
-class SimulatedRobots(RobotIO):
-    """The simulated world as a :class:`RobotIO`: true poses integrated at the physics step, the
-    newest pose measurement (with noise) as input, each command held for a control period after
-    the latency."""
-
-    def __init__(self, mission: Mission, model: RobotModel, poses: FloatArray,
-                 noise_rng: np.random.Generator) -> None:
-        tm = mission.timing
-        self.mission, self.model, self.rng = mission, model, noise_rng
-        self.n = len(poses)
-        self.dt = tm.physics_step
-        self.per_control = round(tm.control_period / self.dt)
-        self.per_measure = round(tm.measurement_period / self.dt)
-        self.latency = round(tm.command_latency / self.dt)
-        self.total = round(mission.duration / self.dt)
-        self.tick = 0
-        self.true = poses
-        self.measured = _measure(poses, mission, noise_rng)
-        self.measured_tick = 0
-        self.actuators = model.stop(self.n).actuators
-        self.pending = self.actuators
-        self.state = model.initial_state(self.n)
-
-    def poses(self) -> PoseSample:
-        age = (self.tick - self.measured_tick) * self.dt
-        return PoseSample(self.measured, np.full(self.n, self.measured_tick * self.dt), np.full(self.n, age))
-
-    def send(self, command: Command, robots: NDArray[np.intp] | None = None) -> None:
-        self.pending = command.actuators
-
-    def stop(self, robots: NDArray[np.intp] | None = None) -> list[RobotIOError]:
-        self.pending = self.model.stop(self.n).actuators
-        return []
-
-    def advance(self) -> FloatArray:
-        """Integrate one control period (or what is left of the mission); returns the true poses
-        at every physics step (S, n, 3)."""
-        k0, n = self.tick, self.n
-        S = min(self.per_control, self.total - k0)
-        block = np.empty((S, n, 2))
-        block[: min(self.latency, S)] = self.actuators
-        block[min(self.latency, S):] = self.pending
-        self.actuators = self.pending
-        traj, _, _, self.state = self.model.integrate(self.true, block, self.state, self.dt)
-        last = (k0 + S) // self.per_measure * self.per_measure   # the newest measurement this period
-        if last > k0:
-            self.measured = _measure(traj[last - k0 - 1], self.mission, self.rng)
-            self.measured_tick = last
-        self.true = traj[-1]
-        self.tick = k0 + S
-        return traj
 
 
 def _streams(mission: Mission, rng: np.random.Generator | None) -> list[np.random.Generator]:
@@ -133,13 +64,12 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
     steps = -(-world.total // world.per_control)
     loop = ControlLoop(mission, model, steps, world.measured)
     monitor = loop.safety_monitor()
-    for j in range(steps):
-        t = world.tick * world.dt
-        world.send(loop.step(j, t, world.poses().poses, world.true))
-        traj = world.advance()
-        monitor.observe(t, world.dt, traj[:, :, :2])
+
+    def report(done: int, t: float) -> None:
         if progress is not None:
-            progress(min(world.tick * world.dt, mission.duration), mission.duration)
+            progress(min(loop.time(done), mission.duration), mission.duration)
+
+    run_loop(loop, world, world, monitor, after_step=report)
     summary = summarize(mission, loop, monitor, start, wall)
     return SimulationResult(mission, loop.log, summary)
 
@@ -150,11 +80,15 @@ def summarize(mission: Mission, loop: ControlLoop, monitor: SafetyMonitor, start
     log, ctrl, model, phase_starts = loop.log, loop.ctrl, loop.model, loop.phase_starts
     m = mission.metrics
     times = log.t
+    # convergence on the true poses where the world knows them, else on the measured ones
+    formation_error = log.true_formation_error if log.truth else log.formation_error
+    barycenter_error = (log.true_barycenter_error if log.truth
+                        else np.linalg.norm(log.barycenter_error, axis=1))
     ok = np.ones(len(times), dtype=bool)
-    if np.isfinite(log.true_formation_error).any():
-        ok &= np.nanmax(np.nan_to_num(log.true_formation_error, nan=0.0), axis=1) < m.tolerance
-    if np.isfinite(log.true_barycenter_error).any():
-        ok &= np.nan_to_num(log.true_barycenter_error, nan=0.0) < m.tolerance
+    if np.isfinite(formation_error).any():
+        ok &= np.nanmax(np.nan_to_num(formation_error, nan=0.0), axis=1) < m.tolerance
+    if np.isfinite(barycenter_error).any():
+        ok &= np.nan_to_num(barycenter_error, nan=0.0) < m.tolerance
     phases = []
     bounds = [s for s, _ in phase_starts] + [mission.duration]
     for k, (t0, why) in enumerate(phase_starts):
@@ -163,7 +97,7 @@ def summarize(mission: Mission, loop: ControlLoop, monitor: SafetyMonitor, start
         phases.append({"start": t0, "end": bounds[k + 1], "event": why, "reached_at": r,
                        "settling_time": None if r is None else r - t0})
     speed = np.abs(log.v)
-    err = np.nan_to_num(log.true_formation_error, nan=0.0)
+    err = np.nan_to_num(formation_error, nan=0.0)
     slow = (speed < m.stall_speed) & (err > m.stall_error) & ~log.failed
     stalls = stall_episodes(times, slow, m.stall_time)
     avoid: dict[tuple[int, str, int], float] = {}
@@ -174,7 +108,7 @@ def summarize(mission: Mission, loop: ControlLoop, monitor: SafetyMonitor, start
                 src, idx = item.split(":")
                 key = (r, src, int(idx))
                 avoid[key] = avoid.get(key, 0.0) + T
-    fe = log.true_formation_error[-1]
+    fe = formation_error[-1]
     summary: dict[str, Any] = {
         "mission": mission.name, "seed": mission.seed, "nsbcontrol": __version__,
         "duration": mission.duration, "robots": mission.robots.count, "model": model.kind,
@@ -189,8 +123,8 @@ def summarize(mission: Mission, loop: ControlLoop, monitor: SafetyMonitor, start
         "failed": sorted(int(i) for i in ctrl.failed),
         "final_formation_error": None if not np.isfinite(fe).any() else float(np.nanmax(fe)),
         "final_formation_errors": [None if not np.isfinite(x) else float(x) for x in fe],
-        "final_barycenter_error": None if not np.isfinite(log.true_barycenter_error[-1])
-        else float(log.true_barycenter_error[-1]),
+        "final_barycenter_error": None if not np.isfinite(barycenter_error[-1])
+        else float(barycenter_error[-1]),
         "wall_time": time.perf_counter() - wall,
     }
     return summary

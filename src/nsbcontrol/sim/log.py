@@ -19,6 +19,10 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
+#: Schema metadata key of log.parquet: "true" if x, y, theta and true_* hold true poses (a
+#: simulation), "false" if only the measured columns exist (a live run).
+TRUTH_KEY = b"nsbcontrol.truth"
+
 
 @dataclass
 class Log:
@@ -46,24 +50,28 @@ class Log:
     obstacle_error: FloatArray
     phase: NDArray[np.int64]
     active_obstacles: list[list[list[str]]]
+    truth: bool = True
+    """Whether ``pose`` and the ``true_…`` errors hold true poses (a simulation) or stay NaN (a
+    live run: only measured poses exist)."""
 
     @classmethod
-    def empty(cls, steps: int, n: int, with_units: bool) -> Log:
+    def empty(cls, steps: int, n: int, with_units: bool, truth: bool = True) -> Log:
         nan = np.full((steps, n), np.nan)
-        return cls(np.zeros(steps), np.zeros((steps, n, 3)), np.zeros((steps, n, 3)),
+        return cls(np.zeros(steps), np.full((steps, n, 3), np.nan), np.zeros((steps, n, 3)),
                    np.zeros((steps, n, 2)), np.zeros((steps, n)), np.zeros((steps, n)),
                    np.zeros((steps, n, 2)),
                    np.zeros((steps, n, 2), dtype=np.int64) if with_units else None,
                    np.zeros((steps, n), bool), np.zeros((steps, n), bool), np.zeros((steps, n), bool),
                    nan, np.full((steps, 2), np.nan), nan.copy(), np.full(steps, np.nan),
                    np.full((steps, 2), np.nan), nan.copy(), np.zeros(steps, dtype=np.int64),
-                   [[[] for _ in range(n)] for _ in range(steps)])
+                   [[[] for _ in range(n)] for _ in range(steps)], truth)
 
-    def record(self, j: int, t: float, pose: FloatArray, measured: FloatArray, u: FloatArray,
+    def record(self, j: int, t: float, pose: FloatArray | None, measured: FloatArray, u: FloatArray,
                cmd: Command, failed: NDArray[np.bool_], result: CompositionResult | None,
-               ctrl: MissionController, phase: int, true_points: FloatArray) -> None:
+               ctrl: MissionController, phase: int, true_points: FloatArray | None) -> None:
         self.t[j] = t
-        self.pose[j] = pose
+        if pose is not None:
+            self.pose[j] = pose
         self.measured[j] = measured
         self.u[j] = u
         self.v[j] = np.where(failed, 0.0, cmd.v)
@@ -82,12 +90,15 @@ class Log:
         for lv, task in zip(result.levels, ctrl.stack(), strict=True):
             if isinstance(task, RigidFormation):
                 self.formation_error[j, act] = np.linalg.norm(lv.sigma_tilde.reshape(-1, 2), axis=1)
-                true = task.sigma_tilde(true_points[act], t).reshape(-1, 2)
-                self.true_formation_error[j, act] = np.linalg.norm(true, axis=1)
+                if true_points is not None:
+                    true = task.sigma_tilde(true_points[act], t).reshape(-1, 2)
+                    self.true_formation_error[j, act] = np.linalg.norm(true, axis=1)
             elif isinstance(task, Barycenter):
                 self.barycenter_error[j] = lv.sigma_tilde
                 self.barycenter_target[j] = task.desired(t).sigma_d
-                self.true_barycenter_error[j] = float(np.linalg.norm(task.sigma_tilde(true_points[act], t)))
+                if true_points is not None:
+                    true_b = task.sigma_tilde(true_points[act], t)
+                    self.true_barycenter_error[j] = float(np.linalg.norm(true_b))
             elif isinstance(task, ObstacleAvoidance):
                 d = task.d
         for a in result.active_obstacles:
@@ -102,7 +113,7 @@ class Log:
         import pyarrow as pa
 
         if start != 0 or stop is not None:
-            return self._rows(slice(start, stop)).table()
+            return self.rows(start, stop).table()
         J, n = self.v.shape
         cols: dict[str, Any] = {
             "t": np.repeat(self.t, n),
@@ -135,9 +146,13 @@ class Log:
                   for k, v in cols.items()}            # NaN (no such task) is stored as null
         table = pa.table(arrays)
         flat = [items for row in self.active_obstacles for items in row]
-        return table.append_column("active_obstacles", pa.array(flat, type=pa.list_(pa.string())))
+        table = table.append_column("active_obstacles", pa.array(flat, type=pa.list_(pa.string())))
+        # which pose columns hold true poses: x, y, theta and true_* are empty in a live run
+        return table.replace_schema_metadata({TRUTH_KEY: "true" if self.truth else "false"})
 
-    def _rows(self, rows: slice) -> Log:
-        """The log of the steps ``rows`` (views, for incremental writing)."""
-        parts: dict[str, Any] = {k: None if v is None else v[rows] for k, v in self.__dict__.items()}
+    def rows(self, start: int = 0, stop: int | None = None) -> Log:
+        """The log of the steps ``start:stop`` (views: for incremental writing, or a run cut short)."""
+        rows = slice(start, stop)
+        parts: dict[str, Any] = {k: v[rows] if isinstance(v, np.ndarray | list) else v
+                                 for k, v in self.__dict__.items()}
         return Log(**parts)

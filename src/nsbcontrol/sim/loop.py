@@ -1,14 +1,23 @@
-"""The per-step code of a mission, shared by the simulator and the live runner: events, the NSB
-step on the latest measured poses, the robots' commands and the log."""
+"""One loop for every world: the per-step code of a mission and the driver that runs it on a clock.
+
+:class:`ControlLoop` is the controller side of a step (due events, the NSB step on the newest
+measured poses, the robots' commands, the log row); :func:`run_loop` drives it on any
+:class:`~nsbcontrol.world.RobotIO` with any :class:`~nsbcontrol.world.Clock` — the simulator
+(simulated time), real robots (wall time) or a fake clock in tests — on one time base,
+``t_j = j · control_period``.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mission.schema import Mission
+from ..mission.schema import EventSpec, Mission
 from ..robots import Command, RobotModel
 from ..tasks import ObstacleAvoidance
+from ..world import Clock, PoseSample, RobotIO
 from .controller import MissionController
 from .log import Log
 from .metrics import SafetyMonitor
@@ -22,15 +31,28 @@ class ControlLoop:
     ``log`` holds one row per step; ``phase_starts`` lists (time, event kinds) of every phase.
     """
 
-    def __init__(self, mission: Mission, model: RobotModel, steps: int, measured: FloatArray) -> None:
+    def __init__(self, mission: Mission, model: RobotModel, steps: int, measured: FloatArray,
+                 truth: bool = True) -> None:
         self.mission = mission
         self.model = model
         self.ctrl = MissionController(mission)
         self.n = mission.robots.count
-        self.log = Log.empty(steps, self.n, with_units=model.has_units)
+        tm = mission.timing
+        self._dt = tm.physics_step
+        self._per_control = round(tm.control_period / tm.physics_step)
+        self.steps = steps
+        self.log = Log.empty(steps, self.n, with_units=model.has_units, truth=truth)
         self.phase = 0
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
+
+    def time(self, j: int) -> float:
+        """Time of control step ``j``, s: a whole number of physics steps, in every world."""
+        return j * self._per_control * self._dt
+
+    def schedule(self, event: EventSpec) -> None:
+        """Add an event found while running (a robot lost by the live runner)."""
+        self.ctrl.schedule(event)
 
     def safety_monitor(self) -> SafetyMonitor:
         """A monitor of this mission's contacts and intrusions (safety distance from its stack)."""
@@ -41,7 +63,8 @@ class ControlLoop:
 
     def step(self, j: int, t: float, measured: FloatArray, true_poses: FloatArray | None = None) -> Command:
         """Control step ``j`` at time ``t`` (s) on ``measured`` poses (n, 3); returns the command,
-        zero for failed robots. ``true_poses`` (simulation only) go to the log beside them."""
+        zero for failed robots. ``true_poses`` (simulation only) go to the log beside them; without
+        them the log's true columns stay empty (NaN)."""
         ctrl, model = self.ctrl, self.model
         points = model.control_points(measured)
         due = ctrl.due_events(t)
@@ -62,7 +85,54 @@ class ControlLoop:
         cmd.actuators[failed] = 0.0
         if cmd.units is not None:
             cmd.units[failed] = 0
-        truth = measured if true_poses is None else true_poses
-        self.log.record(j, t, truth, measured, u, cmd, failed, result, ctrl, self.phase,
-                        points if true_poses is None else model.control_points(truth))
+        self.log.record(j, t, true_poses, measured, u, cmd, failed, result, ctrl, self.phase,
+                        None if true_poses is None else model.control_points(true_poses))
         return cmd
+
+
+def run_loop(loop: ControlLoop, world: RobotIO, clock: Clock, monitor: SafetyMonitor,
+             on_sample: Callable[[int, float, PoseSample], None] | None = None,
+             send: Callable[[Command, float], None] | None = None,
+             after_step: Callable[[int, float], None] | None = None) -> int:
+    """Run ``loop.steps`` control steps of ``loop`` on ``world``, timed by ``clock``; returns the
+    number of steps done (fewer when the clock was asked to stop).
+
+    Every step j, at ``t = loop.time(j)``: wait for t, give the safety monitor what happened since
+    the last step (the world's true trajectory, or the measured poses where it has no truth),
+    read the poses, ``on_sample(j, t, sample)`` (a watchdog may raise or schedule a failure), step
+    the controller and ``send`` the command (default ``world.send``). After the last step the
+    clock runs to the end of its period, so the last command acts for a whole period too.
+    """
+    T = loop.mission.timing.control_period
+    clock.start()
+    done = 0
+
+    def observe(t: float, sample: PoseSample | None) -> None:
+        traj = world.trajectory()
+        if traj is not None:
+            monitor.observe(traj.t0, traj.dt, traj.xy)
+        elif sample is not None:    # no ground truth (real robots): the measured poses at t
+            monitor.observe(t - T, T, sample.poses[None, :, :2])
+
+    for j in range(loop.steps):
+        t = loop.time(j)
+        if not clock.wait_until(t):
+            return done
+        observe(t, None)
+        sample = world.poses()
+        if on_sample is not None:
+            on_sample(j, t, sample)
+        if world.truth() is None:
+            observe(t, sample)
+        cmd = loop.step(j, t, sample.poses, world.truth())
+        if send is None:
+            world.send(cmd)
+        else:
+            send(cmd, t)
+        done = j + 1
+        if after_step is not None:
+            after_step(done, t)
+    end = min(loop.time(loop.steps), loop.mission.duration)
+    if clock.wait_until(end):
+        observe(end, None)
+    return done

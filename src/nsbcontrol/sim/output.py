@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import io
-import json
-import math
 import re
 from datetime import datetime
 from pathlib import Path
@@ -12,7 +10,8 @@ from typing import Any
 
 from .. import __version__
 from ..errors import NSBError
-from ..mission.loader import dump_mission, write_atomic
+from ..files import write_atomic, write_json
+from ..mission.loader import dump_mission
 from .engine import SimulationResult
 
 
@@ -24,17 +23,6 @@ def default_run_dir(name: str, root: str | Path = "runs") -> Path:
     while out.exists():
         out, k = base.with_name(f"{base.name}-{k}"), k + 1
     return out
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe: NaN and inf become null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
 
 
 def write_run(result: SimulationResult, out: str | Path) -> Path:
@@ -59,7 +47,7 @@ def write_run(result: SimulationResult, out: str | Path) -> Path:
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
     """``summary.json``, JSON-safe (NaN and inf as null), written atomically."""
-    write_atomic(path, json.dumps(_clean(summary), indent=2) + "\n")
+    write_json(path, summary)
 
 
 def write_csv(result: SimulationResult, out: str | Path) -> Path:

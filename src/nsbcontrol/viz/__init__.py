@@ -13,7 +13,7 @@ def render(folder: str | Path, mcap: bool = True) -> list[Path]:
     written = write_figures(run)
     written.append(write_report(run))
     if mcap:
-        from ..io.mcap_log import write_mcap
+        from ..export.mcap import write_mcap
 
         written.append(write_mcap(run))
     return written

@@ -15,6 +15,7 @@ from ..mission import Mission, load_mission
 from ..mission.build import build_model, build_obstacles
 from ..obstacles import Obstacle
 from ..robots import RobotModel
+from ..sim.log import TRUTH_KEY
 
 FloatArray = NDArray[np.float64]
 
@@ -77,11 +78,14 @@ class RunData:
             arr = table.column(name).to_numpy(zero_copy_only=False)   # nulls become NaN
             return np.asarray(arr, dtype=dtype).reshape(J, n)
 
-        pose = np.stack([col("x"), col("y"), col("theta")], axis=2)
         measured = np.stack([col("x_measured"), col("y_measured"), col("theta_measured")], axis=2)
+        truth = (table.schema.metadata or {}).get(TRUTH_KEY, b"true") == b"true"
+        # without ground truth (a live run) the figures show what was measured
+        pose = np.stack([col("x"), col("y"), col("theta")], axis=2) if truth else measured
         active: list[Any] = table.column("active_obstacles").to_pylist()
         return cls(folder, mission, summary, build_model(mission.robots),
                    build_obstacles(mission), col("t")[:, 0], pose, measured, col("v"),
-                   col("omega"), col("failed", bool), col("true_formation_error"),
+                   col("omega"), col("failed", bool),
+                   col("true_formation_error" if truth else "formation_error"),
                    np.stack([col("barycenter_target_x")[:, 0], col("barycenter_target_y")[:, 0]], axis=1),
                    [active[j * n:(j + 1) * n] for j in range(J)])

@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..mission.loader import dump_mission, write_atomic
+from ..files import write_atomic
+from ..mission.loader import dump_mission
 from .data import RunData
 from .figures import FIGURES
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from mcap_ros2.writer import Writer
 
-from ..mission.loader import write_atomic
+from ..files import write_atomic
 from ..obstacles import Circle, Point, Polygon
 from ..viz.data import RunData
 from . import ros_msgs as rm

@@ -1,0 +1,149 @@
+"""The boundary between the controller and a world (simulated or real): poses in, commands out, and its clock.
+
+This module depends on numpy only, so the controller, the simulator and ``import nsbcontrol`` never
+load a transport: serial (termios), UDP sockets and ROS 2 live in :mod:`nsbcontrol.io` and are
+imported when a live run asks for them.
+
+* :class:`RobotIO` — n robots: their latest timestamped poses, and their commands.
+* :class:`Clock` — the time base of the loop driver (:func:`nsbcontrol.sim.loop.run_loop`): the
+  simulator is its own clock (waiting integrates the physics), a live run waits on the wall clock
+  (:class:`WallClock`), a test on a :class:`FakeClock`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from .errors import RobotIOError
+    from .robots import Command
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass
+class PoseSample:
+    """The latest poses (n, 3) [x, y, θ] (m, m, rad), their stamps (n,) and their age on the
+    receiver's clock (n,), s (inf for a robot never seen)."""
+
+    poses: FloatArray
+    stamps: FloatArray
+    age: FloatArray
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """True positions a simulated world went through: ``xy`` (S, n, 2) at times
+    ``t0 + (s + 1) dt`` (s), for the safety monitor."""
+
+    t0: float
+    dt: float
+    xy: FloatArray
+
+
+class RobotIO(ABC):
+    """n robots: their latest timestamped poses, and their commands."""
+
+    n: int
+
+    @abstractmethod
+    def poses(self) -> PoseSample:
+        """The latest measured poses (n, 3) with their stamps and ages (s)."""
+
+    @abstractmethod
+    def send(self, command: Command, robots: IntArray | None = None) -> None:
+        """Send each robot (default: all) its command for the coming control period."""
+
+    @abstractmethod
+    def stop(self, robots: IntArray | None = None) -> list[RobotIOError]:
+        """Zero speeds to the robots (default: all); returns the links that failed (never raises)."""
+
+    def truth(self) -> FloatArray | None:
+        """The true poses (n, 3) now, where the world knows them (a simulator); None for real robots."""
+        return None
+
+    def trajectory(self) -> Trajectory | None:
+        """True positions since the last call (a simulator, at its physics rate); None for real robots."""
+        return None
+
+    def check(self) -> Any:
+        """Make sure every robot answers before anything moves (raise RobotIOError if one does not)."""
+        return None
+
+    def close(self) -> None:  # noqa: B027 - nothing to release by default
+        """Release ports and sockets."""
+
+
+class Clock(ABC):
+    """The time base of a run: seconds from its start."""
+
+    @abstractmethod
+    def start(self) -> None:
+        """Time zero is now."""
+
+    @abstractmethod
+    def wait_until(self, t: float) -> bool:
+        """Return at time ``t`` (s from the start): True, or False if the run was asked to stop."""
+
+
+class FakeClock(Clock):
+    """A clock that jumps to every deadline at once (tests, replays): no waiting, nothing missed."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def start(self) -> None:
+        self.now = 0.0
+
+    def wait_until(self, t: float) -> bool:
+        self.now = max(self.now, t)
+        return True
+
+
+@dataclass
+class WallClock(Clock):
+    """Real time (``time.monotonic``) with absolute deadlines ``t0 + t``, so jitter does not
+    accumulate; a step that starts more than half a ``period`` late counts as a missed deadline.
+    Setting ``stop`` (a signal handler does) ends the wait at once."""
+
+    period: float
+    stop: threading.Event = field(default_factory=threading.Event)
+    starts: list[float] = field(default_factory=list)
+    compute: list[float] = field(default_factory=list)
+    missed: int = 0
+    t0: float = 0.0
+
+    def start(self) -> None:
+        self.t0 = time.monotonic()
+
+    def wait_until(self, t: float) -> bool:
+        now = time.monotonic()
+        if self.starts:
+            self.compute.append(now - self.starts[-1])
+        deadline = self.t0 + t
+        if now > deadline + 0.5 * self.period:
+            self.missed += 1
+        elif self.stop.wait(max(0.0, deadline - now)):
+            return False
+        if self.stop.is_set():
+            return False
+        self.starts.append(time.monotonic())
+        return True
+
+    def report(self) -> dict[str, Any]:
+        """Period, jitter and missed deadlines of the loop (s)."""
+        p = np.diff(self.starts) if len(self.starts) > 1 else np.zeros(0)
+        return {"target_period": self.period, "steps": len(self.starts),
+                "mean_period": float(p.mean()) if p.size else None,
+                "jitter": float(p.std()) if p.size else None,
+                "max_period": float(p.max()) if p.size else None,
+                "missed_deadlines": self.missed,
+                "max_compute": float(max(self.compute)) if self.compute else None}
