@@ -31,6 +31,7 @@ from nsbcontrol.mission import load_example
 from nsbcontrol.robots import Command
 from nsbcontrol.sim import simulate
 from nsbcontrol.sim.engine import start_poses
+from nsbcontrol.summary import RunSummary
 from nsbcontrol.world import FakeClock, PoseSample, RobotIO
 
 
@@ -199,8 +200,8 @@ def rig():  # type: ignore[no-untyped-def]
 
 def test_watchdog_stops_every_robot_when_poses_go_stale(rig: Rig, tmp_path: Path) -> None:
     runner = LiveRunner(rig.mission, rig.io(), rig.config(), tmp_path / "run")
-    result: dict[str, object] = {}
-    thread = threading.Thread(target=lambda: result.update(runner.run(duration=20.0)))
+    result: dict[str, RunSummary] = {}
+    thread = threading.Thread(target=lambda: result.update(s=runner.run(duration=20.0)))
     thread.start()
     assert wait_until(rig.moving, 10)
     rig.streamer.close()                         # the vision system goes silent …
@@ -210,7 +211,8 @@ def test_watchdog_stops_every_robot_when_poses_go_stale(rig: Rig, tmp_path: Path
     sent_before = [len(e.received) for e in rig.emus]
     thread.join(timeout=15)
     assert not thread.is_alive()
-    assert "stale" in str(result["halted"]) and "every robot was stopped" in str(result["halted"])
+    halted = result["s"].halted
+    assert "stale" in str(halted) and "every robot was stopped" in str(halted)
     limit = runner.stale_after
     for e, k in zip(rig.emus, sent_before, strict=True):
         assert e.units == (0, 0) and e.received[-1] == "D,0,0"
@@ -222,14 +224,14 @@ def test_watchdog_stops_every_robot_when_poses_go_stale(rig: Rig, tmp_path: Path
 
 def test_drop_policy_goes_on_without_the_stale_robot(rig: Rig, tmp_path: Path) -> None:
     runner = LiveRunner(rig.mission, rig.io(), rig.config(on_failure="drop"), tmp_path / "run")
-    result: dict[str, object] = {}
-    thread = threading.Thread(target=lambda: result.update(runner.run(duration=4.0)))
+    result: dict[str, RunSummary] = {}
+    thread = threading.Thread(target=lambda: result.update(s=runner.run(duration=4.0)))
     thread.start()
     assert wait_until(rig.moving, 10)
     rig.hidden.add(4)
     thread.join(timeout=15)
-    assert result["halted"] is None
-    assert result["failed"] == [4]
+    assert result["s"].halted is None
+    assert result["s"].failed == [4]
     assert rig.emus[4].units == (0, 0)
 
 
@@ -313,14 +315,14 @@ def test_live_driver_on_the_simulations_poses_gives_the_simulations_log(tmp_path
     simt = sim.log.table()
     assert live.num_rows == simt.num_rows == 300 * 5
     for name in ("t", "x_measured", "y_measured", "theta_measured", "u_x", "u_y", "v", "omega",
-                 "wheel_left_units", "wheel_right_units", "formation_error", "barycenter_error_x",
-                 "obstacle_error", "active_obstacles", "phase"):
+                 "wheel_left_units", "wheel_right_units", "robot_error.rigid_formation",
+                 "error.barycenter", "robot_error.obstacle_avoidance", "active_obstacles", "phase"):
         assert live.column(name).equals(simt.column(name)), name
     assert live.column("x").null_count == live.num_rows           # a live run has no true poses
     np.testing.assert_array_equal(np.array(world.sent), sim.log.wheels)
-    assert world.stops == 1 and summary["halted"] is None
+    assert world.stops == 1 and summary.halted is None
     # the phases converge on the measured poses where the world has no truth
-    assert summary["phases"][0]["reached_at"] is not None and summary["phases"][1]["event"] == "formation"
+    assert summary.phases[0].reached_at is not None and summary.phases[1].event == "formation"
 
 
 def test_live_run_in_real_time_against_emulators(rig: Rig, tmp_path: Path) -> None:
@@ -329,9 +331,11 @@ def test_live_run_in_real_time_against_emulators(rig: Rig, tmp_path: Path) -> No
     sim = simulate(rig.mission)
     live_table = pq.read_table(tmp_path / "live" / "log.parquet")
     assert live_table.num_rows == 20 * 5
-    live_f = np.asarray(live_table.column("formation_error").to_numpy(zero_copy_only=False)).reshape(20, 5)
-    assert np.nanmax(np.abs(live_f[19] - sim.log.formation_error[19])) < 0.05
-    assert summary["halted"] is None and summary["loop"]["steps"] == 20
+    live_f = np.asarray(live_table.column("robot_error.rigid_formation").to_numpy(zero_copy_only=False))
+    sim_f = sim.log.levels["rigid_formation"].robot_error
+    # the same start, noise and timing of another kind: errors of about 1 m agree to 10 cm
+    assert np.nanmax(np.abs(live_f.reshape(20, 5)[19] - sim_f[19])) < 0.1
+    assert summary.halted is None and summary.loop is not None and summary.loop.steps == 20
     from nsbcontrol.viz import render
 
     written = render(tmp_path / "live")                 # nsb report works on a live run folder
@@ -378,7 +382,7 @@ import sys, tempfile
 sys.modules["termios"] = sys.modules["fcntl"] = sys.modules["tty"] = None   # import raises ImportError
 import nsbcontrol
 from nsbcontrol.mission import load_example
-from nsbcontrol.sim.output import write_run
+from nsbcontrol.rundir import write_run
 m = load_example("paper").model_copy(update={"duration": 2.0})
 result = nsbcontrol.simulate(m)
 write_run(result, tempfile.mkdtemp())

@@ -117,14 +117,15 @@ def test_run_writes_the_folder_and_the_resolved_mission_repeats_it(tmp_path: Pat
     assert "nsbcontrol" in (run / "mission.yaml").read_text().splitlines()[0]
     summary = json.loads((run / "summary.json").read_text())
     for key in ("phases", "min_robot_distance", "min_obstacle_clearance", "contacts", "intrusions", "stalls",
-                "final_formation_error", "final_barycenter_error"):
+                "final_errors", "final_robot_errors"):
         assert key in summary
     assert all({"start", "reached_at"} <= set(ph) for ph in summary["phases"])
+    assert summary["schema_version"] == 2
     table = pq.read_table(run / "log.parquet")
     assert table.num_rows == 5 * 30       # 5 robots × 6 s / 0.2 s
     again = simulate(resolved)
     assert again.log.table().equals(table)
-    np.testing.assert_allclose(np.array(summary["initial_poses"]), again.summary["initial_poses"])
+    np.testing.assert_allclose(np.array(summary["initial_poses"]), again.summary.initial_poses)
 
 
 def test_fail_on_contact_exits_1(tmp_path: Path) -> None:
@@ -137,7 +138,7 @@ sensing: {noise: {kind: none}}
 tasks: [{rigid_formation: {shape: {offsets: [[-0.01, 0], [0.01, 0]]}}}]   # drives them together
 """)
     ok = nsb("run", str(crash), "--out", str(tmp_path / "a"), "--quiet", "--no-report")
-    assert ok.returncode == 0 and "CONTACT" in ok.stdout
+    assert ok.returncode == 0 and "1 contact(s)" in ok.stdout
     fail = nsb("run", str(crash), "--out", str(tmp_path / "b"), "--quiet", "--no-report", "--fail-on-contact")
     assert fail.returncode == 1
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["contacts"]["count"] == 1

@@ -73,22 +73,22 @@ def test_paper_mission_is_reproducible_bit_for_bit() -> None:
     m = load_example("paper").model_copy(update={"duration": 8.0})
     a, b = simulate(m), simulate(m)
     assert a.log.table().equals(b.log.table())
-    assert a.summary["initial_poses"] == b.summary["initial_poses"]
+    assert a.summary.initial_poses == b.summary.initial_poses
 
 
 def test_paper_mission_default_seed() -> None:
     """The issue's criteria: both formations reached in time, no contact, a robot avoids the segment."""
     res = simulate(load_example("paper"))
     s = res.summary
-    first, second = s["phases"]
-    assert first["reached_at"] is not None and first["reached_at"] <= 25.0
-    assert second["start"] == 50.0 and second["settling_time"] is not None and second["settling_time"] <= 30.0
-    assert s["contacts"]["count"] == 0
-    segment = [a for a in s["avoidance"] if a["source"] == "obstacle" and a["index"] == 0]
-    assert segment and max(a["time"] for a in segment) >= 1.0
-    assert s["final_formation_error"] < 0.02 and s["final_barycenter_error"] < 0.02
+    first, second = s.phases
+    assert first.reached_at is not None and first.reached_at <= 25.0
+    assert second.start == 50.0 and second.settling_time is not None and second.settling_time <= 30.0
+    assert s.contacts.count == 0
+    segment = [a for a in s.avoidance if a.source == "obstacle" and a.index == 0]
+    assert segment and max(a.time for a in segment) >= 1.0
+    assert s.final_errors["rigid_formation"] < 0.02 and s.final_errors["barycenter"] < 0.02
     # the initial configuration is random but collision-free, in the region
-    p = np.array(s["initial_poses"])
+    p = np.array(s.initial_poses)
     assert np.all((p[:, 0] >= 0.2) & (p[:, 0] <= 1.4) & (p[:, 1] >= 0.2) & (p[:, 1] <= 0.7))
     d = np.hypot(*(p[:, None, :2] - p[None, :, :2]).transpose(2, 0, 1))
     assert d[np.triu_indices(5, 1)].min() >= 0.2
@@ -111,13 +111,13 @@ def test_failure_event() -> None:
     stopped = log.pose[after, 1, :2]
     np.testing.assert_allclose(stopped - stopped[0], 0.0, atol=1e-12)
     assert log.failed[after, 1].all() and not log.failed[~after].any()
-    assert len(res.summary["phases"]) == 2 and res.summary["phases"][1]["event"] == "failure"
+    assert len(res.summary.phases) == 2 and res.summary.phases[1].event == "failure"
     # three robots left on a re-spread line (0.3 m apart) around the target
     final = log.pose[-1, [0, 2, 3], :2]
     np.testing.assert_allclose(final.mean(axis=0), [0.6, 0.3], atol=0.02)
     gaps = np.sort(np.linalg.norm(final[:, None] - final[None], axis=2)[np.triu_indices(3, 1)])
     np.testing.assert_allclose(gaps, [0.3, 0.3, 0.6], atol=0.03)
-    assert res.summary["failed"] == [1]
+    assert res.summary.failed == [1]
 
 
 def test_waypoints_feed_forward_tracks_a_moving_target() -> None:
@@ -139,7 +139,7 @@ def test_gain_and_priority_events() -> None:
     pm = load_example("paper").model_copy(update={"duration": 2.0})
     d = pm.model_dump()
     d["events"] = [{"at": 1.0, "priorities": ["barycenter", "obstacle_avoidance", "rigid_formation"]}]
-    assert len(simulate(parse_mission(d)).summary["phases"]) == 2
+    assert len(simulate(parse_mission(d)).summary.phases) == 2
 
 
 def test_reference_feedback_mode_runs() -> None:
@@ -163,9 +163,12 @@ def test_obstacle_task_error_is_logged() -> None:
                  tasks=[{"obstacle_avoidance": {"safety_distance": 0.16, "activation": "distance"}},
                         {"barycenter": {"target": [-1.0, 0.0]}}])
     log = simulate(m).log
-    assert log.obstacle_error[0, 0] == pytest.approx(0.16 - 0.1)
+    obstacle_error = log.levels["obstacle_avoidance"].robot_error
+    assert obstacle_error[0, 0] == pytest.approx(0.16 - 0.1)
     dist = np.hypot(log.measured[:, 0, 0], log.measured[:, 0, 1])
     active = dist < 0.16
-    np.testing.assert_allclose(log.obstacle_error[active, 0], 0.16 - dist[active], atol=1e-12)
-    far = simulate(_mission()).log
-    assert np.isnan(far.obstacle_error).all()
+    np.testing.assert_allclose(obstacle_error[active, 0], 0.16 - dist[active], atol=1e-12)
+    far = simulate(_mission(obstacles=[{"point": [5.0, 5.0]}],
+                            tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [1.0, 0.5]}}])).log
+    assert np.isnan(far.levels["obstacle_avoidance"].robot_error).all()
+    assert (far.levels["obstacle_avoidance"].error == 0).all()      # a set-based task that never acted

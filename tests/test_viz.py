@@ -11,14 +11,14 @@ import pytest
 from PIL import Image
 
 from nsbcontrol.mission import example_text, loads_mission
+from nsbcontrol.rundir import write_run
 from nsbcontrol.sim import simulate
-from nsbcontrol.sim.output import write_csv, write_run
 from nsbcontrol.viz import FIGURES, RunData, build_report, render
 from nsbcontrol.viz.animate import animate
 from nsbcontrol.viz.compare import compare
 
 PANELS = {"fig4_snapshots": 5, "fig5_paths": 1, "fig6_formation_errors": 1, "fig7_barycenter": 1,
-          "distances": 2, "obstacle_activity": 1, "commands": 2}
+          "distances": 2, "obstacle_activity": 1, "commands": 2, "task_errors": 3}
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     result = simulate(loads_mission(text))
     out = tmp_path_factory.mktemp("run") / "paper"
     write_run(result, out)
-    write_csv(result, out)
+    render(out, report=False, mcap=False, csv=True)
     return out
 
 

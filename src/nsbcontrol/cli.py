@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -14,6 +14,7 @@ from rich.table import Table
 from . import __version__
 from .errors import NSBError
 from .mission import Mission, example_names, example_text, load_example, load_mission
+from .summary import RunSummary, summary_sections
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Null-Space-based Behavioral control of multi-robot teams.")
@@ -64,8 +65,8 @@ def run(
     plugin: PluginOption = None,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
+    from .rundir import default_run_dir, render, write_run
     from .sim import simulate
-    from .sim.output import default_run_dir, write_csv, write_run
 
     if video not in ("gif", "mp4"):
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
@@ -79,65 +80,34 @@ def run(
         result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
                                                                   t=f"{t:6.1f} / {total:g} s"))
     write_run(result, folder)
-    if csv:
-        write_csv(result, folder)
-    if report or animate or mcap:
-        from .viz import RunData, write_figures, write_report
-
-        data = RunData.load(folder)
-        if report:
-            write_figures(data)
-            write_report(data)
-        if mcap:
-            from .export.mcap import write_mcap
-
-            write_mcap(data)
-        if animate:
-            from .viz.animate import animate as make_animation
-
-            make_animation(data, folder / f"animation.{video}", fps=fps, speed=speed)
+    render(folder, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
+           speed=speed)
     _report(result.summary, m)
     console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
-    if fail_on_contact and result.summary["contacts"]["count"]:
+    if fail_on_contact and result.summary.contacts.count:
         raise typer.Exit(1)
 
 
-def _fmt(x: Any, unit: str = "", digits: int = 3) -> str:
-    return "—" if x is None else f"{x:.{digits}f}{unit}"
-
-
-def _report(s: dict[str, Any], m: Mission) -> None:
+def _report(s: RunSummary, m: Mission) -> None:
+    """The summary on the console: the same sections as report.html."""
+    sections = summary_sections(s, m)
     table = Table(title=f"{m.name}: convergence (tolerance {m.metrics.tolerance:g} m)")
-    for col in ("phase", "starts (s)", "event", "reached and held at (s)", "settling (s)"):
+    for col in sections["phases"][0]:
         table.add_column(col, justify="right")
-    for k, ph in enumerate(s["phases"]):
-        table.add_row(str(k), f"{ph['start']:g}", ph["event"] or "start", _fmt(ph["reached_at"], digits=1),
-                      _fmt(ph["settling_time"], digits=1))
+    for row in sections["phases"][1:]:
+        table.add_row(*row)
     console.print(table)
     safety = Table(title="safety", show_header=False)
     safety.add_column(justify="left")
     safety.add_column(justify="right")
-    mr, mc = s["min_robot_distance"], s["min_obstacle_clearance"]
-    safety.add_row("min robot–robot centre distance",
-                   "—" if mr is None else f"{mr['value']:.3f} m (robots {mr['robots']}, t = {mr['t']:.2f} s)")
-    safety.add_row("min robot–obstacle clearance (rim)",
-                   "—" if mc is None else f"{mc['value']:.3f} m (robot {mc['robot']}, t = {mc['t']:.2f} s)")
-    safety.add_row("contacts", str(s["contacts"]["count"]))
-    it = s["intrusions"]
-    safety.add_row("safety-area intrusions", f"{it['count']} ({it['total_time']:.1f} s in all, "
-                                             f"deepest {it['deepest'] * 100:.1f} cm)")
-    safety.add_row("stalls (slow with a large error > "
-                   f"{m.metrics.stall_time:g} s)", str(s["stalls"]["count"]))
-    sat = s["saturations"]
-    safety.add_row("saturated commands (v / ω)", f"{sat['v']} / {sat['omega']} of {sat['samples']}")
-    safety.add_row("final formation / barycenter error", f"{_fmt(s['final_formation_error'], ' m')} / "
-                                                         f"{_fmt(s['final_barycenter_error'], ' m')}")
+    for label, value in sections["safety"]:
+        safety.add_row(label, value)
     console.print(safety)
-    reached = all(ph["reached_at"] is not None for ph in s["phases"])
-    verdict = ("[green]no contact[/green]" if not s["contacts"]["count"] else "[red]CONTACT[/red]") + \
-        (", every phase converged" if reached else ", [yellow]not every phase converged[/yellow]")
-    how = "ran" if s.get("live") else "simulated"
-    console.print(f"verdict: {verdict}   ({how} {m.duration:g} s in {s['wall_time']:.2f} s)")
+    ok, text = s.verdict()
+    how = "ran" if s.live else "simulated"
+    color = "green" if ok else "red"
+    console.print(f"verdict: [{color}]{text}[/]   ({how} {s.duration:g} s in {s.wall_time:.2f} s)",
+                  highlight=False)
 
 
 @app.command("report")
@@ -147,17 +117,16 @@ def report_cmd(
     video: Annotated[str, typer.Option(help="Animation format: gif, or mp4 (needs ffmpeg).")] = "gif",
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
+    plugin: PluginOption = None,
 ) -> None:
     """Rebuild every figure, report.html and log.mcap of a run folder from its saved log."""
-    from .export.mcap import write_mcap
-    from .viz import RunData, write_figures, write_report
+    from .registry import load_plugin
+    from .rundir import RunData, render
 
+    for p in plugin or ():
+        load_plugin(p)
+    written = render(run_dir, animation=video if animate else None, fps=fps, speed=speed)
     data = RunData.load(run_dir)
-    written = [*write_figures(data), write_report(data), write_mcap(data)]
-    if animate:
-        from .viz.animate import animate as make_animation
-
-        written.append(make_animation(data, run_dir / f"animation.{video}", fps=fps, speed=speed))
     _report(data.summary, data.mission)
     console.print(f"wrote {len(written)} files into [bold]{run_dir}[/bold]")
 
@@ -245,7 +214,7 @@ def live(
     from .io.robot_io import RobotIO, SerialRobots
     from .io.udp import UdpPoseSource
     from .live import LiveRunner, load_robots_file
-    from .sim.output import default_run_dir
+    from .rundir import default_run_dir
 
     m = _mission(mission)
     cfg = load_robots_file(robots)
@@ -278,14 +247,16 @@ def live(
         summary = LiveRunner(m, io, cfg, folder).run(duration)
     finally:
         io.close()
-    loop = summary["loop"]
-    console.print(f"loop: mean period {loop['mean_period'] or 0:.4f} s, jitter {loop['jitter'] or 0:.4f} s, "
-                  f"{loop['missed_deadlines']} missed deadlines")
-    if summary.get("phases"):
-        _report(summary, m.model_copy(update={"duration": duration or m.duration}))
+    try:
+        from .rundir import render
+
+        render(folder)
+    except NSBError as exc:     # the run is over and its files are safe; say why there is no report
+        err_console.print(f"no report: {exc}", style="yellow", markup=False)
+    _report(summary, m)
     console.print(f"run folder: [bold]{folder}[/bold]")
-    if summary["halted"]:
-        err_console.print(f"halted: {summary['halted']}", style="red", markup=False)
+    if summary.halted:
+        err_console.print(f"halted: {summary.halted}", style="red", markup=False)
         raise typer.Exit(1)
 
 

@@ -36,6 +36,7 @@ class Row(NamedTuple):
     contribution: FloatArray
     sigma_tilde: FloatArray
     rank: int
+    active: tuple[ActiveObstacle, ...] = ()
 
 
 class Composed(NamedTuple):
@@ -84,6 +85,8 @@ class LevelReport:
     contribution: FloatArray
     sigma_tilde: FloatArray
     rank: int
+    active: tuple[ActiveObstacle, ...] = ()
+    """The active obstacle tasks of this level (an obstacle-avoidance task), by vehicle, closest first."""
 
     @property
     def error_norm(self) -> float:
@@ -163,7 +166,7 @@ def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
         c = d.velocity
         for proj in reversed(projections):
             c = proj(c)
-        rows.append(Row(lvl.task, d.velocity, c, d.sigma_tilde, d.rank))
+        rows.append(Row(lvl.task, d.velocity, c, d.sigma_tilde, d.rank, d.active))
         projections.append(d.project)
         active.extend(d.active)
     return w, rows, tuple(active)
@@ -229,7 +232,8 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
         for s in reversed(steps):
             vel = s.v + (vel - s.J_pinv @ (s.J @ vel))
         rank = sum(pinv(s.J).rank for s in steps)
-        rows.append(Row(task, vel, _project_dense(higher, vel), _errors(kept), rank))
+        info = _by_vehicle(tuple(k.info for k in kept if k.info is not None))
+        rows.append(Row(task, vel, _project_dense(higher, vel), _errors(kept), rank, info))
         higher.extend(steps)
         active.extend(k.info for k in kept if k.info is not None)
     return w, rows, tuple(active)
@@ -264,7 +268,8 @@ def _strict_dense(tasks: list[Task], p: FloatArray, t: float,
             J_A = np.vstack([J_A, sub.J])
             N_A = np.eye(n2) - pinv(J_A).exact @ J_A
         own = _nest_dense([s._replace(one_sided=False) for s in subs], np.zeros(n2), damping)[0]
-        rows.append(Row(task, own, v_acc - start, _errors(subs), rank))
+        info = _by_vehicle(tuple(s.info for s in subs if s.info is not None))
+        rows.append(Row(task, own, v_acc - start, _errors(subs), rank, info))
         active.extend(s.info for s in subs if s.info is not None)
     return v_acc, rows, tuple(active)
 
@@ -333,7 +338,7 @@ def compose(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
     n = len(p)
     levels = tuple(
         LevelReport(r.task.name, r.task.kind, _readonly(r.velocity.reshape(n, 2)),
-                    _readonly(r.contribution.reshape(n, 2)), _readonly(r.sigma_tilde), int(r.rank))
+                    _readonly(r.contribution.reshape(n, 2)), _readonly(r.sigma_tilde), int(r.rank), r.active)
         for r in out.rows)
     return CompositionResult(_readonly(np.asarray(out.velocity).reshape(n, 2)), levels, out.active,
                              composition, out.path, float(t), damp)

@@ -29,9 +29,9 @@ from .files import write_atomic
 from .mission.build import build_model
 from .mission.loader import dump_mission
 from .mission.schema import EventSpec, Mission
-from .sim.engine import summarize
+from .sim.engine import summarize_loop
 from .sim.loop import ControlLoop, run_loop
-from .sim.output import write_summary
+from .summary import RunSummary
 from .world import Clock, RobotIO, WallClock
 
 
@@ -138,7 +138,7 @@ class LiveRunner:
         raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for robot(s) "
                            f"{stale.tolist()}; nothing was moved")
 
-    def run(self, duration: float | None = None, clock: Clock | None = None) -> dict[str, Any]:
+    def run(self, duration: float | None = None, clock: Clock | None = None) -> RunSummary:
         """Run for ``duration`` s (default: the mission's) on ``clock`` (default: the wall clock,
         stopped by SIGINT/SIGTERM); returns the summary, also written to ``summary.json``."""
         duration = self.mission.duration if duration is None else min(duration, self.mission.duration)
@@ -181,11 +181,11 @@ class LiveRunner:
                 failed = self.io.stop()
                 self._flush(loop, log_path, done)
         loop.log = loop.log.rows(0, done)
-        summary = summarize(m, loop, monitor, start, wall) if done else {}
-        summary.update({"live": True,
-                        "loop": {**clock.report(), "steps": done} if isinstance(clock, WallClock) else None,
-                        "halted": self.halted, "stop_failures": [str(e) for e in failed]})
-        write_summary(self.out / "summary.json", summary)
+        summary = summarize_loop(
+            loop, monitor, start, wall, live=True,
+            loop={**clock.report(), "steps": done} if isinstance(clock, WallClock) else None,
+            halted=self.halted, stop_failures=[str(e) for e in failed])
+        summary.save(self.out / "summary.json")
         return summary
 
     @staticmethod

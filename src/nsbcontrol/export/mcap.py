@@ -16,7 +16,7 @@ from mcap_ros2.writer import Writer
 
 from ..files import write_atomic
 from ..obstacles import Circle, Point, Polygon
-from ..viz.data import RunData
+from ..rundir import RunData
 from . import ros_msgs as rm
 
 BLUE = (0.12, 0.47, 0.71, 1.0)

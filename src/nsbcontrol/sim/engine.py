@@ -17,13 +17,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import __version__
 from ..mission.build import build_model, initial_poses
 from ..mission.schema import Mission
 from ..robots import RobotModel
+from ..summary import RunSummary, summarize
 from .log import Log
 from .loop import ControlLoop, run_loop
-from .metrics import SafetyMonitor, reached_at, stall_episodes
+from .metrics import SafetyMonitor
 from .world import SimulatedRobots
 
 FloatArray = NDArray[np.float64]
@@ -32,11 +32,24 @@ Progress = Callable[[float, float], None]
 
 @dataclass
 class SimulationResult:
-    """A finished run: the mission, the control-rate log and the summary (metrics)."""
+    """A finished run: the mission, the control-rate log and the summary (metrics).
+
+    In a notebook it shows its verdict, summary and paths inline; :meth:`to_pandas` gives the log
+    as a DataFrame (one row per robot per control step, the columns of log.parquet).
+    """
 
     mission: Mission
     log: Log
-    summary: dict[str, Any]
+    summary: RunSummary
+
+    def to_pandas(self) -> Any:
+        """The log as a pandas DataFrame (needs pandas)."""
+        return self.log.table().to_pandas()
+
+    def _repr_html_(self) -> str:
+        from ..viz.inline import result_html
+
+        return result_html(self)
 
 
 def _streams(mission: Mission, rng: np.random.Generator | None) -> list[np.random.Generator]:
@@ -70,61 +83,12 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
             progress(min(loop.time(done), mission.duration), mission.duration)
 
     run_loop(loop, world, world, monitor, after_step=report)
-    summary = summarize(mission, loop, monitor, start, wall)
-    return SimulationResult(mission, loop.log, summary)
+    return SimulationResult(mission, loop.log, summarize_loop(loop, monitor, start, wall))
 
 
-def summarize(mission: Mission, loop: ControlLoop, monitor: SafetyMonitor, start: FloatArray,
-              wall: float) -> dict[str, Any]:
-    """The run's metrics from its log and safety monitor (the keys of summary.json)."""
-    log, ctrl, model, phase_starts = loop.log, loop.ctrl, loop.model, loop.phase_starts
-    m = mission.metrics
-    times = log.t
-    # convergence on the true poses where the world knows them, else on the measured ones
-    formation_error = log.true_formation_error if log.truth else log.formation_error
-    barycenter_error = (log.true_barycenter_error if log.truth
-                        else np.linalg.norm(log.barycenter_error, axis=1))
-    ok = np.ones(len(times), dtype=bool)
-    if np.isfinite(formation_error).any():
-        ok &= np.nanmax(np.nan_to_num(formation_error, nan=0.0), axis=1) < m.tolerance
-    if np.isfinite(barycenter_error).any():
-        ok &= np.nan_to_num(barycenter_error, nan=0.0) < m.tolerance
-    phases = []
-    bounds = [s for s, _ in phase_starts] + [mission.duration]
-    for k, (t0, why) in enumerate(phase_starts):
-        sel = (times >= t0 - 1e-9) & (times < bounds[k + 1] - 1e-9)
-        r = reached_at(times[sel], ok[sel])
-        phases.append({"start": t0, "end": bounds[k + 1], "event": why, "reached_at": r,
-                       "settling_time": None if r is None else r - t0})
-    speed = np.abs(log.v)
-    err = np.nan_to_num(formation_error, nan=0.0)
-    slow = (speed < m.stall_speed) & (err > m.stall_error) & ~log.failed
-    stalls = stall_episodes(times, slow, m.stall_time)
-    avoid: dict[tuple[int, str, int], float] = {}
-    T = mission.timing.control_period
-    for row in log.active_obstacles:
-        for r, items in enumerate(row):
-            for item in items:
-                src, idx = item.split(":")
-                key = (r, src, int(idx))
-                avoid[key] = avoid.get(key, 0.0) + T
-    fe = formation_error[-1]
-    summary: dict[str, Any] = {
-        "mission": mission.name, "seed": mission.seed, "nsbcontrol": __version__,
-        "duration": mission.duration, "robots": mission.robots.count, "model": model.kind,
-        "initial_poses": start.round(6).tolist(),
-        "phases": phases,
-        **monitor.report(),
-        "stalls": {"count": len(stalls), "episodes": stalls},
-        "saturations": {"v": int(log.saturated_v.sum()), "omega": int(log.saturated_omega.sum()),
-                        "samples": int(log.saturated_v.size)},
-        "avoidance": [{"robot": r, "source": s, "index": i, "time": round(v, 6)}
-                      for (r, s, i), v in sorted(avoid.items())],
-        "failed": sorted(int(i) for i in ctrl.failed),
-        "final_formation_error": None if not np.isfinite(fe).any() else float(np.nanmax(fe)),
-        "final_formation_errors": [None if not np.isfinite(x) else float(x) for x in fe],
-        "final_barycenter_error": None if not np.isfinite(barycenter_error[-1])
-        else float(barycenter_error[-1]),
-        "wall_time": time.perf_counter() - wall,
-    }
-    return summary
+def summarize_loop(control: ControlLoop, monitor: SafetyMonitor, start: FloatArray, wall: float,
+                   **live: Any) -> RunSummary:
+    """The :class:`~nsbcontrol.summary.RunSummary` of a loop that has run (simulated or live);
+    ``live`` adds the live run's fields (live, loop, halted, stop_failures)."""
+    return summarize(control.mission, control.log, monitor.report(), control.phase_starts,
+                     [int(i) for i in control.ctrl.failed], control.model.kind, start, wall, **live)

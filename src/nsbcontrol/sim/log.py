@@ -1,16 +1,27 @@
-"""The control-rate log of a run: arrays in memory, one row per robot per control step in files."""
+"""The control-rate log of a run: arrays in memory, one row per robot per control step in log.parquet.
+
+One column schema (:data:`COLUMNS` and the per-task columns of :class:`LevelLog`) serves the
+writer (:meth:`Log.table`) and the reader (:meth:`Log.from_table`), so they cannot drift apart.
+Each task of the stack is recorded generically from the composition result: its error norm, its
+error split over the robots where the task has one (:meth:`~nsbcontrol.tasks.Task.robot_errors`),
+the same on the true poses for equality tasks in a simulation, and the values it asks to log.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..compose import CompositionResult
+from ..files import write_atomic
 from ..robots import Command
-from ..tasks import Barycenter, ObstacleAvoidance, RigidFormation
+from ..tasks import Task
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -19,17 +30,111 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-#: Schema metadata key of log.parquet: "true" if x, y, theta and true_* hold true poses (a
-#: simulation), "false" if only the measured columns exist (a live run).
+#: Schema metadata: "true" if x, y, theta and the true_* errors hold true poses (a simulation),
+#: "false" if only the measured columns exist (a live run).
 TRUTH_KEY = b"nsbcontrol.truth"
+#: Schema metadata: the recorded tasks (name, kind, set_based, per_robot, values) as JSON.
+LEVELS_KEY = b"nsbcontrol.levels"
+#: Schema metadata: the version of this column schema.
+SCHEMA_KEY = b"nsbcontrol.log_schema"
+LOG_SCHEMA_VERSION = "2"
+
+
+class Column(NamedTuple):
+    """A column of log.parquet: its name, whether it varies per robot or only per step, its unit."""
+
+    name: str
+    per: str          # "robot" or "step"
+    unit: str
+    description: str
+
+
+#: The fixed columns of log.parquet, in order (the per-task columns follow, then active_obstacles).
+COLUMNS: tuple[Column, ...] = (
+    Column("t", "step", "s", "time of the control step"),
+    Column("robot", "robot", "", "robot index, from 0"),
+    Column("phase", "step", "", "phase number (every event starts one)"),
+    Column("x", "robot", "m", "true x (empty in a live run)"),
+    Column("y", "robot", "m", "true y (empty in a live run)"),
+    Column("theta", "robot", "rad", "true heading (empty in a live run)"),
+    Column("x_measured", "robot", "m", "measured x, the controller's input"),
+    Column("y_measured", "robot", "m", "measured y"),
+    Column("theta_measured", "robot", "rad", "measured heading"),
+    Column("u_x", "robot", "m/s", "NSB velocity of the controlled point, x"),
+    Column("u_y", "robot", "m/s", "NSB velocity of the controlled point, y"),
+    Column("v", "robot", "m/s", "commanded linear speed"),
+    Column("omega", "robot", "rad/s", "commanded turn rate"),
+    Column("wheel_left", "robot", "m/s", "actuator 0 (left wheel; vx for a point robot)"),
+    Column("wheel_right", "robot", "m/s", "actuator 1 (right wheel; vy for a point robot)"),
+    Column("wheel_left_units", "robot", "", "integer wheel command, where the robot takes one"),
+    Column("wheel_right_units", "robot", "", "integer wheel command, where the robot takes one"),
+    Column("saturated_v", "robot", "", "the linear speed was limited"),
+    Column("saturated_omega", "robot", "", "the turn rate was limited"),
+    Column("failed", "robot", "", "the robot has failed (stopped)"),
+)
+
+
+def level_columns(name: str, per_robot: bool, values: list[str], truth: bool,
+                  set_based: bool) -> list[Column]:
+    """The columns of one recorded task called ``name`` (true errors only for an equality task of
+    a run with true poses)."""
+    cols = [Column(f"error.{name}", "step", "task units", f"‖σ̃‖ of {name}")]
+    if per_robot:
+        cols.append(Column(f"robot_error.{name}", "robot", "m", f"{name}'s error of each robot"))
+    if truth and not set_based:
+        cols.append(Column(f"true_error.{name}", "step", "task units", f"‖σ̃‖ of {name} on the true poses"))
+        if per_robot:
+            cols.append(Column(f"true_robot_error.{name}", "robot", "m",
+                               f"{name}'s error of each robot on the true poses"))
+    cols += [Column(f"value.{name}.{key}", "step", "", f"{key} of {name}") for key in values]
+    return cols
+
+
+@dataclass(frozen=True, slots=True)
+class Active:
+    """An active obstacle task of one robot at one step: ``source`` "obstacle" (``index`` into the
+    mission's obstacles) or "robot" (``index`` of the other robot), σ_o (m), nesting order."""
+
+    source: str
+    index: int
+    distance: float
+    order: int
+
+
+@dataclass
+class LevelLog:
+    """One task's record, arrays [step] or [step, robot]; NaN where it does not apply (a failed
+    robot, a robot with no active obstacle task, true errors of a live run)."""
+
+    kind: str
+    set_based: bool
+    per_robot: bool
+    error: FloatArray
+    robot_error: FloatArray
+    true_error: FloatArray
+    true_robot_error: FloatArray
+    values: dict[str, FloatArray] = field(default_factory=dict)
+
+    def convergence_error(self, truth: bool) -> FloatArray:
+        """The error the task must bring below the tolerance (J,): the largest robot error where
+        the task splits over robots, else the norm; on the true poses where they exist."""
+        per = self.true_robot_error if truth else self.robot_error
+        if self.per_robot:
+            with np.errstate(all="ignore"):
+                err: FloatArray = np.nanmax(np.nan_to_num(per, nan=0.0), axis=1)
+            return np.where(np.isfinite(per).any(axis=1), err, np.nan)
+        return self.true_error if truth else self.error
+
+    def rows(self, rows: slice) -> LevelLog:
+        return LevelLog(self.kind, self.set_based, self.per_robot, self.error[rows], self.robot_error[rows],
+                        self.true_error[rows], self.true_robot_error[rows],
+                        {k: v[rows] for k, v in self.values.items()})
 
 
 @dataclass
 class Log:
-    """Arrays indexed [control step, robot, ...]; errors measured on the controller's input
-    (``formation_error``, ``barycenter_error``, ``obstacle_error`` — the largest σ̃_o = d − σ_o of
-    the robot's active obstacle tasks, NaN when none is active) and on the true poses
-    (``true_…``)."""
+    """Arrays indexed [control step, robot, ...] in SI units; ``levels`` holds each task's record
+    by name (see :class:`LevelLog`); ``active[j][i]`` the active obstacle tasks of robot i at step j."""
 
     t: FloatArray
     pose: FloatArray
@@ -42,29 +147,46 @@ class Log:
     saturated_v: NDArray[np.bool_]
     saturated_omega: NDArray[np.bool_]
     failed: NDArray[np.bool_]
-    formation_error: FloatArray
-    barycenter_error: FloatArray
-    true_formation_error: FloatArray
-    true_barycenter_error: FloatArray
-    barycenter_target: FloatArray
-    obstacle_error: FloatArray
     phase: NDArray[np.int64]
-    active_obstacles: list[list[list[str]]]
+    active: list[list[list[Active]]]
+    levels: dict[str, LevelLog]
     truth: bool = True
-    """Whether ``pose`` and the ``true_…`` errors hold true poses (a simulation) or stay NaN (a
-    live run: only measured poses exist)."""
+    """Whether ``pose`` and the true errors hold true poses (a simulation) or stay NaN (a live run:
+    only measured poses exist)."""
 
     @classmethod
-    def empty(cls, steps: int, n: int, with_units: bool, truth: bool = True) -> Log:
-        nan = np.full((steps, n), np.nan)
-        return cls(np.zeros(steps), np.full((steps, n, 3), np.nan), np.zeros((steps, n, 3)),
-                   np.zeros((steps, n, 2)), np.zeros((steps, n)), np.zeros((steps, n)),
-                   np.zeros((steps, n, 2)),
-                   np.zeros((steps, n, 2), dtype=np.int64) if with_units else None,
-                   np.zeros((steps, n), bool), np.zeros((steps, n), bool), np.zeros((steps, n), bool),
-                   nan, np.full((steps, 2), np.nan), nan.copy(), np.full(steps, np.nan),
-                   np.full((steps, 2), np.nan), nan.copy(), np.zeros(steps, dtype=np.int64),
-                   [[[] for _ in range(n)] for _ in range(steps)], truth)
+    def empty(cls, steps: int, n: int, with_units: bool, truth: bool = True,
+              levels: dict[str, LevelLog] | None = None) -> Log:
+        z = np.zeros
+        return cls(z(steps), np.full((steps, n, 3), np.nan), z((steps, n, 3)), z((steps, n, 2)),
+                   z((steps, n)), z((steps, n)), z((steps, n, 2)),
+                   z((steps, n, 2), dtype=np.int64) if with_units else None,
+                   z((steps, n), bool), z((steps, n), bool), z((steps, n), bool), z(steps, dtype=np.int64),
+                   [[[] for _ in range(n)] for _ in range(steps)], dict(levels or {}), truth)
+
+    @staticmethod
+    def levels_for(stack: list[Task], steps: int, n: int) -> dict[str, LevelLog]:
+        """Empty records of the tasks of ``stack``, by name."""
+        out = {}
+        for task in stack:
+            per_robot = type(task).robot_errors is not Task.robot_errors   # the task splits its error
+            out[task.name] = LevelLog(task.kind, task.set_based, per_robot, np.full(steps, np.nan),
+                                      np.full((steps, n), np.nan), np.full(steps, np.nan),
+                                      np.full((steps, n), np.nan),
+                                      {k: np.full(steps, np.nan) for k in task.log_values(0.0)})
+        return out
+
+    @property
+    def steps(self) -> int:
+        return len(self.t)
+
+    @property
+    def n(self) -> int:
+        return int(self.v.shape[1])
+
+    def level_of_kind(self, kind: str) -> LevelLog | None:
+        """The record of the first task of ``kind`` (e.g. the rigid formation), if any."""
+        return next((lv for lv in self.levels.values() if lv.kind == kind), None)
 
     def record(self, j: int, t: float, pose: FloatArray | None, measured: FloatArray, u: FloatArray,
                cmd: Command, failed: NDArray[np.bool_], result: CompositionResult | None,
@@ -86,28 +208,30 @@ class Log:
         if result is None:
             return
         act = ctrl.active
-        d = None
+        n_act = len(act)
         for lv, task in zip(result.levels, ctrl.stack(), strict=True):
-            if isinstance(task, RigidFormation):
-                self.formation_error[j, act] = np.linalg.norm(lv.sigma_tilde.reshape(-1, 2), axis=1)
-                if true_points is not None:
-                    true = task.sigma_tilde(true_points[act], t).reshape(-1, 2)
-                    self.true_formation_error[j, act] = np.linalg.norm(true, axis=1)
-            elif isinstance(task, Barycenter):
-                self.barycenter_error[j] = lv.sigma_tilde
-                self.barycenter_target[j] = task.desired(t).sigma_d
-                if true_points is not None:
-                    true_b = task.sigma_tilde(true_points[act], t)
-                    self.true_barycenter_error[j] = float(np.linalg.norm(true_b))
-            elif isinstance(task, ObstacleAvoidance):
-                d = task.d
-        for a in result.active_obstacles:
-            robot = int(act[a.vehicle])
-            self.active_obstacles[j][robot].append(
-                f"{a.source}:{int(act[a.index]) if a.source == 'robot' else a.index}")
-            if d is not None:
-                self.obstacle_error[j, robot] = np.fmax(self.obstacle_error[j, robot], d - a.distance)
+            rec = self.levels.get(lv.name)
+            if rec is None:
+                continue
+            rec.error[j] = lv.error_norm
+            per = task.robot_errors(np.asarray(lv.sigma_tilde), lv.active, n_act)
+            if per is not None and rec.per_robot:
+                rec.robot_error[j, act] = per
+            for key, value in task.log_values(t).items():
+                if key in rec.values:
+                    rec.values[key][j] = value
+            if true_points is not None and not task.set_based:
+                err = np.asarray(task.sigma_tilde(true_points[act], t))
+                rec.true_error[j] = float(np.linalg.norm(err))
+                true_per = task.robot_errors(err, (), n_act)
+                if true_per is not None and rec.per_robot:
+                    rec.true_robot_error[j, act] = true_per
+            for a in lv.active:
+                robot = int(act[a.vehicle])
+                index = int(act[a.index]) if a.source == "robot" else a.index
+                self.active[j][robot].append(Active(a.source, index, a.distance, a.order))
 
+    # -- files ---------------------------------------------------------------------------------
     def table(self, start: int = 0, stop: int | None = None) -> pa.Table:
         """One row per robot per control step (columns in SI units), steps ``start:stop``."""
         import pyarrow as pa
@@ -115,44 +239,101 @@ class Log:
         if start != 0 or stop is not None:
             return self.rows(start, stop).table()
         J, n = self.v.shape
-        cols: dict[str, Any] = {
-            "t": np.repeat(self.t, n),
-            "robot": np.tile(np.arange(n, dtype=np.int32), J),
-            "phase": np.repeat(self.phase, n).astype(np.int32),
-            "x": self.pose[..., 0].ravel(), "y": self.pose[..., 1].ravel(),
-            "theta": self.pose[..., 2].ravel(),
-            "x_measured": self.measured[..., 0].ravel(), "y_measured": self.measured[..., 1].ravel(),
-            "theta_measured": self.measured[..., 2].ravel(),
-            "u_x": self.u[..., 0].ravel(), "u_y": self.u[..., 1].ravel(),
-            "v": self.v.ravel(), "omega": self.omega.ravel(),
-            "wheel_left": self.wheels[..., 0].ravel(), "wheel_right": self.wheels[..., 1].ravel(),
+        data: dict[str, Any] = {
+            "t": self.t, "robot": np.arange(n, dtype=np.int32), "phase": self.phase.astype(np.int32),
+            "x": self.pose[..., 0], "y": self.pose[..., 1], "theta": self.pose[..., 2],
+            "x_measured": self.measured[..., 0], "y_measured": self.measured[..., 1],
+            "theta_measured": self.measured[..., 2], "u_x": self.u[..., 0], "u_y": self.u[..., 1],
+            "v": self.v, "omega": self.omega, "wheel_left": self.wheels[..., 0],
+            "wheel_right": self.wheels[..., 1],
+            "saturated_v": self.saturated_v, "saturated_omega": self.saturated_omega, "failed": self.failed,
         }
         if self.units is not None:
-            cols["wheel_left_units"] = self.units[..., 0].ravel().astype(np.int32)
-            cols["wheel_right_units"] = self.units[..., 1].ravel().astype(np.int32)
-        cols.update({
-            "saturated_v": self.saturated_v.ravel(), "saturated_omega": self.saturated_omega.ravel(),
-            "failed": self.failed.ravel(),
-            "formation_error": self.formation_error.ravel(),
-            "barycenter_error_x": np.repeat(self.barycenter_error[:, 0], n),
-            "barycenter_error_y": np.repeat(self.barycenter_error[:, 1], n),
-            "true_formation_error": self.true_formation_error.ravel(),
-            "true_barycenter_error": np.repeat(self.true_barycenter_error, n),
-            "obstacle_error": self.obstacle_error.ravel(),
-            "barycenter_target_x": np.repeat(self.barycenter_target[:, 0], n),
-            "barycenter_target_y": np.repeat(self.barycenter_target[:, 1], n),
-        })
-        arrays = {k: pa.array(v, mask=np.isnan(v)) if v.dtype.kind == "f" else pa.array(v)
-                  for k, v in cols.items()}            # NaN (no such task) is stored as null
+            data["wheel_left_units"] = self.units[..., 0].astype(np.int32)
+            data["wheel_right_units"] = self.units[..., 1].astype(np.int32)
+        meta: list[dict[str, Any]] = []
+        for name, lv in self.levels.items():
+            data[f"error.{name}"] = lv.error
+            data[f"robot_error.{name}"] = lv.robot_error
+            data[f"true_error.{name}"] = lv.true_error
+            data[f"true_robot_error.{name}"] = lv.true_robot_error
+            data.update({f"value.{name}.{k}": v for k, v in lv.values.items()})
+            meta.append({"name": name, "kind": lv.kind, "set_based": lv.set_based,
+                         "per_robot": lv.per_robot, "values": list(lv.values)})
+        schema = list(COLUMNS)
+        for m in meta:
+            schema += level_columns(m["name"], m["per_robot"], m["values"], self.truth, m["set_based"])
+        arrays = {}
+        for col in schema:
+            if col.name not in data:
+                continue
+            if col.name == "robot":
+                v = np.tile(data["robot"], J)
+            elif col.per == "robot":
+                v = np.asarray(data[col.name]).reshape(-1)
+            else:
+                v = np.repeat(np.asarray(data[col.name]), n)
+            arrays[col.name] = pa.array(v, mask=np.isnan(v)) if v.dtype.kind == "f" else pa.array(v)
         table = pa.table(arrays)
-        flat = [items for row in self.active_obstacles for items in row]
-        table = table.append_column("active_obstacles", pa.array(flat, type=pa.list_(pa.string())))
-        # which pose columns hold true poses: x, y, theta and true_* are empty in a live run
-        return table.replace_schema_metadata({TRUTH_KEY: "true" if self.truth else "false"})
+        active_type = pa.list_(pa.struct([("source", pa.string()), ("index", pa.int32()),
+                                          ("distance", pa.float64()), ("order", pa.int32())]))
+        flat = [[asdict(a) for a in items] for row in self.active for items in row]
+        table = table.append_column("active_obstacles", pa.array(flat, type=active_type))
+        return table.replace_schema_metadata({
+            TRUTH_KEY: "true" if self.truth else "false", LEVELS_KEY: json.dumps(meta),
+            SCHEMA_KEY: LOG_SCHEMA_VERSION})
+
+    @classmethod
+    def from_table(cls, table: pa.Table, n: int) -> Log:
+        """The log of a log.parquet table of ``n`` robots: the inverse of :meth:`table` (nulls
+        become NaN)."""
+        meta = table.schema.metadata or {}
+        truth = meta.get(TRUTH_KEY, b"true") == b"true"
+        J = table.num_rows // n
+        names = set(table.column_names)
+
+        def col(name: str, dtype: Any = np.float64) -> NDArray[Any]:
+            arr = table.column(name).to_numpy(zero_copy_only=False)   # nulls become NaN
+            return np.asarray(arr, dtype=dtype).reshape(J, n)
+
+        def steps(name: str) -> FloatArray:
+            return col(name)[:, 0] if J else np.zeros(0)
+
+        units = (np.stack([col("wheel_left_units", np.int64), col("wheel_right_units", np.int64)], axis=2)
+                 if "wheel_left_units" in names else None)
+        levels = {}
+        for m in json.loads(meta.get(LEVELS_KEY, b"[]")):
+            name = m["name"]
+            nan2 = np.full((J, n), np.nan)
+            levels[name] = LevelLog(
+                m["kind"], m["set_based"], m["per_robot"], steps(f"error.{name}"),
+                col(f"robot_error.{name}") if m["per_robot"] else nan2,
+                steps(f"true_error.{name}") if truth and not m["set_based"] else np.full(J, np.nan),
+                col(f"true_robot_error.{name}") if truth and m["per_robot"] and not m["set_based"]
+                else nan2.copy(),
+                {k: steps(f"value.{name}.{k}") for k in m["values"]})
+        raw: list[Any] = table.column("active_obstacles").to_pylist()
+        active = [[[Active(a["source"], a["index"], a["distance"], a["order"]) for a in raw[j * n + i]]
+                   for i in range(n)] for j in range(J)]
+        return cls(steps("t"), np.stack([col("x"), col("y"), col("theta")], axis=2),
+                   np.stack([col("x_measured"), col("y_measured"), col("theta_measured")], axis=2),
+                   np.stack([col("u_x"), col("u_y")], axis=2), col("v"), col("omega"),
+                   np.stack([col("wheel_left"), col("wheel_right")], axis=2), units,
+                   col("saturated_v", bool), col("saturated_omega", bool), col("failed", bool),
+                   col("phase", np.int64)[:, 0] if J else np.zeros(0, np.int64), active, levels, truth)
+
+    def save(self, path: str | Path, stop: int | None = None) -> None:
+        """Write steps ``:stop`` as log.parquet (zstd), atomically: a valid file at every moment."""
+        import pyarrow.parquet as pq
+
+        buf = io.BytesIO()
+        pq.write_table(self.table(0, stop), buf, compression="zstd")
+        write_atomic(path, buf.getvalue())
 
     def rows(self, start: int = 0, stop: int | None = None) -> Log:
         """The log of the steps ``start:stop`` (views: for incremental writing, or a run cut short)."""
-        rows = slice(start, stop)
-        parts: dict[str, Any] = {k: v[rows] if isinstance(v, np.ndarray | list) else v
-                                 for k, v in self.__dict__.items()}
-        return Log(**parts)
+        r = slice(start, stop)
+        return Log(self.t[r], self.pose[r], self.measured[r], self.u[r], self.v[r], self.omega[r],
+                   self.wheels[r], None if self.units is None else self.units[r], self.saturated_v[r],
+                   self.saturated_omega[r], self.failed[r], self.phase[r], self.active[r],
+                   {k: lv.rows(r) for k, lv in self.levels.items()}, self.truth)

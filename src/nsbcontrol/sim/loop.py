@@ -41,7 +41,8 @@ class ControlLoop:
         self._dt = tm.physics_step
         self._per_control = round(tm.control_period / tm.physics_step)
         self.steps = steps
-        self.log = Log.empty(steps, self.n, with_units=model.has_units, truth=truth)
+        self.log = Log.empty(steps, self.n, with_units=model.has_units, truth=truth,
+                             levels=Log.levels_for(self.ctrl.stack(), steps, self.n))
         self.phase = 0
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode

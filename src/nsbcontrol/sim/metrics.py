@@ -166,26 +166,3 @@ class SafetyMonitor:
                            "deepest": max(ri["deepest"], oi["deepest"]),
                            "robot_robot": ri, "robot_obstacle": oi},
         }
-
-
-def reached_at(times: FloatArray, ok: NDArray[np.bool_]) -> float | None:
-    """First time from which ``ok`` holds until the end of the series (None if it never settles)."""
-    if len(ok) == 0 or not ok[-1]:
-        return None
-    bad = np.flatnonzero(~ok)
-    return float(times[0] if len(bad) == 0 else times[bad[-1] + 1])
-
-
-def stall_episodes(times: FloatArray, slow: NDArray[np.bool_], min_time: float) -> list[dict[str, Any]]:
-    """Episodes (robot, start, duration) where ``slow`` (J, n) holds for longer than ``min_time``."""
-    out = []
-    J, n = slow.shape
-    dt = float(times[1] - times[0]) if J > 1 else 0.0
-    for r in range(n):
-        s = slow[:, r]
-        edges = np.diff(np.r_[0, s.astype(np.int8), 0])
-        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-            duration = (b - a) * dt
-            if duration > min_time:
-                out.append({"robot": r, "start": float(times[a]), "duration": duration})
-    return out

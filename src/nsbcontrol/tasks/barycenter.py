@@ -125,3 +125,8 @@ class Barycenter(Task):
 
     def rank(self, p: FloatArray) -> int:
         return 2
+
+    def log_values(self, t: float) -> dict[str, float]:
+        """The target σ_b,d (m): Fig. 7 of the paper draws it."""
+        sd = self.desired(t).sigma_d
+        return {"target_x": float(sd[0]), "target_y": float(sd[1])}

@@ -194,6 +194,9 @@ class Task(ABC):
 
     #: Short identifier used in reports and mission files.
     kind: str = "task"
+    #: A set-based (inequality) task keeps sigma within bounds and acts only at or beyond them;
+    #: its error is not a convergence target (see :mod:`nsbcontrol.tasks.set_based`).
+    set_based: bool = False
 
     def __init__(self, gain: ArrayLike = 1.0, target: Any = None,
                  target_rate: Callable[[float], ArrayLike] | None = None,
@@ -275,6 +278,17 @@ class Task(ABC):
         """The report parts of :meth:`level` (velocity, projector, error, rank)."""
         return LevelDetails(self.velocity(p, t, damping), lambda w: self.project(p, w),
                             self.sigma_tilde(p, t), self.rank(p), ())
+
+    # -- what a run's log records of the task ------------------------------------------------
+    def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],
+                     n: int) -> FloatArray | None:
+        """The task error split over the n robots (n,), m, or None for a task of the whole team.
+        Default: None."""
+        return None
+
+    def log_values(self, t: float) -> dict[str, float]:
+        """Named scalars of the task at time ``t`` worth logging (e.g. a moving target). Default: none."""
+        return {}
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"

@@ -129,6 +129,7 @@ class ObstacleAvoidance(Task):
 
     kind = "obstacle_avoidance"
     Spec = ObstacleAvoidanceSpec
+    set_based = True
 
     @classmethod
     def from_spec(cls, spec: ObstacleAvoidanceSpec, ctx: TaskContext) -> ObstacleAvoidance:
@@ -359,6 +360,15 @@ class ObstacleAvoidance(Task):
         order = np.lexsort((c.vehicle, c.order))
         return [DenseLevel(J[k:k + 1], rhs[k:k + 1], err[k:k + 1], one_sided, info[k])
                 for k in order]
+
+
+    def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],
+                     n: int) -> FloatArray:
+        """Per robot, the largest d − σ_o of its active obstacle tasks (m); NaN when none is active."""
+        out = np.full(n, np.nan)
+        for k, a in enumerate(active):
+            out[a.vehicle] = np.fmax(out[a.vehicle], sigma_tilde[k])
+        return out
 
 
 def _identity(w: FloatArray) -> FloatArray:

@@ -14,7 +14,7 @@ from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, mean_rows
 from ..registry import register_task
 from ..spec import XY, FieldIssue, Finite, Gain, Positive, Strict, TaskSpecBase, exactly_one
-from .base import Desired, Level, Task, TaskContext
+from .base import ActiveObstacle, Desired, Level, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 
@@ -193,3 +193,8 @@ class RigidFormation(Task):
 
     def rank(self, p: FloatArray) -> int:
         return 2 * len(p) - 2
+
+    def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],
+                     n: int) -> FloatArray:
+        """‖σ̃_f,i‖ of every robot (Fig. 6 of the paper), m."""
+        return np.asarray(np.linalg.norm(sigma_tilde.reshape(-1, 2), axis=1))

@@ -12,7 +12,7 @@ from matplotlib.patches import Circle as CirclePatch
 from numpy.typing import NDArray
 
 from ..errors import NSBError
-from .data import RunData
+from ..rundir import RunData
 from .figures import arena, data_bounds, new_figure, robot_colors
 
 #: Resolution of the animation frames (dots per inch of the 6 × 6 in figure).

@@ -7,22 +7,22 @@ from typing import Any
 
 import numpy as np
 
-from .data import RunData
+from ..rundir import RunData
 from .figures import DPI, new_figure
 
 
 def metrics_row(run: RunData) -> dict[str, Any]:
     s = run.summary
     row: dict[str, Any] = {"run": run.folder.name, "seed": run.mission.seed}
-    for k, ph in enumerate(s.get("phases", [])):
-        row[f"settling {k} (s)"] = ph.get("settling_time")
-    mr, mc = s.get("min_robot_distance"), s.get("min_obstacle_clearance")
-    row["min distance (m)"] = None if mr is None else mr["value"]
-    row["min clearance (m)"] = None if mc is None else mc["value"]
-    row["contacts"] = s["contacts"]["count"]
-    row["intrusions"] = s["intrusions"]["count"]
-    row["stalls"] = s["stalls"]["count"]
-    row["final formation (m)"] = s.get("final_formation_error")
+    for k, ph in enumerate(s.phases):
+        row[f"settling {k} (s)"] = ph.settling_time
+    mr, mc = s.min_robot_distance, s.min_obstacle_clearance
+    row["min distance (m)"] = None if mr is None else mr.value
+    row["min clearance (m)"] = None if mc is None else mc.value
+    row["contacts"] = s.contacts.count
+    row["intrusions"] = s.intrusions.count
+    row["stalls"] = s.stalls.count
+    row.update({f"final {name} (m)": err for name, err in s.final_errors.items()})
     return row
 
 

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 
 from ..obstacles import Circle, Point, Polygon
-from .data import RunData
+from ..rundir import RunData
 
 DPI = 150
 OBSTACLE_COLOR = "tab:blue"
@@ -102,13 +102,14 @@ def snapshot_times(run: RunData) -> list[float]:
     end = float(t[-1])
     events = run.event_times
     first_end = events[0] if events else end
-    avoiding = [float(t[j]) for j in range(len(t)) if t[j] < first_end
-                and any(any(s.startswith("obstacle") for s in row) for row in run.active[j])]
-    reached = run.summary["phases"][0].get("reached_at") if run.summary.get("phases") else None
+    near = np.asarray(run.avoiding("obstacle").any(axis=1), dtype=bool)
+    avoiding = [float(t[j]) for j in range(len(t)) if t[j] < first_end and near[j]]
+    phases = run.summary.phases
+    reached = phases[0].reached_at if phases else None
     out = [0.0, avoiding[len(avoiding) // 2] if avoiding else first_end / 4,
            reached if reached is not None else first_end * 0.9]
     if events:
-        out.append(events[0] + 0.3 * (run.summary["phases"][1].get("settling_time") or 10.0))
+        out.append(events[0] + 0.3 * (phases[1].settling_time or 10.0))
     out.append(end)
     return out
 
@@ -228,9 +229,10 @@ def fig_activity(run: RunData) -> Figure:
     """When each robot's obstacle tasks were active: environment obstacles and other robots."""
     fig, ax = new_figure(figsize=(7.5, max(2.4, 0.6 + 0.3 * run.n)))
     dt = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 1.0
+    sources = {s: run.avoiding(s) for s in ("obstacle", "robot")}
     for i in range(run.n):
         for source, color, off in (("obstacle", OBSTACLE_COLOR, 0.0), ("robot", "tab:orange", 0.4)):
-            on = np.array([any(s.startswith(source) for s in run.active[j][i]) for j in range(len(run.t))])
+            on = sources[source][:, i]
             starts = np.flatnonzero(np.diff(np.r_[0, on.astype(int)]) == 1)
             ends = np.flatnonzero(np.diff(np.r_[on.astype(int), 0]) == -1)
             ax.broken_barh([(run.t[a], (b - a + 1) * dt) for a, b in zip(starts, ends, strict=True)],
@@ -266,6 +268,24 @@ def fig_commands(run: RunData) -> Figure:
     return _time_panels(fig, axes, run, "commands and their limits (red dashed)")
 
 
+def fig_task_errors(run: RunData) -> Figure:
+    """Every task's error norm ‖σ̃‖ over time, one panel per task, in priority order (any task,
+    plug-ins included; a set-based task's error is its violation, zero while it is inactive)."""
+    levels = list(run.log.levels.items())
+    fig, axes = new_figure(max(1, len(levels)), 1, figsize=(7.5, 1.2 + 1.5 * max(1, len(levels))),
+                           sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    for ax, (name, lv) in zip(axes, levels, strict=False):
+        ax.plot(run.t, lv.error, color="k", lw=1, label="measured")
+        if run.log.truth and np.isfinite(lv.true_error).any():
+            ax.plot(run.t, lv.true_error, color="tab:blue", lw=0.8, ls="--", label="true")
+        ax.set_ylabel(f"‖σ̃‖ {name}", fontsize=8)
+        ax.set_yscale("symlog", linthresh=1e-3)
+    axes[-1].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t (s)")
+    return _time_panels(fig, axes, run, "task errors, highest priority first")
+
+
 #: File stem → figure function, in report order.
 FIGURES: dict[str, Callable[[RunData], Figure]] = {
     "fig4_snapshots": fig_snapshots,
@@ -275,6 +295,7 @@ FIGURES: dict[str, Callable[[RunData], Figure]] = {
     "distances": fig_distances,
     "obstacle_activity": fig_activity,
     "commands": fig_commands,
+    "task_errors": fig_task_errors,
 }
 
 

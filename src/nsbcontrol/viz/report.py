@@ -5,66 +5,39 @@ from __future__ import annotations
 import base64
 import html
 from pathlib import Path
-from typing import Any
 
-from .. import __version__
 from ..files import write_atomic
 from ..mission.loader import dump_mission
-from .data import RunData
+from ..rundir import RunData
+from ..summary import summary_sections
 from .figures import FIGURES
 
 
-def _fmt(x: Any, unit: str = " m", digits: int = 3) -> str:
-    return "—" if x is None else f"{x:.{digits}f}{unit}"
-
-
-def verdict(summary: dict[str, Any]) -> tuple[bool, str]:
-    """(safe and converged, a one-line verdict)."""
-    contacts = summary["contacts"]["count"]
-    phases = summary.get("phases", [])
-    converged = all(ph.get("reached_at") is not None for ph in phases)
-    words = ["no contact" if not contacts else f"{contacts} contact(s)",
-             "every phase converged" if converged else "not every phase converged"]
-    if summary["stalls"]["count"]:
-        words.append(f"{summary['stalls']['count']} stall(s)")
-    return (not contacts and converged), ", ".join(words)
-
-
-def _rows(rows: list[tuple[str, str]]) -> str:
+def _rows(rows: list[list[str]]) -> str:
     return "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
+
+
+def _table(rows: list[list[str]]) -> str:
+    """A header row, then data rows."""
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:])
+    return f"<tr>{head}</tr>{body}"
 
 
 def build_report(run: RunData) -> str:
     s, m = run.summary, run.mission
-    ok, text = verdict(s)
-    phases = "".join(
-        f"<tr><td>{k}</td><td>{ph['start']:g}</td><td>{html.escape(ph.get('event') or 'start')}</td>"
-        f"<td>{_fmt(ph.get('reached_at'), ' s', 1)}</td>"
-        f"<td>{_fmt(ph.get('settling_time'), ' s', 1)}</td></tr>"
-        for k, ph in enumerate(s.get("phases", [])))
-    mr, mc, it = s.get("min_robot_distance"), s.get("min_obstacle_clearance"), s["intrusions"]
-    safety = _rows([
-        ("min robot–robot centre distance", "—" if mr is None else
-         f"{mr['value']:.3f} m (robots {mr['robots']}, t = {mr['t']:.2f} s)"),
-        ("min robot–obstacle clearance (rim)", "—" if mc is None else
-         f"{mc['value']:.3f} m (robot {mc['robot']}, obstacle {mc['obstacle']}, t = {mc['t']:.2f} s)"),
-        ("contacts", str(s["contacts"]["count"])),
-        ("safety-area intrusions",
-         f"{it['count']} ({it['total_time']:.1f} s in all, deepest {it['deepest'] * 100:.1f} cm)"),
-        ("stalls", str(s["stalls"]["count"])),
-        ("saturated commands (v / ω)",
-         f"{s['saturations']['v']} / {s['saturations']['omega']} of {s['saturations']['samples']}"),
-        ("final formation error (max over robots)", _fmt(s.get("final_formation_error"))),
-        ("final barycenter error", _fmt(s.get("final_barycenter_error"))),
-    ])
-    about = _rows([
+    ok, text = s.verdict()
+    sections = summary_sections(s, m)
+    phases = _table(sections["phases"])
+    safety = _rows(sections["safety"])
+    about = _rows([list(row) for row in [
         ("mission", m.name), ("description", m.description or "—"), ("seed", str(m.seed)),
         ("robots", f"{m.robots.count} × {m.robots.model}"), ("duration", f"{m.duration:g} s"),
         ("control / measurement / physics",
          f"{m.timing.control_period:g} / {m.timing.measurement_period:g} / {m.timing.physics_step:g} s"),
         ("tasks (highest priority first)", " > ".join(t.name for t in m.tasks)),
-        ("nsbcontrol", s.get("nsbcontrol", __version__)),
-    ])
+        ("nsbcontrol", s.nsbcontrol),
+    ]])
     figures = []
     for stem in FIGURES:
         png = run.folder / f"{stem}.png"
@@ -88,8 +61,7 @@ pre {{ background: #f7f7f7; padding: 0.8rem; overflow-x: auto; font-size: 0.8rem
 <p class="verdict" id="verdict">Verdict: {html.escape(text)}</p>
 <h2>Mission</h2><table id="mission">{about}</table>
 <h2>Convergence</h2>
-<table id="phases"><tr><th>phase</th><th>starts (s)</th><th>event</th><th>reached and held at</th>
-<th>settling</th></tr>{phases}</table>
+<table id="phases">{phases}</table>
 <h2>Safety</h2><table id="safety">{safety}</table>
 <h2>Figures</h2>
 {"".join(figures)}

@@ -1,0 +1,199 @@
+"""A run folder: written once by a run (mission.yaml, log.parquet, summary.json), read back, rendered.
+
+:func:`write_run` writes a simulated run; :class:`RunData` reads any run folder (simulated or
+live) from its files alone; :func:`render` draws every figure, report.html and the exports from
+it — the one pipeline behind ``nsb run``, ``nsb report``, ``nsb live`` and the tests.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import NSBError
+from .files import write_atomic
+from .mission import Mission, dump_mission, load_mission
+from .mission.build import build_model, build_obstacles
+from .obstacles import Obstacle
+from .robots import RobotModel
+from .sim.log import Log
+from .summary import RunSummary
+
+if TYPE_CHECKING:
+    from .sim.engine import SimulationResult
+
+FloatArray = NDArray[np.float64]
+
+
+def default_run_dir(name: str, root: str | Path = "runs") -> Path:
+    """``runs/<name>-<YYYYmmdd-HHMMSS>`` (a numeric suffix if it exists already)."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "mission"
+    base = Path(root) / f"{safe}-{datetime.now():%Y%m%d-%H%M%S}"
+    out, k = base, 1
+    while out.exists():
+        out, k = base.with_name(f"{base.name}-{k}"), k + 1
+    return out
+
+
+def make_run_dir(out: str | Path) -> Path:
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise NSBError(f"--out {out}: cannot create the run folder ({exc.strerror})") from None
+    return out
+
+
+def write_mission(mission: Mission, path: Path, header: str) -> None:
+    """The resolved mission (every default filled in) with the package version, atomically."""
+    from . import __version__
+
+    write_atomic(path, dump_mission(mission.model_copy(update={"nsbcontrol": __version__}), header))
+
+
+def write_run(result: SimulationResult, out: str | Path) -> Path:
+    """Write ``mission.yaml``, ``log.parquet`` and ``summary.json`` into ``out`` (created)."""
+    from . import __version__
+
+    out = make_run_dir(out)
+    write_mission(result.mission, out / "mission.yaml",
+                  f"# Resolved mission written by nsbcontrol {__version__} (seed {result.mission.seed}).\n"
+                  "# Every default is filled in: `nsb run` on this file repeats the run exactly.\n")
+    result.log.save(out / "log.parquet")
+    result.summary.save(out / "summary.json")
+    return out
+
+
+@dataclass
+class RunData:
+    """A run read back from its folder: the mission, the summary, the log, and what the figures
+    need from them (arrays [step, robot, …], SI units)."""
+
+    folder: Path
+    mission: Mission
+    summary: RunSummary
+    log: Log
+    model: RobotModel
+    obstacles: list[Obstacle]
+
+    @classmethod
+    def from_result(cls, result: SimulationResult, folder: str | Path | None = None) -> RunData:
+        """A run in memory (drawn without files; ``folder`` is where figures would be written)."""
+        m = result.mission
+        return cls(Path(folder) if folder is not None else Path("."), m, result.summary, result.log,
+                   build_model(m.robots), build_obstacles(m))
+
+    @classmethod
+    def load(cls, folder: str | Path) -> RunData:
+        import pyarrow.parquet as pq
+
+        folder = Path(folder)
+        for name in ("mission.yaml", "log.parquet", "summary.json"):
+            if not (folder / name).is_file():
+                raise NSBError(f"{folder}: not a run folder (no {name})")
+        mission = load_mission(folder / "mission.yaml")
+        summary = RunSummary.load(folder / "summary.json")
+        log = Log.from_table(pq.read_table(folder / "log.parquet"), mission.robots.count)
+        return cls(folder, mission, summary, log, build_model(mission.robots), build_obstacles(mission))
+
+    # -- what the figures draw -------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return self.log.n
+
+    @property
+    def t(self) -> FloatArray:
+        return self.log.t
+
+    @property
+    def pose(self) -> FloatArray:
+        """True poses (J, n, 3), or the measured ones for a run without ground truth (live)."""
+        return self.log.pose if self.log.truth else self.log.measured
+
+    @property
+    def measured(self) -> FloatArray:
+        return self.log.measured
+
+    @property
+    def v(self) -> FloatArray:
+        return self.log.v
+
+    @property
+    def omega(self) -> FloatArray:
+        return self.log.omega
+
+    @property
+    def failed(self) -> NDArray[np.bool_]:
+        return self.log.failed
+
+    @property
+    def formation_error(self) -> FloatArray:
+        """‖σ̃_f,i‖ per robot (J, n) of the rigid formation (true poses where known); NaN without one."""
+        lv = self.log.level_of_kind("rigid_formation")
+        if lv is None:
+            return np.full(self.log.v.shape, np.nan)
+        return lv.true_robot_error if self.log.truth else lv.robot_error
+
+    @property
+    def barycenter_target(self) -> FloatArray:
+        """σ_b,d (J, 2) of the barycenter task; NaN without one."""
+        lv = self.log.level_of_kind("barycenter")
+        if lv is None or "target_x" not in lv.values:
+            return np.full((len(self.t), 2), np.nan)
+        return np.stack([lv.values["target_x"], lv.values["target_y"]], axis=1)
+
+    @property
+    def safety_distance(self) -> float | None:
+        for t in self.mission.tasks:
+            if t.kind == "obstacle_avoidance":
+                return float(t.spec.safety_distance)
+        return None
+
+    @property
+    def event_times(self) -> list[float]:
+        return [ph.start for ph in self.summary.phases[1:]]
+
+    def avoiding(self, source: str) -> NDArray[np.bool_]:
+        """(J, n): robot i had an active obstacle task on ``source`` ("obstacle" or "robot") at step j."""
+        rows = [[any(a.source == source for a in items) for items in row] for row in self.log.active]
+        return np.array(rows, dtype=bool).reshape(len(self.t), self.n)
+
+    def barycenter(self) -> FloatArray:
+        """Actual barycenter (J, 2) of the working robots' controlled points."""
+        pts = np.stack([self.model.control_points(p) for p in self.pose])
+        w = (~self.failed).astype(float)
+        return np.asarray((pts * w[..., None]).sum(axis=1) / np.maximum(w.sum(axis=1), 1)[:, None])
+
+
+def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
+           animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
+    """Draw a run folder's figures and report.html (``report``), write log.mcap (``mcap``) and
+    log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files written."""
+    run = RunData.load(folder)
+    written: list[Path] = []
+    if report:
+        from .viz import write_figures, write_report
+
+        written += write_figures(run)
+        written.append(write_report(run))
+    if mcap:
+        from .export.mcap import write_mcap
+
+        written.append(write_mcap(run))
+    if csv:
+        from .export.csv import write_csv
+
+        written.append(write_csv(run))
+    if animation is not None:
+        if animation not in ("gif", "mp4"):
+            raise NSBError(f"--video: expected gif or mp4, got {animation!r}")
+        from .viz.animate import animate
+
+        written.append(animate(run, run.folder / f"animation.{animation}", fps=fps, speed=speed))
+    return written

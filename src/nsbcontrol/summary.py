@@ -1,0 +1,346 @@
+"""A run's summary as typed records (summary.json, with a schema version): computed, saved, read, shown.
+
+:func:`summarize` turns a run's log and safety monitor into a :class:`RunSummary`;
+:meth:`RunSummary.save` / :meth:`RunSummary.load` write and read ``summary.json`` (validated by
+pydantic from the dataclasses below, so a file that does not fit says where);
+:func:`summary_sections` is the one formatter behind the console tables and the HTML report.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from pydantic import TypeAdapter, ValidationError
+
+from .errors import NSBError
+from .files import json_safe, write_json
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from .mission.schema import Mission
+    from .sim.log import Log
+
+#: Version of the summary.json layout; :meth:`RunSummary.load` refuses other versions.
+SUMMARY_SCHEMA_VERSION = 2
+
+
+@dataclass(frozen=True)
+class Phase:
+    """A phase of the mission (every event starts one) and when its targets were reached and held."""
+
+    start: float
+    end: float
+    event: str | None
+    reached_at: float | None
+    settling_time: float | None
+
+
+@dataclass(frozen=True)
+class RobotPairDistance:
+    value: float
+    robots: list[int]
+    t: float
+
+
+@dataclass(frozen=True)
+class Clearance:
+    value: float
+    robot: int
+    obstacle: int
+    t: float
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """Intervals during which a condition held (contacts, intrusions): how many, for how long in
+    all (s), the deepest (m), and the first ones (keys and start times)."""
+
+    count: int
+    total_time: float
+    deepest: float
+    first: list[dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class Contacts:
+    count: int
+    robot_robot: Episodes
+    robot_obstacle: Episodes
+
+
+@dataclass(frozen=True)
+class Intrusions:
+    count: int
+    total_time: float
+    deepest: float
+    robot_robot: Episodes
+    robot_obstacle: Episodes
+
+
+@dataclass(frozen=True)
+class Stall:
+    robot: int
+    start: float
+    duration: float
+
+
+@dataclass(frozen=True)
+class Stalls:
+    count: int
+    episodes: list[Stall]
+
+
+@dataclass(frozen=True)
+class Saturations:
+    v: int
+    omega: int
+    samples: int
+
+
+@dataclass(frozen=True)
+class AvoidanceTime:
+    """How long (s) robot ``robot`` had an active obstacle task on ``source`` ``index``."""
+
+    robot: int
+    source: str
+    index: int
+    time: float
+
+
+@dataclass(frozen=True)
+class LoopReport:
+    """A live run's control loop: period, jitter, missed deadlines (s)."""
+
+    target_period: float
+    steps: int
+    mean_period: float | None
+    jitter: float | None
+    max_period: float | None
+    missed_deadlines: int
+    max_compute: float | None
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """The metrics of one run (simulated or live), as written to ``summary.json``.
+
+    ``final_errors`` maps each equality task to its final convergence error (the largest robot
+    error of a task that splits over robots, e.g. the formation; the norm otherwise), m;
+    ``final_robot_errors`` gives the per-robot errors of the tasks that have them.
+    """
+
+    mission: str
+    seed: int
+    nsbcontrol: str
+    duration: float
+    robots: int
+    model: str
+    initial_poses: list[list[float]]
+    phases: list[Phase]
+    min_robot_distance: RobotPairDistance | None
+    min_obstacle_clearance: Clearance | None
+    contacts: Contacts
+    intrusions: Intrusions
+    stalls: Stalls
+    saturations: Saturations
+    avoidance: list[AvoidanceTime]
+    failed: list[int]
+    final_errors: dict[str, float | None]
+    final_robot_errors: dict[str, list[float | None]]
+    wall_time: float
+    live: bool = False
+    loop: LoopReport | None = None
+    halted: str | None = None
+    stop_failures: list[str] = field(default_factory=list)
+    schema_version: int = SUMMARY_SCHEMA_VERSION
+
+    # -- reading ---------------------------------------------------------------------------------
+    @property
+    def converged(self) -> bool:
+        """Every phase reached its targets and held them to its end."""
+        return all(ph.reached_at is not None for ph in self.phases)
+
+    def verdict(self) -> tuple[bool, str]:
+        """(safe and converged, a one-line verdict)."""
+        c = self.contacts.count
+        words = ["no contact" if not c else f"{c} contact(s)",
+                 "every phase converged" if self.converged else "not every phase converged"]
+        if self.stalls.count:
+            words.append(f"{self.stalls.count} stall(s)")
+        if self.halted:
+            words.append(f"halted: {self.halted}")
+        return (not c and self.converged and not self.halted), ", ".join(words)
+
+    # -- files -----------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (what summary.json holds; NaN and inf as None)."""
+        out: dict[str, Any] = json_safe(asdict(self))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "summary") -> RunSummary:
+        """Validate plain data as a summary; a wrong version or field raises NSBError naming it."""
+        version = data.get("schema_version", SUMMARY_SCHEMA_VERSION) if isinstance(data, dict) else None
+        if version is not None and version != SUMMARY_SCHEMA_VERSION:
+            raise NSBError(f"{source}: summary schema_version {data.get('schema_version')!r}; this "
+                           f"nsbcontrol reads version {SUMMARY_SCHEMA_VERSION} (re-run the mission)")
+        try:
+            summary: RunSummary = _ADAPTER.validate_python(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise NSBError(f"{source}: {where}: {err['msg']}") from None
+        return summary
+
+    def save(self, path: str | Path) -> None:
+        """Write ``summary.json`` atomically."""
+        write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path) -> RunSummary:
+        p = Path(path)
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise NSBError(f"{p}: cannot read the summary ({exc})") from None
+        return cls.from_dict(data, str(p))
+
+
+_ADAPTER: TypeAdapter[RunSummary] = TypeAdapter(RunSummary)
+
+
+# -- computing ------------------------------------------------------------------------------------
+def reached_at(times: NDArray[np.float64], ok: NDArray[np.bool_]) -> float | None:
+    """First time from which ``ok`` holds until the end of the series (None if it never settles)."""
+    if len(ok) == 0 or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return float(times[0] if len(bad) == 0 else times[bad[-1] + 1])
+
+
+def stall_episodes(times: NDArray[np.float64], slow: NDArray[np.bool_], min_time: float) -> list[Stall]:
+    """Episodes (robot, start, duration) where ``slow`` (J, n) holds for longer than ``min_time``."""
+    out = []
+    J, n = slow.shape
+    dt = float(times[1] - times[0]) if J > 1 else 0.0
+    for r in range(n):
+        s = slow[:, r]
+        edges = np.diff(np.r_[0, s.astype(np.int8), 0])
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            duration = (b - a) * dt
+            if duration > min_time:
+                out.append(Stall(r, float(times[a]), duration))
+    return out
+
+
+def summarize(mission: Mission, log: Log, safety: dict[str, Any],
+              phase_starts: list[tuple[float, str | None]], failed: list[int], model: str,
+              start: NDArray[np.float64], wall: float, **live: Any) -> RunSummary:
+    """The run's metrics from its log and safety monitor report (``SafetyMonitor.report()``).
+
+    A phase's targets are reached when every equality task's convergence error is below the
+    mission's tolerance (on the true poses where the world knows them, else on the measured
+    ones), and held from then to the end of the phase. A stall is a robot slower than
+    ``stall_speed`` whose largest robot error exceeds ``stall_error`` for longer than ``stall_time``.
+    """
+    m = mission.metrics
+    times = log.t
+    goals = {name: lv for name, lv in log.levels.items() if not lv.set_based}
+    conv = {name: lv.convergence_error(log.truth) for name, lv in goals.items()}
+    ok = np.ones(len(times), dtype=bool)
+    for err in conv.values():
+        if np.isfinite(err).any():
+            ok &= np.nan_to_num(err, nan=0.0) < m.tolerance
+    phases = []
+    bounds = [s for s, _ in phase_starts] + [mission.duration]
+    for k, (t0, why) in enumerate(phase_starts):
+        sel = (times >= t0 - 1e-9) & (times < bounds[k + 1] - 1e-9)
+        r = reached_at(times[sel], ok[sel])
+        phases.append(Phase(t0, bounds[k + 1], why, r, None if r is None else r - t0))
+    robot_err = np.zeros(log.v.shape)
+    for lv in goals.values():
+        if lv.per_robot:
+            per = lv.true_robot_error if log.truth else lv.robot_error
+            robot_err = np.fmax(robot_err, np.nan_to_num(per, nan=0.0))
+    slow = (np.abs(log.v) < m.stall_speed) & (robot_err > m.stall_error) & ~log.failed
+    stalls = stall_episodes(times, slow, m.stall_time)
+    avoid: dict[tuple[int, str, int], float] = {}
+    T = mission.timing.control_period
+    for row in log.active:
+        for r, items in enumerate(row):
+            for a in items:
+                key = (r, a.source, a.index)
+                avoid[key] = avoid.get(key, 0.0) + T
+
+    def last(x: NDArray[np.float64]) -> float | None:
+        return float(x[-1]) if len(x) and np.isfinite(x[-1]) else None
+
+    return RunSummary.from_dict({
+        "mission": mission.name, "seed": mission.seed, "nsbcontrol": _version(),
+        "duration": mission.duration, "robots": mission.robots.count, "model": model,
+        "initial_poses": start.round(6).tolist(), "phases": [asdict(p) for p in phases],
+        **safety,
+        "stalls": {"count": len(stalls), "episodes": [asdict(s) for s in stalls]},
+        "saturations": {"v": int(log.saturated_v.sum()), "omega": int(log.saturated_omega.sum()),
+                        "samples": int(log.saturated_v.size)},
+        "avoidance": [{"robot": r, "source": s, "index": i, "time": round(v, 6)}
+                      for (r, s, i), v in sorted(avoid.items())],
+        "failed": sorted(failed),
+        "final_errors": {name: last(err) for name, err in conv.items()},
+        "final_robot_errors": {name: _final_robot_errors(lv, log.truth) for name, lv in goals.items()
+                               if lv.per_robot},
+        "wall_time": time.perf_counter() - wall,
+        **live,
+    })
+
+
+def _final_robot_errors(lv: Any, truth: bool) -> list[float | None]:
+    per = lv.true_robot_error if truth else lv.robot_error
+    return [None if not np.isfinite(x) else float(x) for x in (per[-1] if len(per) else [])]
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+# -- reading it to a person -----------------------------------------------------------------------
+def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
+    return "—" if x is None else f"{x:.{digits}f}{unit}"
+
+
+def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str]]]:
+    """The summary as tables of text (the console and report.html both show these):
+    ``phases`` (a header row, then one row per phase) and ``safety`` (label, value rows)."""
+    phases = [["phase", "starts (s)", "event", "reached and held at (s)", "settling (s)"]]
+    for k, ph in enumerate(s.phases):
+        phases.append([str(k), f"{ph.start:g}", ph.event or "start", _fmt(ph.reached_at, digits=1),
+                       _fmt(ph.settling_time, digits=1)])
+    mr, mc, it, sat = s.min_robot_distance, s.min_obstacle_clearance, s.intrusions, s.saturations
+    m = mission.metrics
+    safety = [
+        ["min robot–robot centre distance",
+         "—" if mr is None else f"{mr.value:.3f} m (robots {mr.robots}, t = {mr.t:.2f} s)"],
+        ["min robot–obstacle clearance (rim)",
+         "—" if mc is None else
+         f"{mc.value:.3f} m (robot {mc.robot}, obstacle {mc.obstacle}, t = {mc.t:.2f} s)"],
+        ["contacts", str(s.contacts.count)],
+        ["safety-area intrusions",
+         f"{it.count} ({it.total_time:.1f} s in all, deepest {it.deepest * 100:.1f} cm)"],
+        [f"stalls (slow with a large error > {m.stall_time:g} s)", str(s.stalls.count)],
+        ["saturated commands (v / ω)", f"{sat.v} / {sat.omega} of {sat.samples}"],
+    ]
+    safety += [[f"final error: {name}", _fmt(err, " m")] for name, err in s.final_errors.items()]
+    if s.loop is not None:
+        lp = s.loop
+        safety.append(["control loop", f"mean period {_fmt(lp.mean_period, ' s', 4)}, jitter "
+                                       f"{_fmt(lp.jitter, ' s', 4)}, {lp.missed_deadlines} missed "
+                                       "deadlines"])
+    return {"phases": phases, "safety": safety}

@@ -1,0 +1,129 @@
+"""Run artefacts: the log's one column schema both ways, the typed summary and its file, the metrics
+helpers and the safety monitor against hand-made geometry, and a result in a notebook."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nsbcontrol.errors import NSBError
+from nsbcontrol.mission import example_text, loads_mission
+from nsbcontrol.obstacles import Segment
+from nsbcontrol.rundir import RunData, write_run
+from nsbcontrol.sim import simulate
+from nsbcontrol.sim.log import COLUMNS, Log
+from nsbcontrol.sim.metrics import DENSE_PAIRS_MAX, SafetyMonitor
+from nsbcontrol.summary import SUMMARY_SCHEMA_VERSION, RunSummary, reached_at, stall_episodes
+
+
+@pytest.fixture(scope="module")
+def short_run():  # type: ignore[no-untyped-def]
+    text = example_text("paper").replace("duration: 100.0", "duration: 12.0").replace("at: 50.0", "at: 6.0")
+    return simulate(loads_mission(text))
+
+
+def test_log_table_round_trips_through_one_schema(short_run) -> None:  # type: ignore[no-untyped-def]
+    table = short_run.log.table()
+    assert table.column_names[:len(COLUMNS)] == [c.name for c in COLUMNS]
+    back = Log.from_table(table, short_run.mission.robots.count)
+    assert back.table().equals(table)
+    np.testing.assert_array_equal(back.pose, short_run.log.pose)
+    assert back.active == short_run.log.active and any(a for row in back.active for a in row)
+    assert set(back.levels) == {"obstacle_avoidance", "barycenter", "rigid_formation"}
+    assert back.levels["obstacle_avoidance"].set_based and back.levels["rigid_formation"].per_robot
+    # a step's rows: the generic per-task error is the norm of the composition's error vector
+    lv = back.levels["rigid_formation"]
+    np.testing.assert_allclose(lv.error, np.sqrt(np.nansum(lv.robot_error ** 2, axis=1)), rtol=1e-12)
+
+
+def test_summary_file_round_trip_and_version(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    s = short_run.summary
+    path = tmp_path / "summary.json"
+    s.save(path)
+    again = RunSummary.load(path)
+    assert again == s and again.schema_version == SUMMARY_SCHEMA_VERSION
+    data = json.loads(path.read_text())
+    data["schema_version"] = 1
+    with pytest.raises(NSBError, match="schema_version 1"):
+        RunSummary.from_dict(data)
+    del data["schema_version"], data["contacts"]
+    with pytest.raises(NSBError, match="contacts"):
+        RunSummary.from_dict(data)
+
+
+def test_reached_at_and_stall_episodes_closed_cases() -> None:
+    t = np.arange(10) * 0.5
+    assert reached_at(t, np.array([0, 0, 1, 0, 1, 1, 1, 1, 1, 1], bool)) == 2.0   # held from t[4]
+    assert reached_at(t, np.ones(10, bool)) == 0.0
+    assert reached_at(t, np.r_[np.ones(9), 0].astype(bool)) is None             # not held to the end
+    assert reached_at(t[:0], np.zeros(0, bool)) is None
+    slow = np.zeros((10, 2), bool)
+    slow[1:6, 0] = True          # 5 steps = 2.5 s
+    slow[7:9, 1] = True          # 1 s
+    eps = stall_episodes(t, slow, 2.0)
+    assert [(e.robot, e.start, e.duration) for e in eps] == [(0, 0.5, 2.5)]
+    assert stall_episodes(t, slow, 0.5)[1].duration == 1.0
+
+
+def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:
+    """Two robots approaching head-on and a third driving up to a segment, at known speeds: episode
+    counts, depths and first times follow from the geometry."""
+    seg = Segment((0.0, 1.0), (1.0, 1.0))
+    mon = SafetyMonitor([seg], n=3, body_radius=0.04, safety_distance=0.16, intrusion_tolerance=0.01,
+                        avoid_robots=True)
+    dt = 0.01
+    t = np.arange(1, 101) * dt
+    xy = np.zeros((100, 3, 2))
+    xy[:, 0, 0] = 0.2 + 0.5 * t            # robot 0 → +x
+    xy[:, 1, 0] = 0.8 - 0.5 * t            # robot 1 → −x: centre distance 0.6 − t
+    xy[:, :2, 1] = 0.3
+    xy[:, 2] = np.stack([np.full(100, 0.5), 0.7 + 0.3 * t], axis=1)    # robot 2 → the segment at y = 1
+    mon.observe(0.0, dt, xy[:50])          # in two blocks: an episode spans them
+    mon.observe(0.5, dt, xy[50:])
+    r = mon.report()
+    dist = np.hypot(*(xy[:, 0] - xy[:, 1]).T)
+    assert r["min_robot_distance"]["value"] == pytest.approx(dist.min())
+    contact = dist < 0.08
+    assert r["contacts"]["robot_robot"]["count"] == 1
+    assert r["contacts"]["robot_robot"]["first"][0]["t"] == pytest.approx(t[np.argmax(contact)])
+    assert r["contacts"]["robot_robot"]["total_time"] == pytest.approx(contact.sum() * dt)
+    assert r["contacts"]["robot_robot"]["deepest"] == pytest.approx((0.08 - dist).max())
+    intr = dist < 0.15
+    assert r["intrusions"]["robot_robot"]["total_time"] == pytest.approx(intr.sum() * dt)
+    gap = 1.0 - xy[:, 2, 1]                  # robot 2's centre to the segment
+    assert r["min_obstacle_clearance"]["value"] == pytest.approx(gap.min() - 0.04)
+    assert r["contacts"]["robot_obstacle"]["count"] == 1 and (gap < 0.04).any()
+    assert r["intrusions"]["robot_obstacle"]["total_time"] == pytest.approx((gap < 0.15).sum() * dt)
+
+
+def test_safety_monitor_large_team_path_equals_dense() -> None:
+    rng = np.random.default_rng(4)
+    n = DENSE_PAIRS_MAX + 6
+    xy = rng.uniform(0, 1.2, (30, n, 2)) + np.linspace(0, 0.05, 30)[:, None, None]
+    dense = SafetyMonitor([], n, 0.04, 0.16, 0.01, True)
+    dense._pairs = np.stack(np.triu_indices(n, 1), axis=1)      # force the all-pairs path
+    large = SafetyMonitor([], n, 0.04, 0.16, 0.01, True)
+    assert large._pairs is None
+    dense.observe(0.0, 0.01, xy)
+    large.observe(0.0, 0.01, xy)
+    a, b = dense.report(), large.report()
+    assert a["min_robot_distance"]["value"] == pytest.approx(b["min_robot_distance"]["value"])
+    for kind in ("contacts", "intrusions"):
+        for key in ("count", "total_time", "deepest"):
+            assert a[kind]["robot_robot"][key] == pytest.approx(b[kind]["robot_robot"][key]), (kind, key)
+    assert a["contacts"]["robot_robot"]["count"] > 0
+
+
+def test_result_in_a_notebook(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    html = short_run._repr_html_()
+    _, verdict = short_run.summary.verdict()
+    assert verdict in html and html.count("data:image/png;base64,") == 3
+    df = short_run.to_pandas()
+    assert len(df) == len(short_run.log.t) * 5 and "robot_error.rigid_formation" in df.columns
+    folder = write_run(short_run, tmp_path / "run")
+    run = RunData.load(folder)          # the files give back what the result holds
+    assert run.summary == short_run.summary
+    np.testing.assert_array_equal(run.formation_error, short_run.log.levels["rigid_formation"].true_robot_error)
