@@ -107,7 +107,7 @@ def test_closed_forms_equal_dense_defaults(cls: type[Task], damping: Damping | N
         t = float(rng.uniform(0, 10))
         dense_v = Task.velocity(task, p, t, damping)
         dense_N = Task.project(task, p, w)
-        if isinstance(task, ObstacleAvoidance):
+        if task.set_based:
             # nested per vehicle, not one stacked pseudo-inverse: compare with the dense nesting
             dense_v = np.zeros(2 * len(p))
             dense_N = w.copy()
@@ -117,7 +117,8 @@ def test_closed_forms_equal_dense_defaults(cls: type[Task], damping: Damping | N
                 dense_N = dense_N - P.exact @ (lvl.J @ dense_N)
         np.testing.assert_allclose(task.velocity(p, t, damping), dense_v, atol=1e-10)
         np.testing.assert_allclose(task.project(p, w), dense_N, atol=1e-10)
-        assert task.rank(p) == sum(pinv(lv.J).rank for lv in task.dense_levels(p, t))
+        rows = [lv.J for lv in task.dense_levels(p, t)]
+        assert task.rank(p) == (np.linalg.matrix_rank(np.vstack(rows)) if rows else 0)
 
 
 def test_user_task_needs_only_sigma_and_jacobian() -> None:

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _validate as v
 from .errors import ArgumentError, CompositionError
-from .linalg import Damping, as_damping, pinv
+from .linalg import Damping, as_damping, pinv, stacked_rank
 from .registry import COMPOSERS, RegistryError
 from .tasks.base import ActiveObstacle, DenseLevel, Task
 
@@ -187,7 +187,7 @@ def _nest_dense(subs: list[DenseLevel], w: FloatArray, damping: Damping | None) 
     kept: list[DenseLevel] = []
     steps: list[_DenseStep] = []
     for sub in reversed(subs):
-        if sub.one_sided and float(sub.J[0] @ w) >= float(sub.rhs[0]):
+        if sub.satisfied_by(w):
             continue
         P = pinv(sub.J, damping)
         v_i = P.J_pinv @ sub.rhs
@@ -231,7 +231,7 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
         vel = np.zeros_like(w)
         for s in reversed(steps):
             vel = s.v + (vel - s.J_pinv @ (s.J @ vel))
-        rank = sum(pinv(s.J).rank for s in steps)
+        rank = stacked_rank([s.J for s in steps])
         info = _by_vehicle(tuple(k.info for k in kept if k.info is not None))
         rows.append(Row(task, vel, _project_dense(higher, vel), _errors(kept), rank, info))
         higher.extend(steps)
@@ -267,7 +267,7 @@ def _strict_dense(tasks: list[Task], p: FloatArray, t: float,
             rank += P.rank
             J_A = np.vstack([J_A, sub.J])
             N_A = np.eye(n2) - pinv(J_A).exact @ J_A
-        own = _nest_dense([s._replace(one_sided=False) for s in subs], np.zeros(n2), damping)[0]
+        own = _nest_dense([s._replace(sense=0) for s in subs], np.zeros(n2), damping)[0]
         info = _by_vehicle(tuple(s.info for s in subs if s.info is not None))
         rows.append(Row(task, own, v_acc - start, _errors(subs), rank, info))
         active.extend(s.info for s in subs if s.info is not None)

@@ -125,3 +125,11 @@ def mean_rows(a: FloatArray) -> FloatArray:
     """
     out: FloatArray = _mean_weights(len(a)) @ a
     return out
+
+
+def stacked_rank(rows: list[FloatArray]) -> int:
+    """Rank of the Jacobians ``rows`` stacked (each (m_k, 2n)), with the pseudo-inverse's threshold:
+    the true rank of a level made of several rows (three obstacles around one robot: 2, not 3)."""
+    if not rows:
+        return 0
+    return pinv(np.vstack(rows)).rank

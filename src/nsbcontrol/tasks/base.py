@@ -171,15 +171,25 @@ class Level:
 class DenseLevel(NamedTuple):
     """A priority level in dense form: ``J`` (m, 2n), ``rhs = sigma_d_dot + Lambda sigma_tilde`` (m,).
 
-    A ``one_sided`` level (m = 1) is an inequality: it is skipped when the velocity ``w`` composed
-    below already gives ``J w ≥ rhs``. ``info`` identifies an obstacle task for reports.
+    ``sense`` makes a level (m = 1) an inequality of a set-based task: +1 keeps ``J w ≥ rhs`` (a
+    lower bound), −1 keeps ``J w ≤ rhs`` (an upper bound); such a level is skipped when the
+    velocity ``w`` composed below already satisfies it. 0 is an equality level. ``info`` identifies
+    an obstacle task for reports.
     """
 
     J: FloatArray
     rhs: FloatArray
     sigma_tilde: FloatArray
-    one_sided: bool = False
+    sense: int = 0
     info: ActiveObstacle | None = None
+
+    @property
+    def one_sided(self) -> bool:
+        return self.sense != 0
+
+    def satisfied_by(self, w: FloatArray) -> bool:
+        """An inequality level that ``w`` (2n,) already meets (never true for an equality)."""
+        return self.sense != 0 and self.sense * float(self.J[0] @ w) >= self.sense * float(self.rhs[0])
 
 
 class Task(ABC):

@@ -18,13 +18,13 @@ from ..linalg import Damping
 from ..obstacles import Obstacle, pack
 from ..registry import register_task
 from ..spec import Positive, TaskSpecBase
-from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, Task, TaskContext
+from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, TaskContext
+from .set_based import ACTIVATIONS, Activation, SetBasedTask
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-Activation = Literal["advancing", "distance"]
-ACTIVATIONS: tuple[str, ...] = ("advancing", "distance")
+__all__ = ["ACTIVATIONS", "Activation", "Candidates", "ObstacleAvoidance", "ObstacleAvoidanceSpec"]
 
 #: From this many robots on, robot–robot neighbours come from a KD-tree instead of all pairs.
 KDTREE_MIN_ROBOTS = 128
@@ -88,7 +88,7 @@ class ObstacleAvoidanceSpec(TaskSpecBase):
 
 
 @register_task
-class ObstacleAvoidance(Task):
+class ObstacleAvoidance(SetBasedTask):
     """Obstacle and collision avoidance, section III-C — a task per vehicle and obstacle.
 
     For vehicle i and an obstacle with closest point p_o:
@@ -129,7 +129,6 @@ class ObstacleAvoidance(Task):
 
     kind = "obstacle_avoidance"
     Spec = ObstacleAvoidanceSpec
-    set_based = True
 
     @classmethod
     def from_spec(cls, spec: ObstacleAvoidanceSpec, ctx: TaskContext) -> ObstacleAvoidance:
@@ -140,8 +139,8 @@ class ObstacleAvoidance(Task):
                  gain: float = 0.5, avoid_robots: bool = False,
                  activation: Activation = "advancing", name: str | None = None,
                  compiled: bool = True) -> None:
-        self.lambda_o = v.positive_scalar(gain, "ObstacleAvoidance.gain", TaskDefinitionError)
-        super().__init__(gain=self.lambda_o, name=name)
+        super().__init__(gain, activation, name)
+        self.lambda_o = float(self.Lambda)
         self.d = v.positive_scalar(safety_distance, "ObstacleAvoidance.safety_distance",
                                    TaskDefinitionError)
         obstacles = tuple(obstacles)
@@ -155,10 +154,6 @@ class ObstacleAvoidance(Task):
             raise TaskDefinitionError("ObstacleAvoidance.avoid_robots", "True or False",
                                       v.describe(avoid_robots))
         self.avoid_robots = avoid_robots
-        if activation not in ACTIVATIONS:
-            raise TaskDefinitionError("ObstacleAvoidance.activation", f"one of {ACTIVATIONS}",
-                                      repr(activation))
-        self.activation: Activation = activation
         # None selects the numpy reference path (user-defined obstacle types, or compiled=False)
         self._packed = pack(self.obstacles) if compiled else None
 
@@ -261,6 +256,15 @@ class ObstacleAvoidance(Task):
     def desired(self, t: float) -> Desired:
         return Desired(np.array([self.d]), np.zeros(1))
 
+    def bounds(self, p: FloatArray, t: float) -> tuple[FloatArray, FloatArray]:
+        """The set-based form: every candidate row keeps ``sigma_o ≥ d`` (no upper bound)."""
+        m = len(self.reference_candidates(p))
+        return np.full(m, self.d), np.full(m, np.inf)
+
+    def sigma_tilde(self, p: FloatArray, t: float = 0.0) -> FloatArray:
+        """``d − sigma_o`` of the candidates, in nesting order."""
+        return self.d - self.sigma(p)
+
     def frozen(self, p0: FloatArray) -> Callable[[FloatArray], FloatArray]:
         c = self.reference_candidates(p0)
         others = p0[np.where(c.source == 1, c.index, 0)]   # the other robots, frozen at p0
@@ -326,7 +330,7 @@ class ObstacleAvoidance(Task):
 
             active = c.active
             return LevelDetails(vel, project, self.d - c.distance[active],
-                                int(np.count_nonzero(active)), self.report_active(c))
+                                vehicle_rank(c.vehicle[active], c.normal[active]), self.report_active(c))
 
         return Level(self, out.reshape(-1), details)
 
@@ -341,7 +345,9 @@ class ObstacleAvoidance(Task):
         return self._nest(c, w.reshape(-1, 2), 0.0, with_task=False).reshape(-1)
 
     def rank(self, p: FloatArray) -> int:
-        return len(self.candidates(p).vehicle)
+        """Rank of the candidates' stacked rows: per vehicle, the rank of its normals (≤ 2)."""
+        c = self.candidates(p)
+        return vehicle_rank(c.vehicle, c.normal)
 
     # -- dense form ------------------------------------------------------------------------------
     def dense_levels(self, p: FloatArray, t: float,
@@ -355,10 +361,10 @@ class ObstacleAvoidance(Task):
         J = self._rows(c, len(p))
         err = self.d - c.distance
         rhs = self.lambda_o * err
-        one_sided = self.activation == "advancing"
+        sense = 1 if self.activation == "advancing" else 0     # σ_o ≥ d: a lower bound
         info = self.report_active(c)
         order = np.lexsort((c.vehicle, c.order))
-        return [DenseLevel(J[k:k + 1], rhs[k:k + 1], err[k:k + 1], one_sided, info[k])
+        return [DenseLevel(J[k:k + 1], rhs[k:k + 1], err[k:k + 1], sense, info[k])
                 for k in order]
 
 
@@ -369,6 +375,22 @@ class ObstacleAvoidance(Task):
         for k, a in enumerate(active):
             out[a.vehicle] = np.fmax(out[a.vehicle], sigma_tilde[k])
         return out
+
+
+def vehicle_rank(vehicle: IntArray, normal: FloatArray, tol: float = 1e-9) -> int:
+    """Rank of rows ``r̂ᵀ`` on their vehicles' columns: per vehicle 1 if all its normals are parallel,
+    2 if two of them are not (the rows of different vehicles are independent)."""
+    if len(vehicle) == 0:
+        return 0
+    order = np.argsort(vehicle, kind="stable")
+    v, nrm = vehicle[order], normal[order]
+    first = np.r_[True, v[1:] != v[:-1]]
+    ref = nrm[np.maximum.accumulate(np.where(first, np.arange(len(v)), 0))]   # each vehicle's first normal
+    cross = np.abs(ref[:, 0] * nrm[:, 1] - ref[:, 1] * nrm[:, 0]) > tol
+    vehicles = np.unique(v)
+    second = np.zeros(len(vehicles), dtype=bool)
+    second[np.searchsorted(vehicles, v[cross])] = True
+    return int(len(vehicles) + np.count_nonzero(second))
 
 
 def _identity(w: FloatArray) -> FloatArray:
