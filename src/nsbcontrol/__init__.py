@@ -2,7 +2,7 @@
 
 Public API: :func:`nsb_velocity`, :func:`compose`, the :mod:`~nsbcontrol.tasks`,
 :mod:`~nsbcontrol.obstacles` and :mod:`~nsbcontrol.formations` modules, :func:`load_mission` and
-:func:`simulate`, and the errors.
+:func:`simulate`, :func:`study` (Monte Carlo studies on Dask), the registries and the errors.
 """
 
 from importlib.metadata import PackageNotFoundError
@@ -19,6 +19,7 @@ from .errors import ArgumentError, CompositionError, MissionError, NSBError, Rob
 from .linalg import Damping
 from .mission import Mission, load_mission
 from .sim import simulate
+from .studies import StudyResult, study
 
 __all__ = [
     "ArgumentError",
@@ -30,6 +31,7 @@ __all__ = [
     "MissionError",
     "NSBError",
     "RobotIOError",
+    "StudyResult",
     "TaskDefinitionError",
     "__version__",
     "compose",
@@ -38,5 +40,6 @@ __all__ = [
     "nsb_velocity",
     "obstacles",
     "simulate",
+    "study",
     "tasks",
 ]

@@ -27,6 +27,24 @@ PluginOption = Annotated[list[str] | None, typer.Option(
                      "robot models can be used; repeatable. Installed plug-ins load by themselves.")]
 
 
+SetOption = Annotated[list[str] | None, typer.Option(
+    "--set", help="Change the mission: PATH=VALUE, a dotted path into the file "
+                  "(tasks.0.obstacle_avoidance.activation=distance); repeatable.")]
+
+
+def _with_sets(m: Mission, sets: list[str] | None) -> Mission:
+    """The mission with ``--set PATH=VALUE`` options applied (one value each), validated."""
+    if not sets:
+        return m
+    from .studies import make_variants, parse_set
+
+    settings = [parse_set(s) for s in sets]
+    for s in settings:
+        if len(s.values) != 1:
+            raise NSBError(f"--set {s.path}: one value here (`nsb study` takes several)")
+    return make_variants(m, settings)[0].mission
+
+
 def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     """A mission file, or the name of a shipped mission; the paper's mission by default."""
     from .registry import load_plugin
@@ -63,6 +81,7 @@ def run(
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
     plugin: PluginOption = None,
+    set_: SetOption = None,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
     from .rundir import default_run_dir, render, write_run
@@ -70,7 +89,7 @@ def run(
 
     if video not in ("gif", "mp4"):
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
-    m = _mission(mission, plugin)
+    m = _with_sets(_mission(mission, plugin), set_)
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
@@ -129,6 +148,73 @@ def report_cmd(
     data = RunData.load(run_dir)
     _report(data.summary, data.mission)
     console.print(f"wrote {len(written)} files into [bold]{run_dir}[/bold]")
+
+
+@app.command("study")
+def study_cmd(
+    mission: Annotated[str | None, typer.Argument(
+        help="Mission file, or a shipped mission's name. Default: the paper's.")] = None,
+    seeds: Annotated[str, typer.Option(help="Seeds: A:B (A to B−1), N (0 to N−1) or a,b,c.")] = "0:100",
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", help="A variant axis: PATH=V1,V2,… (dotted path into the mission file); repeatable, "
+                      "the study runs the Cartesian product.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        min=0, help="Worker processes of the local cluster (default: one per core; 0: in this "
+                    "process).")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="A Dask scheduler address (tcp://host:8786) to run on instead; default "
+             "$DASK_SCHEDULER_ADDRESS, else a local cluster.")] = None,
+    out: Annotated[Path | None, typer.Option(
+        help="Study folder (default runs/<name>-study-<time>/).")] = None,
+    resume: Annotated[bool, typer.Option(
+        help="Finish the study in --out without redoing finished runs.")] = False,
+    report: Annotated[bool, typer.Option(help="Write study.html and its plots.")] = True,
+    dashboard: Annotated[bool, typer.Option(help="Serve the Dask dashboard of the local cluster.")] = False,
+    chunk: Annotated[int | None, typer.Option(min=1, help="Seeds per task sent to a worker.")] = None,
+    plugin: PluginOption = None,
+) -> None:
+    """Monte Carlo study or sweep: runs × seeds on Dask; results.parquet, study.json, study.html."""
+    import os
+
+    from rich.progress import MofNCompleteColumn, TimeRemainingColumn
+
+    from .rundir import default_run_dir
+    from .studies import parse_seeds, study
+
+    m = _mission(mission, plugin)
+    seed_list = parse_seeds(seeds)
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    folder = out if out is not None else default_run_dir(f"{m.name}-study")
+    if resume and out is None:
+        raise NSBError("--resume: give the study's folder with --out")
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=err_console, transient=True) as bar:
+        task = bar.add_task(f"{m.name} study", total=None, failures=0)
+        result = study(m, seed_list, set_ or [], client=address, workers=workers, out=folder, resume=resume,
+                       report=report, chunk=chunk, mission_ref=mission or "paper", dashboard=dashboard,
+                       progress=lambda done, total, fails: bar.update(task, completed=done, total=total,
+                                                                      failures=fails))
+    table = Table(title=f"{m.name}: {len(seed_list)} seeds per variant (success: {_rule(m)})")
+    for col in ("variant", "success (95 % interval)", "contact runs", "first phase not reached", "errors"):
+        table.add_column(col, justify="right")
+    for s in result.stats:
+        lo, hi = s["interval_95"]
+        table.add_row(s["label"], f"{s['successes']}/{s['runs']} = {100 * (s['success_rate'] or 0):.1f} % "
+                                  f"({100 * lo:.1f}–{100 * hi:.1f} %)",
+                      str(s["contact_runs"]), str(s["phase0_not_reached"]), str(s["errors"]))
+    console.print(table)
+    if result.commands:
+        console.print(f"{len(result.commands)} failing runs; to reproduce one: {result.commands[0]}",
+                      highlight=False, markup=False)
+    console.print(f"study folder: [bold]{folder}[/bold]" + ("  (open study.html)" if report else ""))
+
+
+def _rule(m: Mission) -> str:
+    r = m.metrics.success
+    limits = ", ".join("—" if x is None else f"{x:g} s" for x in (r.phase_time_limits or []))
+    return (f"every phase reached{f' within {limits}' if limits else ''}, ≤ {r.max_contacts} contacts"
+            + (f", ≤ {r.max_stalls} stalls" if r.max_stalls is not None else ""))
 
 
 @app.command("compare")

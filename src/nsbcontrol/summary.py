@@ -177,6 +177,26 @@ class RunSummary:
             words.append(f"halted: {self.halted}")
         return (not c and self.converged and not self.halted), ", ".join(words)
 
+    def judge(self, mission: Mission) -> tuple[bool, str]:
+        """(success, the reasons when not) by the mission's ``metrics.success``: every phase reached
+        (within its time limit), contacts and stalls within their allowance, not halted."""
+        rule = mission.metrics.success
+        limits = rule.phase_time_limits or []
+        reasons = []
+        if self.contacts.count > rule.max_contacts:
+            reasons.append("contact")
+        for k, ph in enumerate(self.phases):
+            limit = limits[k] if k < len(limits) else None
+            if ph.reached_at is None:
+                reasons.append(f"phase {k} not reached")
+            elif limit is not None and ph.settling_time is not None and ph.settling_time > limit + 1e-9:
+                reasons.append(f"phase {k} late")
+        if rule.max_stalls is not None and self.stalls.count > rule.max_stalls:
+            reasons.append("stall")
+        if self.halted:
+            reasons.append("halted")
+        return not reasons, "; ".join(reasons)
+
     # -- files -----------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """Plain data (what summary.json holds; NaN and inf as None)."""

@@ -231,7 +231,19 @@ class EventSpec(Strict):
                     if getattr(self, k) is not None)
 
 
+class SuccessSpec(Strict):
+    """What counts as a successful run (the studies' success rate)."""
+
+    phase_time_limits: list[Positive | None] | None = Field(
+        None, description="Per phase, the longest time from its start to reaching its targets, s "
+                          "(null or missing: by the end of the phase).")
+    max_contacts: Annotated[int, Field(ge=0)] = Field(0, description="Contacts allowed.")
+    max_stalls: Annotated[int, Field(ge=0)] | None = Field(None, description="Stalls allowed (unset: any).")
+
+
 class MetricsSpec(Strict):
+    success: SuccessSpec = Field(default_factory=SuccessSpec,  # type: ignore[arg-type]
+                                 description="What counts as a successful run.")
     tolerance: Positive = Field(0.02, description="Formation and barycenter errors below this count as reached, m.")
     stall_speed: Positive = Field(0.005, description="A robot slower than this may be stalled, m/s.")
     stall_error: Positive = Field(0.05, description="... if its formation error is above this, m ...")

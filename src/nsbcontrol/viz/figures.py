@@ -13,7 +13,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 
-from ..obstacles import Circle, Point, Polygon
+from ..obstacles import Circle, Obstacle, Point, Polygon
 from ..rundir import RunData
 
 DPI = 150
@@ -47,8 +47,14 @@ def data_bounds(run: RunData, margin: float = 0.25) -> tuple[float, float, float
 
 
 def draw_obstacles(ax: Axes, run: RunData, bounds: tuple[float, float, float, float]) -> None:
-    """Obstacles in blue; their safety band (distance d) as a thin blue line."""
-    for ob in run.obstacles:
+    """The run's obstacles in blue; their safety band (distance d) as a thin blue line."""
+    draw_obstacle_list(ax, run.obstacles, run.safety_distance, bounds)
+
+
+def draw_obstacle_list(ax: Axes, obstacles: list[Obstacle], d: float | None,
+                       bounds: tuple[float, float, float, float]) -> None:
+    """Obstacles in blue and, with ``d``, their safety band as a thin blue line."""
+    for ob in obstacles:
         if isinstance(ob, Point):
             ax.plot(*ob.position, "o", color=OBSTACLE_COLOR, ms=4)
         elif isinstance(ob, Circle):
@@ -59,13 +65,12 @@ def draw_obstacles(ax: Axes, run: RunData, bounds: tuple[float, float, float, fl
                 ax.fill(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, alpha=0.8)
             else:
                 ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="round")
-    d = run.safety_distance
-    if d is None or not run.obstacles:
+    if d is None or not obstacles:
         return
     x0, x1, y0, y1 = bounds
     gx, gy = np.meshgrid(np.linspace(x0, x1, 300), np.linspace(y0, y1, 300))
     q = np.column_stack([gx.ravel(), gy.ravel()])
-    dist = np.min([ob.distance(q).distance for ob in run.obstacles], axis=0).reshape(gx.shape)
+    dist = np.min([ob.distance(q).distance for ob in obstacles], axis=0).reshape(gx.shape)
     ax.contour(gx, gy, dist, levels=[d], colors=OBSTACLE_COLOR, linewidths=0.7)
 
 

@@ -28,3 +28,5 @@ tasks:                                  # highest priority first
   - rigid_formation: {shape: {line: {spacing: 0.30, angle_deg: -25}}, gain: 1.0}
 events:
   - {at: 50.0, formation: {permute: reverse}}
+# Success in a study: both formations in time (the paper reaches the first in about 20 s), no contact.
+metrics: {success: {phase_time_limits: [25.0, 30.0]}}

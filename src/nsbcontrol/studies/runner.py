@@ -1,0 +1,95 @@
+"""One chunk of a study's runs, as a worker runs it: missions in, one flat row of metrics per run out.
+
+This module is what Dask ships to the workers, so it takes plain data (the mission as a dict, seeds)
+and returns plain rows; a run that raises becomes a row with its error message.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from ..mission import Mission, parse_mission
+from ..sim import simulate
+from ..sim.engine import SimulationResult
+from ..summary import RunSummary
+
+
+def metrics_row(result: SimulationResult) -> dict[str, Any]:
+    """The summary of a run, flattened into one row (SI units; None where it does not apply)."""
+    s: RunSummary = result.summary
+    m: Mission = result.mission
+    ok, reason = s.judge(m)
+    mr, mc = s.min_robot_distance, s.min_obstacle_clearance
+    row: dict[str, Any] = {
+        "success": ok, "reason": reason,
+        "contacts": s.contacts.count,
+        "contacts_robot_robot": s.contacts.robot_robot.count,
+        "contacts_robot_obstacle": s.contacts.robot_obstacle.count,
+        "contact_depth": max(s.contacts.robot_robot.deepest, s.contacts.robot_obstacle.deepest),
+        "contact_time": s.contacts.robot_robot.total_time + s.contacts.robot_obstacle.total_time,
+        "intrusions": s.intrusions.count, "intrusion_time": s.intrusions.total_time,
+        "intrusion_depth": s.intrusions.deepest,
+        "stalls": s.stalls.count,
+        "stall_time": float(sum(e.duration for e in s.stalls.episodes)),
+        "min_robot_distance": None if mr is None else mr.value,
+        "min_obstacle_clearance": None if mc is None else mc.value,
+        "saturated_v": s.saturations.v / max(s.saturations.samples, 1),
+        "saturated_omega": s.saturations.omega / max(s.saturations.samples, 1),
+        "failed_robots": len(s.failed),
+    }
+    for k, ph in enumerate(s.phases):
+        row[f"phase{k}_reached_at"] = ph.reached_at
+        row[f"phase{k}_settling_time"] = ph.settling_time
+    for name, err in s.final_errors.items():
+        row[f"final_error.{name}"] = err
+    row["fail_x"], row["fail_y"] = _failure_positions(result, ok)
+    return row
+
+
+def _failure_positions(result: SimulationResult, ok: bool) -> tuple[list[float], list[float]]:
+    """Where a failed run failed: the robots of its first contact where they touched, else the
+    robots that did not reach their targets where they ended (empty for a success)."""
+    if ok:
+        return [], []
+    s, log = result.summary, result.log
+    pose = log.pose if log.truth else log.measured
+    firsts = s.contacts.robot_robot.first + s.contacts.robot_obstacle.first
+    if firsts:
+        first = min(firsts, key=lambda f: f["t"])
+        j = int(np.clip(np.searchsorted(log.t, first["t"]) - 1, 0, len(log.t) - 1))
+        robots = first.get("robots") or first.get("robot_obstacle", [])[:1]
+        xy = pose[j, robots, :2]
+    else:
+        tol = result.mission.metrics.tolerance
+        bad = np.zeros(log.n, dtype=bool)
+        for lv in log.levels.values():
+            if lv.per_robot and not lv.set_based:
+                per = lv.true_robot_error if log.truth else lv.robot_error
+                bad |= np.nan_to_num(per[-1], nan=0.0) >= tol
+        xy = pose[-1, bad if bad.any() else slice(None), :2]
+    return [float(x) for x in xy[:, 0]], [float(y) for y in xy[:, 1]]
+
+
+def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[dict[str, Any]]:
+    """Simulate ``mission`` (plain data, as validated by the schema) at each seed; one row per run:
+    ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised) and
+    ``wall_time`` (s)."""
+    base = parse_mission(mission, "study")
+    rows = []
+    for seed in seeds:
+        t0 = time.perf_counter()
+        row: dict[str, Any] = {"variant": variant, "seed": int(seed)}
+        try:
+            row.update(metrics_row(simulate(base.model_copy(update={"seed": int(seed)}))))
+            row["error"] = None
+        except Exception as exc:  # a run that raises is a result too: the study goes on
+            last = traceback.extract_tb(exc.__traceback__)[-1:]
+            where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
+            row.update({"success": False, "reason": "error", "error": f"{type(exc).__name__}: {exc}{where}"})
+        row["wall_time"] = time.perf_counter() - t0
+        rows.append(row)
+    return rows

@@ -1,0 +1,219 @@
+"""nsb study: the same table in this process, on a LocalCluster and on a scheduler with workers of its
+own; a worker killed mid-study; a killed study resumed; --set errors; Wilson intervals; the commands
+that reproduce failing runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from nsbcontrol import study
+from nsbcontrol.errors import MissionError
+from nsbcontrol.mission import example_text, loads_mission
+from nsbcontrol.studies import parse_seeds, wilson
+from nsbcontrol.studies.stats import Z95
+
+from .test_missions import nsb_here
+
+SHORT = (example_text("paper").replace("duration: 100.0", "duration: 8.0").replace("at: 50.0", "at: 4.0")
+         .replace("phase_time_limits: [25.0, 30.0]", "phase_time_limits: [3.0, 3.0]"))
+SETS = ["tasks.0.obstacle_avoidance.activation=advancing,distance"]
+SEEDS = list(range(6))
+
+
+def wait_for(cond: Callable[[], bool], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return cond()
+
+
+def _comparable(df: pd.DataFrame) -> pd.DataFrame:
+    return df.drop(columns=["wall_time"])
+
+
+@pytest.fixture(scope="module")
+def mission_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("m") / "short.yaml"
+    path.write_text(SHORT)
+    return path
+
+
+@pytest.fixture(scope="module")
+def serial(mission_file: Path, tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("serial") / "study"
+    return study(loads_mission(SHORT), SEEDS, SETS, workers=0, out=out, mission_ref=str(mission_file))
+
+
+def test_serial_study_writes_its_files(serial) -> None:  # type: ignore[no-untyped-def]
+    out = serial.out
+    for name in ("results.parquet", "study.json", "study.html", "failing.txt", "mission.yaml",
+                 "study_success.png", "study_ecdfs.svg", "study_failures.png", "study_contacts.png"):
+        assert (out / name).is_file(), name
+    table = pd.read_parquet(out / "results.parquet")
+    assert len(table) == 2 * len(SEEDS)
+    assert list(table[["variant", "seed"]].itertuples(index=False, name=None)) == \
+        [(v, s) for v in (0, 1) for s in SEEDS]
+    assert set(table["set.tasks.0.obstacle_avoidance.activation"]) == {"advancing", "distance"}
+    info = json.loads((out / "study.json").read_text())
+    for v in info["variants"]:
+        k, n = v["successes"], v["runs"]
+        assert n == len(SEEDS) and v["interval_95"] == pytest.approx(list(wilson(k, n)))
+        assert v["contact_runs"] == int((table[table.variant == v["variant"]].contacts > 0).sum())
+    assert (~table.success).sum() == len(info["failing"]) > 0
+
+
+def test_failing_run_command_reproduces_its_row(serial, capsys: pytest.CaptureFixture[str],
+                                                tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    row = serial.failing().iloc[-1]
+    command = serial.commands[-1].split()
+    assert command[:2] == ["nsb", "run"] and f"--seed {int(row.seed)}" in " ".join(command)
+    code, _, err = nsb_here(capsys, *command[1:], "--out", str(tmp_path / "again"), "--quiet", "--no-report",
+                              "--no-mcap")
+    assert code == 0, err
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert again["contacts"]["count"] == row.contacts
+    assert again["phases"][0]["reached_at"] == (None if pd.isna(row.phase0_reached_at) else row.phase0_reached_at)
+
+
+def test_local_cluster_and_separate_scheduler_give_the_serial_table(serial, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    m = loads_mission(SHORT)
+    local = study(m, SEEDS, SETS, workers=2, chunk=2)
+    pd.testing.assert_frame_equal(_comparable(local.table), _comparable(serial.table))
+    with dask_cluster(tmp_path, workers=2) as (address, _):
+        remote = study(m, SEEDS, SETS, client=address, chunk=1)
+    pd.testing.assert_frame_equal(_comparable(remote.table), _comparable(serial.table))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class dask_cluster:
+    """`dask scheduler` and `dask worker` processes on 127.0.0.1, stopped afterwards."""
+
+    def __init__(self, tmp: Path, workers: int) -> None:
+        self.tmp, self.n = tmp, workers
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def __enter__(self) -> tuple[str, list[subprocess.Popen[bytes]]]:
+        dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or "dask"
+        port = _free_port()
+        address = f"tcp://127.0.0.1:{port}"
+        env = {**os.environ, "MPLBACKEND": "Agg"}
+        self.procs.append(subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                            "--no-dashboard"], stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL, env=env, cwd=self.tmp))
+        workers = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-dashboard",
+                                     "--host", "127.0.0.1", "--no-nanny"], stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL, env=env, cwd=self.tmp)
+                   for _ in range(self.n)]
+        self.procs += workers
+        from distributed import Client
+
+        try:
+            with Client(address, timeout="30s") as c:
+                c.wait_for_workers(self.n, timeout=60)
+        except BaseException:
+            self.__exit__()
+            raise
+        return address, workers
+
+    def __exit__(self, *exc: object) -> None:
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:   # a worker still closing gracefully: stop it now
+                p.kill()
+                p.wait(timeout=15)
+
+
+def test_a_worker_killed_during_a_study_loses_no_run(serial, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    m = loads_mission(SHORT)
+    seen: list[int] = []
+    with dask_cluster(tmp_path, workers=2) as (address, workers):
+        def progress(done: int, total: int, failures: int) -> None:
+            seen.append(done)
+            if done >= 2 and workers[0].poll() is None:
+                workers[0].kill()                      # a worker dies with chunks on it
+        result = study(m, SEEDS, SETS, client=address, chunk=1, progress=progress)
+    assert workers[0].poll() is not None
+    assert seen[-1] == 2 * len(SEEDS)
+    pd.testing.assert_frame_equal(_comparable(result.table), _comparable(serial.table))
+    assert result.table["error"].isna().all()
+
+
+def test_a_killed_study_resumes_without_redoing_runs(serial, mission_file: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "study"
+    proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:6",
+                             "--set", SETS[0], "--workers", "0", "--chunk", "1", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "MPLBACKEND": "Agg"})
+    parts = out / "parts"
+    assert wait_for(lambda: parts.is_dir() and len(list(parts.glob("*.json"))) >= 3, timeout=120)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    before = {p.name: p.stat().st_mtime_ns for p in parts.glob("*.json")}
+    assert 3 <= len(before) < 12 and not (out / "results.parquet").exists()
+    result = study(loads_mission(SHORT), SEEDS, SETS, workers=0, out=out, resume=True, report=False)
+    after = {p.name: p.stat().st_mtime_ns for p in parts.glob("*.json")}
+    assert all(after[name] == t for name, t in before.items()), "finished chunks are not redone"
+    assert len(after) == 12
+    pd.testing.assert_frame_equal(_comparable(result.table), _comparable(serial.table))
+    with pytest.raises(Exception, match="another mission, seeds or --set"):
+        study(loads_mission(SHORT), [0, 1], SETS, workers=0, out=out, resume=True)
+
+
+@pytest.mark.parametrize(("option", "expected"), [
+    ("tasks.7.obstacle_avoidance.gain=1", r"--set tasks.7.obstacle_avoidance.gain: no item 7"),
+    ("timing.control_period=-1", r"timing.control_period: Input should be greater than 0"),
+    ("tasks.0.obstacle_avoidance.activation=sideways", r"activation: Input should be 'advancing' or 'distance'"),
+    ("timng.control_period=0.06", r"unknown key 'timng'; did you mean 'timing'"),
+    ("robots.count", r"expected PATH=VALUE"),
+])
+def test_set_errors_exit_2_with_one_line(option: str, expected: str,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    for command in ("study", "run"):
+        code, _, err = nsb_here(capsys, command, "paper", "--set", option, "--seeds" if command == "study" else
+                                "--quiet", *(["0:2"] if command == "study" else []))
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 2 and len(lines) == 1 and re.search(expected, lines[0]), (command, err)
+
+
+def test_wilson_interval_closed_form() -> None:
+    z2 = Z95 ** 2
+    assert wilson(0, 10) == pytest.approx((0.0, z2 / (10 + z2)))      # k = 0: [0, z²/(n + z²)]
+    assert wilson(10, 10) == pytest.approx((10 / (10 + z2), 1.0))
+    lo, hi = wilson(230, 500)                                           # the issue's 46 %: 41.7–50.4 %
+    assert round(100 * lo, 1) == 41.7 and round(100 * hi, 1) == 50.4
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_seed_ranges() -> None:
+    assert parse_seeds("0:1000") == list(range(1000))
+    assert parse_seeds("5") == list(range(5)) and parse_seeds("3,1,2") == [3, 1, 2]
+    for bad in ("a:b", "3:3", "1,1", "-2:3"):
+        with pytest.raises(Exception, match="--seeds"):
+            parse_seeds(bad)
+    with pytest.raises(MissionError):
+        study(loads_mission(SHORT), [0], ["robots.count=0"], workers=0)
