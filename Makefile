@@ -24,6 +24,7 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/python bench/bench_nsb_velocity.py
 	$(BIN)/python bench/bench_simulation.py
+	$(BIN)/python bench/bench_study.py
 
 clean:
 	rm -rf $(VENV) build dist .pytest_cache .mypy_cache .ruff_cache

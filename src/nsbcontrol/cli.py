@@ -154,7 +154,7 @@ def report_cmd(
 def study_cmd(
     mission: Annotated[str | None, typer.Argument(
         help="Mission file, or a shipped mission's name. Default: the paper's.")] = None,
-    seeds: Annotated[str, typer.Option(help="Seeds: A:B (A to B−1), N (0 to N−1) or a,b,c.")] = "0:100",
+    seeds: Annotated[str, typer.Option(help="Seeds: A:B (A to B−1), N (0 to N−1) or a,b,c.")] = "0:1000",
     set_: Annotated[list[str] | None, typer.Option(
         "--set", help="A variant axis: PATH=V1,V2,… (dotted path into the mission file); repeatable, "
                       "the study runs the Cartesian product.")] = None,
@@ -196,7 +196,8 @@ def study_cmd(
                        progress=lambda done, total, fails: bar.update(task, completed=done, total=total,
                                                                       failures=fails))
     table = Table(title=f"{m.name}: {len(seed_list)} seeds per variant (success: {_rule(m)})")
-    for col in ("variant", "success (95 % interval)", "contact runs", "first phase not reached", "errors"):
+    table.add_column("variant", no_wrap=True)
+    for col in ("success (95 % interval)", "contact runs", "first phase not reached", "errors"):
         table.add_column(col, justify="right")
     for s in result.stats:
         lo, hi = s["interval_95"]
