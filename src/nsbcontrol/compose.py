@@ -219,18 +219,22 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
                damping: Damping | None) -> tuple[FloatArray, list[Row], tuple[ActiveObstacle, ...]]:
     """Eq. (6) with explicit SVD pseudo-inverses of every (sub-)level: the reference path."""
     w = np.zeros(2 * len(p))
-    per_task: list[tuple[Task, list[DenseLevel], list[_DenseStep]]] = []
+    per_task: list[tuple[Task, list[DenseLevel], list[_DenseStep], FloatArray]] = []
     for task in reversed(tasks):
-        w, kept, steps = _nest_dense(task.dense_levels(p, t, damping), w, damping)
-        per_task.append((task, kept, steps))
+        w_in = task.demand(p, w)
+        change = w_in - w
+        w, kept, steps = _nest_dense(task.dense_levels(p, t, damping), w_in, damping)
+        per_task.append((task, kept, steps, change))
     per_task.reverse()
     rows: list[Row] = []
     higher: list[_DenseStep] = []
     active: list[ActiveObstacle] = []
-    for task, kept, steps in per_task:
+    for task, kept, steps, change in per_task:
         vel = np.zeros_like(w)
         for s in reversed(steps):
             vel = s.v + (vel - s.J_pinv @ (s.J @ vel))
+        if change.any():     # a reshaped demand (the escape) counts as the task's own velocity
+            vel = vel + _project_dense(steps, change)
         rank = stacked_rank([s.J for s in steps])
         info = _by_vehicle(tuple(k.info for k in kept if k.info is not None))
         rows.append(Row(task, vel, _project_dense(higher, vel), _errors(kept), rank, info))

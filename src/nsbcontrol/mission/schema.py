@@ -147,8 +147,23 @@ class DampingSpec(Strict):
     epsilon: Positive | None = Field(None, description="Variable damping: act only below this singular value.")
 
 
+class SafetySpec(Strict):
+    """The layers of the default law above and below the paper's (docs/safety.md)."""
+
+    barrier: bool = Field(True, description="Keep every body's closing speed within what the next period allows.")
+    command_check: bool = Field(True, description="Slow down a robot whose predicted arc would touch.")
+    escape: bool = Field(True, description="Move along an obstacle that blocks the demand (the trap of section III-C).")
+    margin: NonNegative | None = Field(None, description="Distance kept beyond contact, m; unset: 2√2 × the noise bound + 2 mm.")
+
+
 class ControllerSpec(Strict):
     """How the stack is composed into velocities (see nsb_velocity)."""
+
+    law: Literal["safe", "paper"] = Field(
+        "safe", description="safe: the paper's stack with the safety layers below (default); paper: "
+                            "the paper's law alone (with activation: distance, its literal rule).")
+    safety: SafetySpec = Field(default_factory=SafetySpec,  # type: ignore[arg-type]
+                               description="The safety layers of the safe law.")
 
     composition: str = Field("nsb", description="Composition scheme, a registered name: nsb (eq. 6) or strict.")
     damping: NonNegative | DampingSpec | None = Field(

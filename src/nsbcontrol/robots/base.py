@@ -67,6 +67,12 @@ class RobotModel(ABC):
         the actuator state at the end (n, 2).
         """
 
+    def slowed(self, cmd: Command, factor: FloatArray) -> Command:
+        """``cmd`` with each robot's linear speed scaled by ``factor`` (n,) and its turn rate kept
+        (a point robot: its velocity scaled), as the robots would take it."""
+        act = cmd.actuators * factor[:, None]
+        return Command(act, cmd.v * factor, cmd.omega.copy(), cmd.units, cmd.saturated_v, cmd.saturated_omega)
+
     def initial_state(self, n: int) -> FloatArray:
         return np.zeros((n, 2))
 

@@ -151,6 +151,10 @@ class Unicycle(RobotModel):
     def command(self, poses: FloatArray, u: FloatArray) -> Command:
         v, omega = self.body_velocity(poses, u)
         v, omega, sat_v, sat_w = self.saturate(v, omega)
+        return self._wheel_command(v, omega, sat_v, sat_w)
+
+    def _wheel_command(self, v: FloatArray, omega: FloatArray, sat_v: BoolArray, sat_w: BoolArray) -> Command:
+        """(v, ω) as wheel speeds, quantized to the robot's units where it takes them."""
         wheel = self.wheels(v, omega)
         units = None
         if self.speed_unit is not None:
@@ -159,6 +163,11 @@ class Unicycle(RobotModel):
             wheel = np.asarray(units * self.speed_unit, dtype=np.float64)
             v, omega = self.body_from_wheels(wheel)
         return Command(wheel, v, omega, units, sat_v, sat_w)
+
+    def slowed(self, cmd: Command, factor: FloatArray) -> Command:
+        """v scaled by ``factor``, ω kept, re-quantized (rounding is symmetric, so factor 0 turns in
+        place exactly)."""
+        return self._wheel_command(cmd.v * factor, cmd.omega, cmd.saturated_v, cmd.saturated_omega)
 
     def integrate(self, poses: FloatArray, actuators: FloatArray, state: FloatArray,
                   dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -14,6 +14,7 @@ from ..mission.build import build_obstacles
 from ..mission.schema import EventSpec, Mission, ShapeSpec, TaskSpec
 from ..obstacles import Obstacle, Point
 from ..tasks import Task, TaskContext
+from ..tasks.escape import Escape
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -48,6 +49,8 @@ class MissionController:
         self._stack: list[Task] | None = None
         c = mission.controller
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
+        #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
+        self.escape = Escape() if c.law == "safe" and c.safety.escape else None
 
     def _of_kind(self, kind: str) -> TaskSpec | None:
         return next((t for t in self.specs.values() if t.kind == kind), None)
@@ -158,7 +161,7 @@ class MissionController:
         act = self.active
         extra = tuple(Point(p) for p in self.failed.values())     # a failed robot stays an obstacle
         return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
-                           self.mission.controller.compiled)
+                           self.mission.controller.compiled, self.escape)
 
     def stack(self) -> list[Task]:
         """The task stack for the active robots, highest priority first (each task built by its

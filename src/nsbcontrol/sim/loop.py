@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from ..mission.schema import EventSpec, Mission
 from ..robots import Command, RobotModel
+from ..safety import SafetyLayer, noise_margin
 from ..tasks import ObstacleAvoidance
 from ..world import Clock, PoseSample, RobotIO
 from .controller import MissionController
@@ -46,6 +47,19 @@ class ControlLoop:
         self.phase = 0
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
+        self.safety = self._safety_layer()
+
+    def _safety_layer(self) -> SafetyLayer | None:
+        """The barrier and the command check of the safe law, for the stack's avoidance task."""
+        c = self.mission.controller
+        oa = next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
+        if c.law != "safe" or oa is None or not (c.safety.barrier or c.safety.command_check):
+            return None
+        noise = self.mission.sensing.noise
+        margin = c.safety.margin if c.safety.margin is not None else noise_margin(noise.kind, noise.position)
+        return SafetyLayer(tuple(self.ctrl.obstacles), self.model, self.mission.timing.control_period,
+                           margin, oa.avoid_robots, barrier_enabled=c.safety.barrier,
+                           check_enabled=c.safety.command_check)
 
     def time(self, j: int) -> float:
         """Time of control step ``j``, s: a whole number of physics steps, in every world."""
@@ -80,7 +94,13 @@ class ControlLoop:
             self.reference = self.reference + self.mission.timing.control_period * u_d
         else:
             u, result = ctrl.compose(t, points)
+        if self.safety is not None and self.safety.barrier_enabled:
+            moving = np.ones(self.n, dtype=bool)
+            moving[list(ctrl.failed)] = False
+            u = self.safety.barrier(measured[:, :2], u, float(getattr(model, "max_speed", np.inf)), moving)
         cmd = model.command(measured, u)
+        if self.safety is not None:
+            cmd = self.safety.check(measured, cmd)
         failed = np.zeros(self.n, dtype=bool)
         failed[list(ctrl.failed)] = True
         cmd.actuators[failed] = 0.0

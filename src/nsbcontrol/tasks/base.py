@@ -28,6 +28,7 @@ from ..linalg import Damping, pinv
 
 if TYPE_CHECKING:
     from ..obstacles import Obstacle
+    from .escape import Escape
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -40,7 +41,8 @@ class TaskContext:
     ``n`` robots are working, ``active`` (n,) are their indices in the team; ``obstacles`` are the
     static obstacles (and failed robots, which stay where they stopped); ``formation_offsets``
     (n, 2) is the current formation slot of each working robot (None without a formation);
-    ``compiled`` selects the compiled kernels (the mission's ``controller.compiled``).
+    ``compiled`` selects the compiled kernels (the mission's ``controller.compiled``); ``escape``
+    holds the trap escapes of the obstacle task (the default law), which outlive a rebuilt stack.
     """
 
     n: int
@@ -48,6 +50,7 @@ class TaskContext:
     obstacles: tuple[Obstacle, ...] = ()
     formation_offsets: FloatArray | None = None
     compiled: bool = True
+    escape: Escape | None = None
 
 
 class Desired(NamedTuple):
@@ -277,6 +280,11 @@ class Task(ABC):
     def rank(self, p: FloatArray) -> int:
         """Rank of ``J`` at ``p``."""
         return pinv(self.jacobian(p)).rank
+
+    def demand(self, p: FloatArray, w_below: FloatArray) -> FloatArray:
+        """The lower levels' velocity (2n,) as this task takes it before applying itself; every
+        composition path calls it. Default: unchanged (the obstacle task's trap escape reshapes it)."""
+        return w_below
 
     def level(self, p: FloatArray, t: float, w_below: FloatArray,
               damping: Damping | None = None) -> Level:

@@ -19,6 +19,7 @@ from ..obstacles import Obstacle, pack
 from ..registry import register_task
 from ..spec import Positive, TaskSpecBase
 from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, TaskContext
+from .escape import Escape
 from .set_based import ACTIVATIONS, Activation, SetBasedTask
 
 FloatArray = NDArray[np.float64]
@@ -133,12 +134,13 @@ class ObstacleAvoidance(SetBasedTask):
     @classmethod
     def from_spec(cls, spec: ObstacleAvoidanceSpec, ctx: TaskContext) -> ObstacleAvoidance:
         return cls(ctx.obstacles, spec.safety_distance, spec.gain, spec.avoid_robots, spec.activation,
-                   name=spec.name, compiled=ctx.compiled)
+                   name=spec.name, compiled=ctx.compiled, escape=ctx.escape, ids=ctx.active)
 
     def __init__(self, obstacles: Sequence[Obstacle] = (), safety_distance: float = 0.16,
                  gain: float = 0.5, avoid_robots: bool = False,
                  activation: Activation = "advancing", name: str | None = None,
-                 compiled: bool = True) -> None:
+                 compiled: bool = True, escape: Escape | None = None,
+                 ids: IntArray | None = None) -> None:
         super().__init__(gain, activation, name)
         self.lambda_o = float(self.Lambda)
         self.d = v.positive_scalar(safety_distance, "ObstacleAvoidance.safety_distance",
@@ -154,6 +156,8 @@ class ObstacleAvoidance(SetBasedTask):
             raise TaskDefinitionError("ObstacleAvoidance.avoid_robots", "True or False",
                                       v.describe(avoid_robots))
         self.avoid_robots = avoid_robots
+        #: The trap escape (its latches outlive this object) and the team index of each vehicle.
+        self.escape, self.ids = escape, ids
         # None selects the numpy reference path (user-defined obstacle types, or compiled=False)
         self._packed = pack(self.obstacles) if compiled else None
 
@@ -297,6 +301,19 @@ class ObstacleAvoidance(SetBasedTask):
                                         self.lambda_o, speed, advancing, use_active, with_task)
         return out
 
+    def demand(self, p: FloatArray, w_below: FloatArray) -> FloatArray:
+        """With an escape, the demand of trapped vehicles replaced by motion along their obstacle."""
+        if self.escape is None:
+            return w_below
+        c = self.candidates(p)
+        if not len(c):
+            return w_below
+        n = len(p)
+        ids = self.ids if self.ids is not None else np.arange(n)
+        out: FloatArray = self.escape.apply(w_below.reshape(n, 2), c.vehicle, c.source, c.index, c.order,
+                                            c.normal, p, ids, self.obstacles).reshape(-1)
+        return out
+
     def report_active(self, c: Candidates) -> tuple[ActiveObstacle, ...]:
         """The active candidates as report records."""
         return tuple(ActiveObstacle(int(row[0]), _SOURCE_NAMES[row[1]], int(row[2]),
@@ -309,20 +326,25 @@ class ObstacleAvoidance(SetBasedTask):
         speed = self._speed(damping)
         advancing = self.activation == "advancing"
         pk = self._packed
+        w = self.demand(p, w_below).reshape(n, 2)
         if pk is None:
             c = self.reference_candidates(p)
-            out = self._nest(c, w_below.reshape(n, 2), speed, advancing)
+            out = self._nest(c, w, speed, advancing)
         else:
             ints, flts, out = _kernels.avoid(
-                np.ascontiguousarray(p), w_below.reshape(n, 2), self.d, self.lambda_o, speed,
+                np.ascontiguousarray(p), np.ascontiguousarray(w), self.d, self.lambda_o, speed,
                 advancing, pk.shapes, pk.params, pk.edges, *self._neighbours(p))
             c = Candidates(ints, flts)
         if len(c) == 0:
             return Level(self, w_below, lambda: LevelDetails(
                 np.zeros(2 * n), _identity, np.zeros(0), 0, ()))
+        escaped = not np.array_equal(w, w_below.reshape(n, 2))
 
         def details() -> LevelDetails:
             vel = self._nest(c, np.zeros((n, 2)), speed, use_active=True).reshape(-1)
+            if escaped:      # the escape's change of the demand counts as this level's own velocity
+                vel = out.reshape(-1) - self._nest(c, w_below.reshape(n, 2), speed, use_active=True,
+                                                   with_task=False).reshape(-1)
 
             def project(w: FloatArray) -> FloatArray:
                 return self._nest(c, w.reshape(n, 2), speed, use_active=True,
