@@ -284,14 +284,14 @@ class Replay(RobotIO):
     """An in-memory world that plays back a simulation's measured poses, one step per command,
     and keeps what it was sent: no ports, no sockets, no clock."""
 
-    def __init__(self, measured: np.ndarray) -> None:
-        self.measured, self.k, self.n = measured, 0, measured.shape[1]
+    def __init__(self, measured: np.ndarray, age: np.ndarray) -> None:
+        self.measured, self.age, self.k, self.n = measured, age, 0, measured.shape[1]
         self.sent: list[np.ndarray] = []
         self.stops = 0
 
     def poses(self) -> PoseSample:
         k = min(self.k, len(self.measured) - 1)
-        return PoseSample(self.measured[k].copy(), np.zeros(self.n), np.zeros(self.n))
+        return PoseSample(self.measured[k].copy(), np.zeros(self.n), self.age[k].copy())
 
     def send(self, command: Command, robots: np.ndarray | None = None) -> None:
         if robots is None or robots[0] == 0:      # the live runner sends robot by robot
@@ -308,7 +308,8 @@ def test_live_driver_on_the_simulations_poses_gives_the_simulations_log(tmp_path
     (a fake clock, an in-memory world) computes the same commands and logs the same rows."""
     mission = load_example("paper").model_copy(update={"duration": 60.0})
     sim = simulate(mission)
-    world = Replay(sim.log.measured)
+    assert sim.log.age is not None
+    world = Replay(sim.log.measured, sim.log.age)
     config = RobotsFile.model_validate({"robots": {i: {"port": f"/dev/null{i}"} for i in range(5)}})
     summary = LiveRunner(mission, world, config, tmp_path / "live").run(clock=FakeClock())
     live = pq.read_table(tmp_path / "live" / "log.parquet")
@@ -316,7 +317,8 @@ def test_live_driver_on_the_simulations_poses_gives_the_simulations_log(tmp_path
     assert live.num_rows == simt.num_rows == 300 * 5
     for name in ("t", "x_measured", "y_measured", "theta_measured", "u_x", "u_y", "v", "omega",
                  "wheel_left_units", "wheel_right_units", "robot_error.rigid_formation",
-                 "error.barycenter", "robot_error.obstacle_avoidance", "active_obstacles", "phase"):
+                 "error.barycenter", "robot_error.obstacle_avoidance", "active_obstacles", "phase",
+                 "pose_age"):
         assert live.column(name).equals(simt.column(name)), name
     assert live.column("x").null_count == live.num_rows           # a live run has no true poses
     np.testing.assert_array_equal(np.array(world.sent), sim.log.wheels)

@@ -118,7 +118,8 @@ def test_controller_options_give_the_same_run_by_an_independent_path(option: str
 
 
 def test_controller_composition_and_damping_reach_the_composer() -> None:
-    m = loads_mission(_short_paper("controller: {composition: strict, damping: {mu: 0.2, epsilon: 0.5}}\n"))
+    m = loads_mission(_short_paper("controller: {composition: strict, damping: {mu: 0.2, epsilon: 0.5}, "
+                                   "law: paper}\n").replace("controller: {law: safe}\n", ""))
     result = simulate(m)
     from nsbcontrol.sim.controller import MissionController
 

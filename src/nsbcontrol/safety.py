@@ -36,6 +36,8 @@ FloatArray = NDArray[np.float64]
 
 #: Linear-speed factors the command check tries, in order, before turning in place.
 SLOWDOWN = (0.5, 0.25, 0.0)
+#: Inside the margin a robot may only move away, by at least this much per period, m.
+RETREAT = 0.001
 
 
 @dataclass
@@ -84,7 +86,7 @@ class SafetyLayer:
         """The velocities (n, 2) nearest to ``u`` that keep every body's closing speed within its
         allowance until the next command (robots not ``moving`` are left alone: they are stopped)."""
         fastest = float(np.hypot(u[:, 0], u[:, 1]).max()) if len(u) else 0.0
-        reach = 2.0 * min(max_speed, fastest) * self.period + self.margin
+        reach = 2.0 * fastest * self.period + self.margin     # what two robots can close in a period
         out = np.array(u, dtype=np.float64, copy=True)
         for i, rows in enumerate(self.constraints(centres, reach)):
             if rows and (moving is None or moving[i]):
@@ -117,15 +119,39 @@ class SafetyLayer:
         return np.concatenate([poses[None, :, :2], traj[:, :, :2]])
 
     def unsafe(self, poses: FloatArray, cmd: Command) -> NDArray[np.bool_]:
-        """Robots (n,) whose predicted body comes closer than contact + margin (and closer than now)
-        to another body or an obstacle during the next period."""
+        """Robots (n,) whose predicted body comes closer than contact + margin to another body or
+        an obstacle during the next period; a robot already inside the margin (noise can put it
+        there) may only move away: by the end of the period at least ``RETREAT`` farther, never
+        closer on the way, so the noise cannot walk it in."""
         now_pair, now_obst = self._clearances(poses[None, :, :2])
-        pair, obst = self._clearances(self._paths(poses, cmd))
+        paths = self._paths(poses, cmd)
+        pair, obst = self._clearances(paths)
+        end_pair, end_obst = self._clearances(paths[-1:])
         r, m = self.radius, self.margin
-        bad_pair = (pair < 2 * r + m) & (pair < now_pair - 1e-12)
-        bad_obst = (obst - r < m) & (obst < now_obst - 1e-12)
+        # inside the margin: no approach; in its inner half, where the noise could walk a robot
+        # in, only a retreat larger than what the noise can fake
+        retreat = max(RETREAT, m)
+
+        def bad(now: FloatArray, low: FloatArray, end: FloatArray, contact: float) -> NDArray[np.bool_]:
+            inside, deep = now < contact + m, now < contact + 0.5 * m
+            approach = low < now - 1e-12
+            out: NDArray[np.bool_] = np.where(deep, approach | (end < now + retreat),
+                                              np.where(inside, approach, low < contact + m))
+            return out
+
+        bad_pair = bad(now_pair, pair, end_pair, 2 * r)
+        bad_obst = bad(now_obst, obst, end_obst, r)
         out: NDArray[np.bool_] = bad_pair.any(axis=1) | bad_obst
         return out
+
+    def present(self, measured: FloatArray, running: Command | None, age: float) -> FloatArray:
+        """The poses now: ``measured`` (taken ``age`` s ago) moved on by the ``running`` command."""
+        if running is None or age <= 0.0:
+            return measured
+        K = 4
+        block = np.broadcast_to(running.actuators, (K,) + running.actuators.shape).copy()
+        moved: FloatArray = self.model.integrate(measured, block, running.actuators.copy(), age / K)[0][-1]
+        return moved
 
     def check(self, poses: FloatArray, cmd: Command) -> Command:
         """The command with the linear speed of robots about to touch scaled down (ω kept),
@@ -162,8 +188,10 @@ def project_halfplanes(w: FloatArray, rows: list[tuple[FloatArray, float]], cap:
     if feasible(w):
         return w
     best, best_cost = None, np.inf
-    for k in range(len(b)):
-        u = w + (b[k] - A[k] @ w) * A[k]
+    # one active constraint: the projection on a violated one (the optimum of its relaxation, so
+    # optimal outright when it satisfies the others)
+    for v in np.flatnonzero(A @ w < b):
+        u = w + (b[v] - A[v] @ w) * A[v]
         cost = float((u - w) @ (u - w))
         if cost < best_cost and feasible(u):
             best, best_cost = u, cost

@@ -71,6 +71,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("saturated_v", "robot", "", "the linear speed was limited"),
     Column("saturated_omega", "robot", "", "the turn rate was limited"),
     Column("failed", "robot", "", "the robot has failed (stopped)"),
+    Column("pose_age", "robot", "s", "age of the measured pose the controller used"),
 )
 
 
@@ -151,6 +152,7 @@ class Log:
     active: list[list[list[Active]]]
     levels: dict[str, LevelLog]
     truth: bool = True
+    age: FloatArray | None = None
     """Whether ``pose`` and the true errors hold true poses (a simulation) or stay NaN (a live run:
     only measured poses exist)."""
 
@@ -162,7 +164,8 @@ class Log:
                    z((steps, n)), z((steps, n)), z((steps, n, 2)),
                    z((steps, n, 2), dtype=np.int64) if with_units else None,
                    z((steps, n), bool), z((steps, n), bool), z((steps, n), bool), z(steps, dtype=np.int64),
-                   [[[] for _ in range(n)] for _ in range(steps)], dict(levels or {}), truth)
+                   [[[] for _ in range(n)] for _ in range(steps)], dict(levels or {}), truth,
+                   z((steps, n)))
 
     @staticmethod
     def levels_for(stack: list[Task], steps: int, n: int) -> dict[str, LevelLog]:
@@ -190,8 +193,11 @@ class Log:
 
     def record(self, j: int, t: float, pose: FloatArray | None, measured: FloatArray, u: FloatArray,
                cmd: Command, failed: NDArray[np.bool_], result: CompositionResult | None,
-               ctrl: MissionController, phase: int, true_points: FloatArray | None) -> None:
+               ctrl: MissionController, phase: int, true_points: FloatArray | None,
+               age: FloatArray | None = None) -> None:
         self.t[j] = t
+        if self.age is not None and age is not None:
+            self.age[j] = age
         if pose is not None:
             self.pose[j] = pose
         self.measured[j] = measured
@@ -248,6 +254,8 @@ class Log:
             "wheel_right": self.wheels[..., 1],
             "saturated_v": self.saturated_v, "saturated_omega": self.saturated_omega, "failed": self.failed,
         }
+        if self.age is not None:
+            data["pose_age"] = self.age
         if self.units is not None:
             data["wheel_left_units"] = self.units[..., 0].astype(np.int32)
             data["wheel_right_units"] = self.units[..., 1].astype(np.int32)
@@ -320,7 +328,8 @@ class Log:
                    np.stack([col("u_x"), col("u_y")], axis=2), col("v"), col("omega"),
                    np.stack([col("wheel_left"), col("wheel_right")], axis=2), units,
                    col("saturated_v", bool), col("saturated_omega", bool), col("failed", bool),
-                   col("phase", np.int64)[:, 0] if J else np.zeros(0, np.int64), active, levels, truth)
+                   col("phase", np.int64)[:, 0] if J else np.zeros(0, np.int64), active, levels, truth,
+                   col("pose_age") if "pose_age" in names else None)
 
     def save(self, path: str | Path, stop: int | None = None) -> None:
         """Write steps ``:stop`` as log.parquet (zstd), atomically: a valid file at every moment."""
@@ -336,4 +345,5 @@ class Log:
         return Log(self.t[r], self.pose[r], self.measured[r], self.u[r], self.v[r], self.omega[r],
                    self.wheels[r], None if self.units is None else self.units[r], self.saturated_v[r],
                    self.saturated_omega[r], self.failed[r], self.phase[r], self.active[r],
-                   {k: lv.rows(r) for k, lv in self.levels.items()}, self.truth)
+                   {k: lv.rows(r) for k, lv in self.levels.items()}, self.truth,
+                   None if self.age is None else self.age[r])

@@ -48,6 +48,7 @@ class ControlLoop:
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
         self.safety = self._safety_layer()
+        self._last: Command | None = None       # the command the robots are running
 
     def _safety_layer(self) -> SafetyLayer | None:
         """The barrier and the command check of the safe law, for the stack's avoidance task."""
@@ -76,10 +77,11 @@ class ControlLoop:
                              oa.d if oa else None, self.mission.metrics.intrusion_tolerance,
                              bool(oa and oa.avoid_robots))
 
-    def step(self, j: int, t: float, measured: FloatArray, true_poses: FloatArray | None = None) -> Command:
-        """Control step ``j`` at time ``t`` (s) on ``measured`` poses (n, 3); returns the command,
-        zero for failed robots. ``true_poses`` (simulation only) go to the log beside them; without
-        them the log's true columns stay empty (NaN)."""
+    def step(self, j: int, t: float, measured: FloatArray, true_poses: FloatArray | None = None,
+             age: FloatArray | None = None) -> Command:
+        """Control step ``j`` at time ``t`` (s) on ``measured`` poses (n, 3), ``age`` (n,) s old;
+        returns the command, zero for failed robots. ``true_poses`` (simulation only) go to the log
+        beside them; without them the log's true columns stay empty (NaN)."""
         ctrl, model = self.ctrl, self.model
         points = model.control_points(measured)
         due = ctrl.due_events(t)
@@ -94,20 +96,25 @@ class ControlLoop:
             self.reference = self.reference + self.mission.timing.control_period * u_d
         else:
             u, result = ctrl.compose(t, points)
-        if self.safety is not None and self.safety.barrier_enabled:
-            moving = np.ones(self.n, dtype=bool)
-            moving[list(ctrl.failed)] = False
-            u = self.safety.barrier(measured[:, :2], u, float(getattr(model, "max_speed", np.inf)), moving)
-        cmd = model.command(measured, u)
         if self.safety is not None:
-            cmd = self.safety.check(measured, cmd)
+            # where the robots are now: the measurement moved on by the command they still run
+            known = age[np.isfinite(age)] if age is not None else np.zeros(0)
+            present = self.safety.present(measured, self._last, float(known.max()) if known.size else 0.0)
+            if self.safety.barrier_enabled:
+                moving = np.ones(self.n, dtype=bool)
+                moving[list(ctrl.failed)] = False
+                u = self.safety.barrier(present[:, :2], u, float(getattr(model, "max_speed", np.inf)), moving)
+            cmd = self.safety.check(present, model.command(measured, u))
+        else:
+            cmd = model.command(measured, u)
         failed = np.zeros(self.n, dtype=bool)
         failed[list(ctrl.failed)] = True
         cmd.actuators[failed] = 0.0
         if cmd.units is not None:
             cmd.units[failed] = 0
+        self._last = cmd
         self.log.record(j, t, true_poses, measured, u, cmd, failed, result, ctrl, self.phase,
-                        None if true_poses is None else model.control_points(true_poses))
+                        None if true_poses is None else model.control_points(true_poses), age)
         return cmd
 
 
@@ -145,7 +152,7 @@ def run_loop(loop: ControlLoop, world: RobotIO, clock: Clock, monitor: SafetyMon
             on_sample(j, t, sample)
         if world.truth() is None:
             observe(t, sample)
-        cmd = loop.step(j, t, sample.poses, world.truth())
+        cmd = loop.step(j, t, sample.poses, world.truth(), sample.age)
         if send is None:
             world.send(cmd)
         else:

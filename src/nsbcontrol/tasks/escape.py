@@ -9,8 +9,11 @@ obstacle task's own null space, at the demand's speed — so the priorities of N
 obstacle task still holds σ_o ≥ d, the lower tasks only lose the part that was blocked).
 
 * It triggers when the demand ``w`` points into the obstacle and its sideways part is small,
-  ``|t̂·w| < 0.3 (−r̂·w)``, and releases when the demand stops pointing into the obstacle or points
-  strongly the other way (``s t̂·w < −0.6 (−r̂·w)``): the hysteresis keeps pairs from chattering.
+  ``|t̂·w| < 0.3 (−r̂·w)``, and releases when the demand points clearly away from the obstacle
+  (``r̂·w > 0.3 ‖w‖``) or strongly the other way along it (``s t̂·w < −0.6 (−r̂·w)``), or when the
+  obstacle is no longer within d. Until then the vehicle follows the obstacle's boundary (as a
+  bug algorithm does), so it also leaves concave pockets: along the ceiling, down the wall, around
+  its end. The hysteresis keeps pairs from chattering.
 * The direction is latched as a sense of rotation ``s`` around the obstacle, not as a target, so it
   keeps working around rounded ends and corners: around an environment obstacle, the side whose
   extent along ``t̂`` is shorter (the nearer end of a segment, generically any shape's vertices);
@@ -37,6 +40,8 @@ IntArray = NDArray[np.intp]
 
 TRIGGER = 0.3
 RELEASE = 0.6
+#: An escape ends when the demand points clearly away from the obstacle: r̂·w > LEAVE ‖w‖.
+LEAVE = 0.3
 
 
 @dataclass
@@ -44,6 +49,8 @@ class Escape:
     """The latched escapes of a team: robot → (source 0/1, index in the team or obstacle list, s)."""
 
     latched: dict[int, tuple[int, int, int]] = field(default_factory=dict)
+    #: How far ahead along the demand an environment obstacle still blocks the way, m (3 d).
+    reach: float = 0.5
     #: How many escapes were triggered (for reports).
     triggered: int = 0
 
@@ -72,9 +79,12 @@ class Escape:
             wi = w[i]
             inward = -float(r @ wi)
             side = float(t @ wi)
+            speed = float(np.hypot(wi[0], wi[1]))
             if latch is not None:
                 s = latch[2]
-                if inward <= 0.0 or s * side < -RELEASE * inward:
+                away = -inward > LEAVE * speed and (key[0] == 1 or not _blocked(obstacles[key[1]], p[i], wi,
+                                                                                  self.reach))
+                if away or (inward > 0.0 and s * side < -RELEASE * inward):
                     del self.latched[robot]
                     continue
             elif inward > 0.0 and abs(side) < TRIGGER * inward:
@@ -83,10 +93,20 @@ class Escape:
                 self.triggered += 1
             else:
                 continue
-            out[i] = s * float(np.hypot(wi[0], wi[1])) * t
+            out[i] = s * speed * t
         for robot in [r for r in self.latched if r not in seen]:
             del self.latched[robot]      # its obstacle is no longer a candidate: the escape is over
         return out
+
+
+def _blocked(obstacle: Obstacle, p: FloatArray, w: FloatArray, reach: float) -> bool:
+    """Whether moving from ``p`` along ``w`` meets ``obstacle`` within ``reach`` (m): the way out of
+    a concave pocket is not open yet even where the demand points away from the nearest wall."""
+    speed = float(np.hypot(w[0], w[1]))
+    if speed <= 1e-12:
+        return False
+    ahead = p + np.outer(np.linspace(0.05, 1.0, 12) * reach, w / speed)
+    return bool((obstacle.distance(ahead).distance < reach / 3.0).any())
 
 
 def _shorter_side(obstacle: Obstacle, p: FloatArray, t: FloatArray, side: float) -> int:

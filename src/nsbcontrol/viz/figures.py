@@ -87,18 +87,22 @@ def arena(ax: Axes, run: RunData, bounds: tuple[float, float, float, float]) -> 
 
 def draw_robots(ax: Axes, run: RunData, j: int, colors: list[tuple[float, float, float, float]],
                 labels: bool = True) -> None:
-    """Robots at step j: true size, a grey ring of radius d/2 (two rings touch at distance d)."""
+    """Robots at step j at their true size, numbered from 1 as in the paper, with a grey ring of
+    radius d/2 around the point the obstacle task steers (two rings touch at distance d: what the
+    task keeps apart; the safe law keeps the bodies apart)."""
     r = run.model.body_radius
     d = run.safety_distance
+    points = run.model.control_points(run.pose[j])
     for i in range(run.n):
         x, y, th = run.pose[j, i]
         if d is not None:
-            ax.add_patch(CirclePatch((x, y), d / 2, fill=False, color="0.6", lw=0.8))
+            ax.add_patch(CirclePatch(tuple(points[i]), d / 2, fill=False, color="0.6", lw=0.8))
         size = max(r, 0.01)
         ax.add_patch(CirclePatch((x, y), size, color=colors[i], alpha=0.5 if run.failed[j, i] else 1))
         ax.plot([x, x + 1.3 * size * np.cos(th)], [y, y + 1.3 * size * np.sin(th)], color="k", lw=0.8)
         if labels and run.n <= 20:
-            ax.annotate(str(i), (x, y), ha="center", va="center", fontsize=6, color="white", weight="bold")
+            ax.annotate(str(i + 1), (x, y), ha="center", va="center", fontsize=6, color="white",
+                        weight="bold")
 
 
 def snapshot_times(run: RunData) -> list[float]:
@@ -125,12 +129,16 @@ def fig_snapshots(run: RunData, times: list[float] | None = None) -> Figure:
     colors = robot_colors(run.n)
     b = data_bounds(run)
     fig, axes = new_figure(1, len(times), figsize=(3.2 * len(times), 3.6), squeeze=False)
+    phases = run.summary.phases
+    unreached = [k for k, ph in enumerate(phases) if ph.reached_at is None]
     for ax, tt in zip(axes[0], times, strict=True):
         j = int(np.clip(np.searchsorted(run.t, tt - 1e-9), 0, len(run.t) - 1))
         arena(ax, run, b)
         draw_robots(ax, run, j, colors)
         ax.set_title(f"t = {run.t[j]:.1f} s")
-    fig.suptitle(f"{run.mission.name}: snapshots (grey rings: half the safety distance)")
+    note = ("" if not unreached else
+            "; phase " + ", ".join(str(k) for k in unreached) + " never converged")
+    fig.suptitle(f"{run.mission.name}: snapshots (grey rings: d/2 around the steered points{note})")
     fig.tight_layout()
     return fig
 
@@ -153,9 +161,14 @@ def fig_paths(run: RunData) -> Figure:
     return fig
 
 
-def _events(ax: Axes, run: RunData) -> None:
-    for te in run.event_times:
-        ax.axvline(te, color="0.4", ls=":", lw=1)
+def _events(ax: Axes, run: RunData, labels: bool = False) -> None:
+    """Event times as dotted lines; with ``labels``, the event's kind written along the line."""
+    for ph in run.summary.phases[1:]:
+        ax.axvline(ph.start, color="0.4", ls=":", lw=1)
+        if labels and ph.event:
+            ax.annotate(ph.event, (ph.start, 1.0), xycoords=("data", "axes fraction"), rotation=90,
+                        ha="right", va="top", fontsize=7, color="0.3", xytext=(-2, -2),
+                        textcoords="offset points")
 
 
 def _time_panels(fig: Figure, axes: Any, run: RunData, title: str) -> Figure:
@@ -173,11 +186,11 @@ def fig_formation_errors(run: RunData) -> Figure:
     colors = robot_colors(run.n)
     fig, ax = new_figure(figsize=(7.5, 3.6))
     for i in range(run.n):
-        ax.plot(run.t, run.formation_error[:, i], color=colors[i], lw=1, label=f"robot {i}")
-    _events(ax, run)
+        ax.plot(run.t, run.formation_error[:, i], color=colors[i], lw=1, label=f"robot {i + 1}")
+    _events(ax, run, labels=True)
     ax.axhline(run.mission.metrics.tolerance, color="0.3", ls="--", lw=0.8, label="tolerance")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("‖σ̃_f,i‖ (m)")
+    ax.set_ylabel(r"$\|\tilde{\sigma}_{f,i}\|$ (m)")
     ax.set_title("rigid formation task errors")
     ax.grid(alpha=0.3)
     if run.n <= 12:
@@ -191,11 +204,12 @@ def fig_barycenter(run: RunData) -> Figure:
     fig, ax = new_figure(figsize=(7.5, 3.6))
     actual = run.barycenter()
     for k, (name, c) in enumerate((("x", "tab:red"), ("y", "tab:green"))):
-        ax.plot(run.t, actual[:, k], color=c, lw=1.3, label=f"σ_b,{name}")
-        ax.plot(run.t, run.barycenter_target[:, k], color=c, lw=1.3, ls="--", label=f"σ_b,d,{name}")
-    _events(ax, run)
+        ax.plot(run.t, actual[:, k], color=c, lw=1.3, label=rf"$\sigma_{{b,{name}}}$")
+        ax.plot(run.t, run.barycenter_target[:, k], color=c, lw=1.3, ls="--",
+                label=rf"$\sigma_{{b,d,{name}}}$")
+    _events(ax, run, labels=True)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
+    ax.set_ylabel("barycenter coordinate (m)")
     ax.set_title("barycenter task: desired (dashed) and actual (solid)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
@@ -243,7 +257,7 @@ def fig_activity(run: RunData) -> Figure:
             ax.broken_barh([(run.t[a], (b - a + 1) * dt) for a, b in zip(starts, ends, strict=True)],
                            (i - 0.4 + off, 0.38), color=color)
     ax.set_yticks(range(run.n))
-    ax.set_yticklabels([f"robot {i}" for i in range(run.n)], fontsize=7)
+    ax.set_yticklabels([f"robot {i + 1}" for i in range(run.n)], fontsize=7)
     ax.set_xlabel("t (s)")
     ax.set_xlim(run.t[0], run.t[-1] + dt)
     ax.set_title("active obstacle tasks (blue: static obstacles, orange: other robots)")
@@ -284,7 +298,7 @@ def fig_task_errors(run: RunData) -> Figure:
         ax.plot(run.t, lv.error, color="k", lw=1, label="measured")
         if run.log.truth and np.isfinite(lv.true_error).any():
             ax.plot(run.t, lv.true_error, color="tab:blue", lw=0.8, ls="--", label="true")
-        ax.set_ylabel(f"‖σ̃‖ {name}", fontsize=8)
+        ax.set_ylabel(rf"$\|\tilde{{\sigma}}\|$ {name}", fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-3)
     axes[-1].legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("t (s)")

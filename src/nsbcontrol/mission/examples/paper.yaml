@@ -30,3 +30,8 @@ events:
   - {at: 50.0, formation: {permute: reverse}}
 # Success in a study: both formations in time (the paper reaches the first in about 20 s), no contact.
 metrics: {success: {phase_time_limits: [25.0, 30.0]}}
+# The control law. `safe` (the default) is the paper's stack with every parameter above unchanged,
+# plus a barrier on the bodies, a check of the commands and the trap escape (docs/safety.md).
+# The paper's own law: `law: paper` (with the advancing activation above); its literal reading:
+# `law: paper` and `activation: distance` in the obstacle task.
+controller: {law: safe}

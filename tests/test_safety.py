@@ -1,0 +1,190 @@
+"""The safe law: the barrier against an independent QP, its invariant, and adversarial missions that try
+to make bodies touch or trap a robot; the paper's law one switch away, unchanged."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from nsbcontrol.mission import load_example, parse_mission
+from nsbcontrol.robots import khepera2
+from nsbcontrol.safety import SafetyLayer, noise_margin, project_halfplanes
+from nsbcontrol.sim import simulate
+
+
+def test_projection_equals_an_independent_qp() -> None:
+    """min ‖u − w‖² s.t. aₖᵀu ≥ bₖ: the 2-D active set against SciPy's SLSQP."""
+    rng = np.random.default_rng(8)
+    checked = 0
+    for _ in range(300):
+        k = int(rng.integers(1, 5))
+        ang = rng.uniform(0, 2 * np.pi, k)
+        A = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        b = rng.uniform(-0.3, 0.05, k)
+        w = rng.normal(0, 0.3, 2)
+        rows = [(A[j], float(b[j])) for j in range(k)]
+        u = project_halfplanes(w, rows, cap=np.inf)
+        ref = minimize(lambda x, w=w: float((x - w) @ (x - w)), np.zeros(2), jac=lambda x, w=w: 2 * (x - w),
+                       constraints=[{"type": "ineq", "fun": lambda x, j=j, A=A, b=b: A[j] @ x - b[j]}
+                                    for j in range(k)],
+                       method="SLSQP", options={"ftol": 1e-12, "maxiter": 200})
+        if not ref.success or np.any(A @ ref.x < b - 1e-7):
+            continue                  # infeasible sets are checked below
+        np.testing.assert_allclose(u, ref.x, atol=1e-5)
+        checked += 1
+    assert checked > 200
+
+
+def test_squeezed_constraints_violate_least() -> None:
+    """Two opposite demands to move away that cannot both hold: the least-squares compromise."""
+    rows = [(np.array([1.0, 0.0]), 0.1), (np.array([-1.0, 0.0]), 0.1)]
+    u = project_halfplanes(np.array([0.0, 0.2]), rows, cap=np.inf)
+    np.testing.assert_allclose(u, [0.0, 0.2], atol=1e-12)
+
+
+def test_barrier_keeps_every_pair_within_its_allowance() -> None:
+    """After the barrier, each pair's closing speed along the line of centres is at most
+    (σ − 2r − m)/T (each robot takes half), and each obstacle's at most (σ − r − m)/T."""
+    rng = np.random.default_rng(3)
+    model = khepera2()
+    from nsbcontrol.obstacles import Segment
+
+    seg = Segment((0.0, 0.5), (0.6, 0.5))
+    layer = SafetyLayer((seg,), model, 0.2, noise_margin("uniform", 0.005))
+    r, m, T = model.body_radius, layer.margin, 0.2
+    for _ in range(100):
+        n = int(rng.integers(2, 7))
+        c = rng.uniform(0, 0.6, (n, 2))
+        d = np.hypot(*(c[:, None] - c[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        if d.min() < 2 * r + m or (np.abs(c[:, 1] - 0.5) < r + m).any():
+            continue                                      # start safe
+        u = rng.normal(0, 0.2, (n, 2))
+        out = layer.barrier(c, u, 0.2)
+        for i in range(n):
+            for j in range(i + 1, n):
+                rhat = (c[i] - c[j]) / d[i, j]
+                closing = -(rhat @ out[i] - rhat @ out[j])
+                assert closing <= (d[i, j] - 2 * r - m) / T + 1e-9
+            od = seg.distance(c[i:i + 1])
+            assert -(od.normal[0] @ out[i]) <= (od.distance[0] - r - m) / T + 1e-9
+
+
+def _mission(**over: Any) -> Any:
+    base: dict[str, Any] = {
+        "duration": 30.0, "seed": 1,
+        "robots": {"model": "khepera2", "count": 2,
+                   "overrides": {"heading_controller": "point_ahead", "look_ahead": 0.04},
+                   "initial": {"poses": [[0.0, 0.0, 0.0], [0.30, 0.0, 180.0]]}},
+        "tasks": [{"obstacle_avoidance": {"safety_distance": 0.16, "gain": 0.5}},
+                  {"barycenter": {"target": [0.15, 0.0]}},
+                  {"rigid_formation": {"shape": {"offsets": [[0.2, 0.0], [-0.2, 0.0]]}}}],
+    }
+    base.update(over)
+    return parse_mission(base)
+
+
+def _law(m: Any, law: str) -> Any:
+    return m.model_copy(update={"controller": m.controller.model_copy(update={"law": law})})
+
+
+BACK_TO_BACK = _mission(
+    robots={"model": "khepera2", "count": 2, "overrides": {"heading_controller": "point_ahead", "look_ahead": 0.04},
+            "initial": {"poses": [[0.0, 0.0, 180.0], [0.12, 0.0, 0.0]]}},
+    tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.06, 0.0]}},
+           {"rigid_formation": {"shape": {"offsets": [[0.25, 0.0], [-0.25, 0.0]]}}}])
+
+ADVERSARIAL = {
+    # two robots facing each other, their slots swapped: they must pass each other at full speed
+    "head-on swap": _mission(),
+    # back to back, slots swapped: the look-ahead points are 8 cm farther apart than the bodies
+    "back-to-back swap": BACK_TO_BACK,
+    # the middle robot squeezed between two robots driven at it and a segment just above it
+    "squeezed against a segment": _mission(
+        robots={"model": "khepera2", "count": 3, "initial": {"poses": [[-0.14, 0.0, 0.0], [0.0, 0.1, 90.0],
+                                                                       [0.14, 0.0, 180.0]]}},
+        obstacles=[{"segment": [[-0.5, 0.2], [0.5, 0.2]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.0, 0.15]}},
+               {"rigid_formation": {"shape": {"offsets": [[0.01, 0.0], [0.0, 0.02], [-0.01, 0.0]]}}}]),
+    # a corridor narrower than 2d, driven through
+    "between two segments": _mission(
+        duration=25.0,
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[-0.6, 0.0, 0.0]]}},
+        obstacles=[{"segment": [[-0.3, 0.11], [0.3, 0.11]]}, {"segment": [[-0.3, -0.11], [0.3, -0.11]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.7, 0.0]}}]),
+    # ten robots released in a tight cluster, asked for a line through it
+    "tight cluster of ten": _mission(
+        robots={"model": "khepera2", "count": 10,
+                "initial": {"random": {"region": [[0.0, 0.0], [0.45, 0.35]], "min_spacing": 0.1}}},
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.2, 0.2]}},
+               {"rigid_formation": {"shape": {"line": {"spacing": 0.2, "angle_deg": 90}}}}]),
+    # the same pair with noise at twice the paper's bound, and a command latency
+    "head-on, noise 1 cm": _mission(sensing={"noise": {"kind": "uniform", "position": 0.01}}),
+}
+
+
+@pytest.mark.parametrize("name", list(ADVERSARIAL))
+def test_adversarial_cases_end_without_contact(name: str) -> None:
+    m = ADVERSARIAL[name]
+    for seed in range(3):
+        s = simulate(m.model_copy(update={"seed": seed})).summary
+        assert s.contacts.count == 0, (name, seed, s.contacts)
+
+
+def test_back_to_back_swap_touches_under_the_papers_law() -> None:
+    """The back-to-back case makes the paper's law touch (its obstacle task keeps the look-ahead
+    points apart, not the bodies): the cases do attack the invariant."""
+    touched = [simulate(_law(BACK_TO_BACK, "paper").model_copy(update={"seed": s})).summary.contacts.count
+               for s in range(3)]
+    assert all(c > 0 for c in touched)
+
+
+#: Seeds of the paper's mission that failed under its own law in a 1000-seed study: the deepest
+#: contacts (62, 14, 536) and robots trapped in front of the segment (13, 22).
+PAPER_FAILURES = {62: "contact", 14: "contact", 536: "contact", 13: "phase 0 not reached",
+                  22: "phase 0 not reached"}
+
+
+@pytest.mark.parametrize("seed", list(PAPER_FAILURES))
+def test_paper_runs_that_failed_under_its_law_succeed(seed: int) -> None:
+    m = load_example("paper").model_copy(update={"seed": seed})
+    ok_paper, why = simulate(_law(m, "paper")).summary.judge(m)
+    assert not ok_paper and PAPER_FAILURES[seed] in why
+    s = simulate(m).summary
+    assert s.judge(m) == (True, "") and s.contacts.count == 0
+
+
+TRAPS = {
+    "slot behind a flat segment": dict(
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[0.0, 0.0, 90.0]]}},
+        obstacles=[{"segment": [[-0.3, 0.4], [0.3, 0.4]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.0, 0.8]}}]),
+    "slot behind a wide wall, off centre": dict(
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[0.1, 0.0, 90.0]]}},
+        obstacles=[{"polygon": [[-0.5, 0.4], [0.5, 0.4], [0.5, 0.45], [-0.5, 0.45]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.1, 0.9]}}]),
+}
+
+
+@pytest.mark.parametrize("name", list(TRAPS))
+def test_traps_are_escaped_and_the_paper_law_stays_in_them(name: str) -> None:
+    m = _mission(duration=60.0, **TRAPS[name])
+    safe = simulate(m).summary
+    paper = simulate(_law(m, "paper")).summary
+    assert safe.phases[0].reached_at is not None and safe.contacts.count == 0
+    assert paper.phases[0].reached_at is None and paper.final_errors["barycenter"] > 0.2
+
+
+def test_the_papers_law_is_one_switch_away_and_unchanged() -> None:
+    """controller.law = paper reproduces the paper mission's default run as recorded before the
+    safe law existed: first formation at 12.2 s, the second settled 9.4 s after the inversion,
+    closest robots 0.0905 m apart (3 and 4, t = 52.74 s), 19 intrusions, no contact."""
+    s = simulate(_law(load_example("paper"), "paper")).summary
+    assert s.phases[0].reached_at == pytest.approx(12.2) and s.phases[1].settling_time == pytest.approx(9.4)
+    assert s.min_robot_distance is not None and s.min_robot_distance.robots == [3, 4]
+    assert s.min_robot_distance.value == pytest.approx(0.0905145, abs=1e-6)
+    assert s.min_robot_distance.t == pytest.approx(52.74)
+    assert s.intrusions.count == 19 and s.contacts.count == 0
