@@ -121,8 +121,10 @@ ADVERSARIAL = {
                 "initial": {"random": {"region": [[0.0, 0.0], [0.45, 0.35]], "min_spacing": 0.1}}},
         tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.2, 0.2]}},
                {"rigid_formation": {"shape": {"line": {"spacing": 0.2, "angle_deg": 90}}}}]),
-    # the same pair with noise at twice the paper's bound, and a command latency
+    # the same pairs with noise at twice the paper's bound, and with a command latency
     "head-on, noise 1 cm": _mission(sensing={"noise": {"kind": "uniform", "position": 0.01}}),
+    "back-to-back, 50 ms latency": BACK_TO_BACK.model_copy(update={
+        "timing": BACK_TO_BACK.timing.model_copy(update={"command_latency": 0.05})}),
 }
 
 

@@ -120,9 +120,9 @@ class SafetyLayer:
 
     def unsafe(self, poses: FloatArray, cmd: Command) -> NDArray[np.bool_]:
         """Robots (n,) whose predicted body comes closer than contact + margin to another body or
-        an obstacle during the next period; a robot already inside the margin (noise can put it
-        there) may only move away: by the end of the period at least ``RETREAT`` farther, never
-        closer on the way, so the noise cannot walk it in."""
+        an obstacle during the next period. A robot already inside the margin (noise can put it
+        there) may not approach at all, and in the inner half of the margin only retreat by more
+        than the margin by the end of the period, so the noise cannot walk it in."""
         now_pair, now_obst = self._clearances(poses[None, :, :2])
         paths = self._paths(poses, cmd)
         pair, obst = self._clearances(paths)
@@ -145,7 +145,8 @@ class SafetyLayer:
         return out
 
     def present(self, measured: FloatArray, running: Command | None, age: float) -> FloatArray:
-        """The poses now: ``measured`` (taken ``age`` s ago) moved on by the ``running`` command."""
+        """The poses ``age`` s after ``measured`` was taken (its age, plus the command latency: when
+        the next command takes effect), moved on by the ``running`` command."""
         if running is None or age <= 0.0:
             return measured
         K = 4

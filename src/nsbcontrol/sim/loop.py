@@ -97,9 +97,11 @@ class ControlLoop:
         else:
             u, result = ctrl.compose(t, points)
         if self.safety is not None:
-            # where the robots are now: the measurement moved on by the command they still run
+            # where the robots will be when this command takes effect: the measurement moved on by
+            # the command they still run, for its age and the command latency
             known = age[np.isfinite(age)] if age is not None else np.zeros(0)
-            present = self.safety.present(measured, self._last, float(known.max()) if known.size else 0.0)
+            ahead = (float(known.max()) if known.size else 0.0) + self.mission.timing.command_latency
+            present = self.safety.present(measured, self._last, ahead)
             if self.safety.barrier_enabled:
                 moving = np.ones(self.n, dtype=bool)
                 moving[list(ctrl.failed)] = False

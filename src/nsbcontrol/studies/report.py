@@ -50,7 +50,7 @@ def fig_success(result: StudyResult, mission: Mission) -> Figure:
     ax.set_yticks(y)
     ax.set_yticklabels([s["label"] for s in stats], fontsize=7)
     ax.set_ylim(-0.7, len(stats) - 0.3)
-    ax.set_xlim(0, 100)
+    ax.set_xlim(0, 104)
     ax.set_xlabel("success rate (%), 95 % Wilson interval")
     ax.grid(alpha=0.3, axis="x")
     ax.set_title(f"{mission.name}: success per variant ({len(result.seeds)} seeds each)")
