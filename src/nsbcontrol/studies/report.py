@@ -8,14 +8,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
 from ..files import write_atomic
 from ..mission import Mission, dump_mission
 from ..mission.build import build_model, build_obstacles
-from ..viz.figures import DPI, draw_obstacle_list, new_figure
+from ..viz.figures import draw_obstacle_list, new_figure, save_figure
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -152,15 +151,7 @@ def write_study_report(result: StudyResult, mission: Mission) -> list[Path]:
     written = []
     images = []
     for stem, make in STUDY_FIGURES.items():
-        fig = make(result, mission)
-        for ext in ("png", "svg"):
-            path = folder / f"{stem}.{ext}"
-            tmp = path.with_name(f".{path.name}.tmp")
-            with matplotlib.rc_context({"svg.hashsalt": "nsbcontrol"}):
-                fig.savefig(tmp, dpi=DPI, format=ext,
-                            metadata={"Date": None} if ext == "svg" else {"Software": None})
-            tmp.replace(path)
-            written.append(path)
+        written += save_figure(make(result, mission), folder, stem)
         data = base64.b64encode((folder / f"{stem}.png").read_bytes()).decode("ascii")
         images.append(f'<figure><img alt="{stem}" src="data:image/png;base64,{data}"></figure>')
     rows = "".join(

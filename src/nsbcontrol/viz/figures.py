@@ -318,19 +318,25 @@ FIGURES: dict[str, Callable[[RunData], Figure]] = {
 }
 
 
+def save_figure(fig: Figure, folder: Path, stem: str) -> list[Path]:
+    """``stem.png`` (150 dpi) and ``stem.svg`` in ``folder``, each written atomically; no date in
+    the metadata and fixed SVG ids, so the same figure gives the same bytes."""
+    written = []
+    for ext in ("png", "svg"):
+        path = folder / f"{stem}.{ext}"
+        tmp = path.with_name(f".{path.name}.tmp")
+        with matplotlib.rc_context({"svg.hashsalt": "nsbcontrol"}):
+            fig.savefig(tmp, dpi=DPI, format=ext,
+                        metadata={"Date": None} if ext == "svg" else {"Software": None})
+        tmp.replace(path)
+        written.append(path)
+    return written
+
+
 def write_figures(run: RunData, folder: Path | None = None) -> list[Path]:
     """Every figure as PNG (150 dpi) and SVG into ``folder`` (default: the run folder)."""
     out = Path(folder or run.folder)
     written = []
     for stem, make in FIGURES.items():
-        fig = make(run)
-        for ext in ("png", "svg"):
-            path = out / f"{stem}.{ext}"
-            tmp = path.with_name(f".{path.name}.tmp")
-            # no date in the metadata and fixed SVG ids: `nsb report` reproduces the files exactly
-            with matplotlib.rc_context({"svg.hashsalt": "nsbcontrol"}):
-                fig.savefig(tmp, dpi=DPI, format=ext,
-                            metadata={"Date": None} if ext == "svg" else {"Software": None})
-            tmp.replace(path)
-            written.append(path)
+        written += save_figure(make(run), out, stem)
     return written
