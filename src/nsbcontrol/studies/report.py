@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from ..files import write_atomic
 from ..mission import Mission, dump_mission
 from ..mission.build import build_model, build_obstacles
-from ..viz.figures import draw_obstacle_list, new_figure, save_figure
+from ..viz.figures import arena_of, new_figure, save_figure
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -123,13 +123,7 @@ def fig_failures(result: StudyResult, mission: Mission) -> Figure:
     allp = np.vstack(pts) if pts else np.zeros((1, 2))
     lo, hi = allp.min(axis=0) - 0.25, allp.max(axis=0) + 0.25
     bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-    draw_obstacle_list(ax, obstacles, d, bounds)
-    ax.set_xlim(bounds[0], bounds[1])
-    ax.set_ylim(bounds[2], bounds[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.grid(alpha=0.3)
+    arena_of(ax, obstacles, d, bounds)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper right")
     ax.set_title("where runs fail")

@@ -46,11 +46,6 @@ def data_bounds(run: RunData, margin: float = 0.25) -> tuple[float, float, float
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
-def draw_obstacles(ax: Axes, run: RunData, bounds: tuple[float, float, float, float]) -> None:
-    """The run's obstacles in blue; their safety band (distance d) as a thin blue line."""
-    draw_obstacle_list(ax, run.obstacles, run.safety_distance, bounds)
-
-
 def draw_obstacle_list(ax: Axes, obstacles: list[Obstacle], d: float | None,
                        bounds: tuple[float, float, float, float]) -> None:
     """Obstacles in blue and, with ``d``, their safety band as a thin blue line."""
@@ -76,7 +71,13 @@ def draw_obstacle_list(ax: Axes, obstacles: list[Obstacle], d: float | None,
 
 def arena(ax: Axes, run: RunData, bounds: tuple[float, float, float, float]) -> None:
     """An x–y panel in metres, equal aspect, with the run's obstacles and safety bands."""
-    draw_obstacles(ax, run, bounds)
+    arena_of(ax, run.obstacles, run.safety_distance, bounds)
+
+
+def arena_of(ax: Axes, obstacles: list[Obstacle], d: float | None,
+             bounds: tuple[float, float, float, float]) -> None:
+    """An x–y panel in metres, equal aspect, with ``obstacles`` and (with ``d``) their safety bands."""
+    draw_obstacle_list(ax, obstacles, d, bounds)
     ax.set_xlim(bounds[0], bounds[1])
     ax.set_ylim(bounds[2], bounds[3])
     ax.set_aspect("equal")
