@@ -25,10 +25,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from . import __version__
 from .errors import MissionError, RobotIOError
-from .files import write_atomic
 from .mission.build import build_model
-from .mission.loader import dump_mission
 from .mission.schema import EventSpec, Mission
+from .rundir import make_run_dir, write_mission
 from .sim.engine import summarize_loop
 from .sim.loop import ControlLoop, run_loop
 from .summary import RunSummary
@@ -144,10 +143,9 @@ class LiveRunner:
         duration = self.mission.duration if duration is None else min(duration, self.mission.duration)
         m = self.mission.model_copy(update={"duration": duration})
         steps = round(duration / self.T)
-        self.out.mkdir(parents=True, exist_ok=True)
-        write_atomic(self.out / "mission.yaml", dump_mission(   # the mission as given, not cut short
-            self.mission.model_copy(update={"nsbcontrol": __version__}),
-            f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n"))
+        make_run_dir(self.out)
+        write_mission(self.mission, self.out / "mission.yaml",    # as given, not cut short
+                      f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n")
         self.io.check()                     # every robot answers before anything moves
         self._wait_for_poses()
         start = self.io.poses().poses.copy()
@@ -192,15 +190,8 @@ class LiveRunner:
     def _flush(loop: ControlLoop, path: Path, stop: int) -> None:
         """Rewrite log.parquet with the steps so far, atomically: a valid file at every moment, so
         a crash (even SIGKILL) loses only the steps since the last flush."""
-        import io
-
-        import pyarrow.parquet as pq
-
-        if stop == 0:
-            return
-        buf = io.BytesIO()
-        pq.write_table(loop.log.table(0, stop), buf, compression="zstd")
-        write_atomic(path, buf.getvalue())
+        if stop:
+            loop.log.save(path, stop)
 
     def _fail(self, robot: int, why: str, loop: ControlLoop, t: float) -> None:
         self.io.stop(np.array([robot]))

@@ -167,10 +167,10 @@ class SafetyLayer:
         for f in SLOWDOWN:
             factor[bad] = f
             new = self.model.slowed(cmd, factor)
-            still = self.unsafe(poses, new) & bad
-            if not still.any():
+            now_bad = self.unsafe(poses, new)
+            if not (now_bad & bad).any():
                 return new
-            bad = bad | self.unsafe(poses, new)
+            bad = bad | now_bad
         return self.model.slowed(cmd, np.where(bad, 0.0, factor))
 
 

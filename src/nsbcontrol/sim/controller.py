@@ -50,9 +50,7 @@ class MissionController:
         c = mission.controller
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
         #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
-        oa = next((t.spec for t in mission.tasks if t.kind == "obstacle_avoidance"), None)
-        d = float(oa.safety_distance) if oa is not None else 0.16
-        self.escape = Escape(reach=3.0 * d) if c.law == "safe" and c.safety.escape else None
+        self.escape = Escape() if c.law == "safe" and c.safety.escape else None
 
     def _of_kind(self, kind: str) -> TaskSpec | None:
         return next((t for t in self.specs.values() if t.kind == kind), None)

@@ -50,10 +50,14 @@ class ControlLoop:
         self.safety = self._safety_layer()
         self._last: Command | None = None       # the command the robots are running
 
+    def _avoidance(self) -> ObstacleAvoidance | None:
+        """The stack's obstacle-avoidance task: its d and robots are what safety is measured by."""
+        return next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
+
     def _safety_layer(self) -> SafetyLayer | None:
         """The barrier and the command check of the safe law, for the stack's avoidance task."""
         c = self.mission.controller
-        oa = next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
+        oa = self._avoidance()
         if c.law != "safe" or oa is None or not (c.safety.barrier or c.safety.command_check):
             return None
         noise = self.mission.sensing.noise
@@ -72,7 +76,7 @@ class ControlLoop:
 
     def safety_monitor(self) -> SafetyMonitor:
         """A monitor of this mission's contacts and intrusions (safety distance from its stack)."""
-        oa = next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
+        oa = self._avoidance()
         return SafetyMonitor(self.ctrl.obstacles, self.n, self.model.body_radius,
                              oa.d if oa else None, self.mission.metrics.intrusion_tolerance,
                              bool(oa and oa.avoid_robots))

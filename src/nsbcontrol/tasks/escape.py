@@ -49,18 +49,17 @@ class Escape:
     """The latched escapes of a team: robot → (source 0/1, index in the team or obstacle list, s)."""
 
     latched: dict[int, tuple[int, int, int]] = field(default_factory=dict)
-    #: How far ahead along the demand an environment obstacle still blocks the way, m (3 d).
-    reach: float = 0.5
     #: How many escapes were triggered (for reports).
     triggered: int = 0
 
     def apply(self, w: FloatArray, vehicle: IntArray, source: IntArray, index: IntArray,
               order: IntArray, normal: FloatArray, p: FloatArray, ids: IntArray,
-              obstacles: tuple[Obstacle, ...]) -> FloatArray:
+              obstacles: tuple[Obstacle, ...], reach: float) -> FloatArray:
         """The demands ``w`` (n, 2) with trapped vehicles' replaced by their escape.
 
         The candidates (vehicle, source, index, order, normal r̂) are the obstacle task's, indices in
-        the working robots' numbering; ``ids`` (n,) maps them to robot indices in the team.
+        the working robots' numbering; ``ids`` (n,) maps them to robot indices in the team;
+        ``reach`` (m, 3 d) is how far ahead along the demand an obstacle still blocks the way.
         """
         out = w.copy()
         seen: set[int] = set()
@@ -83,7 +82,7 @@ class Escape:
             if latch is not None:
                 s = latch[2]
                 away = -inward > LEAVE * speed and (key[0] == 1 or not _blocked(obstacles[key[1]], p[i], wi,
-                                                                                  self.reach))
+                                                                                  reach))
                 if away or (inward > 0.0 and s * side < -RELEASE * inward):
                     del self.latched[robot]
                     continue

@@ -305,13 +305,15 @@ class ObstacleAvoidance(SetBasedTask):
         """With an escape, the demand of trapped vehicles replaced by motion along their obstacle."""
         if self.escape is None:
             return w_below
-        c = self.candidates(p)
-        if not len(c):
-            return w_below
-        n = len(p)
-        ids = self.ids if self.ids is not None else np.arange(n)
-        out: FloatArray = self.escape.apply(w_below.reshape(n, 2), c.vehicle, c.source, c.index, c.order,
-                                            c.normal, p, ids, self.obstacles).reshape(-1)
+        return self._escaped(p, self.candidates(p), w_below.reshape(len(p), 2)).reshape(-1)
+
+    def _escaped(self, p: FloatArray, c: Candidates, w: FloatArray) -> FloatArray:
+        """The demands ``w`` (n, 2) after the escape, from the candidates ``c`` at ``p``."""
+        if self.escape is None or not len(c):
+            return w
+        ids = self.ids if self.ids is not None else np.arange(len(p))
+        out: FloatArray = self.escape.apply(w, c.vehicle, c.source, c.index, c.order, c.normal, p, ids,
+                                            self.obstacles, 3.0 * self.d)
         return out
 
     def report_active(self, c: Candidates) -> tuple[ActiveObstacle, ...]:
@@ -326,9 +328,11 @@ class ObstacleAvoidance(SetBasedTask):
         speed = self._speed(damping)
         advancing = self.activation == "advancing"
         pk = self._packed
-        w = self.demand(p, w_below).reshape(n, 2)
-        if pk is None:
-            c = self.reference_candidates(p)
+        w = w_below.reshape(n, 2)
+        if pk is None or self.escape is not None:
+            # the escape needs the candidates before nesting: find them once, then nest
+            c = self.candidates(p)
+            w = self._escaped(p, c, w)
             out = self._nest(c, w, speed, advancing)
         else:
             ints, flts, out = _kernels.avoid(
