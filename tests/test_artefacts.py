@@ -32,7 +32,9 @@ def test_log_table_round_trips_through_one_schema(short_run) -> None:  # type: i
     assert back.table().equals(table)
     np.testing.assert_array_equal(back.pose, short_run.log.pose)
     assert back.active == short_run.log.active and any(a for row in back.active for a in row)
-    assert set(back.levels) == {"obstacle_avoidance", "barycenter", "rigid_formation"}
+    # the safe law puts its barrier on the bodies above the mission's tasks
+    assert set(back.levels) == {"body_barrier", "obstacle_avoidance", "barycenter", "rigid_formation"}
+    assert back.levels["body_barrier"].set_based
     assert back.levels["obstacle_avoidance"].set_based and back.levels["rigid_formation"].per_robot
     # a step's rows: the generic per-task error is the norm of the composition's error vector
     lv = back.levels["rigid_formation"]

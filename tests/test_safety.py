@@ -9,10 +9,19 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from nsbcontrol import compose, formations
 from nsbcontrol.mission import load_example, parse_mission
+from nsbcontrol.obstacles import Segment
 from nsbcontrol.robots import khepera2
-from nsbcontrol.safety import SafetyLayer, noise_margin, project_halfplanes
+from nsbcontrol.safety import noise_margin
 from nsbcontrol.sim import simulate
+from nsbcontrol.tasks import Barycenter, RigidFormation
+from nsbcontrol.tasks.body_barrier import BodyBarrier, active_set, meet_rows
+
+
+def _project(w: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    S = active_set(w, A, b)
+    return meet_rows(A[S], b[S], w) if len(S) else w
 
 
 def test_projection_equals_an_independent_qp() -> None:
@@ -25,8 +34,7 @@ def test_projection_equals_an_independent_qp() -> None:
         A = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         b = rng.uniform(-0.3, 0.05, k)
         w = rng.normal(0, 0.3, 2)
-        rows = [(A[j], float(b[j])) for j in range(k)]
-        u = project_halfplanes(w, rows, cap=np.inf)
+        u = _project(w, A, b)
         ref = minimize(lambda x, w=w: float((x - w) @ (x - w)), np.zeros(2), jac=lambda x, w=w: 2 * (x - w),
                        constraints=[{"type": "ineq", "fun": lambda x, j=j, A=A, b=b: A[j] @ x - b[j]}
                                     for j in range(k)],
@@ -40,30 +48,38 @@ def test_projection_equals_an_independent_qp() -> None:
 
 def test_squeezed_constraints_violate_least() -> None:
     """Two opposite demands to move away that cannot both hold: the least-squares compromise."""
-    rows = [(np.array([1.0, 0.0]), 0.1), (np.array([-1.0, 0.0]), 0.1)]
-    u = project_halfplanes(np.array([0.0, 0.2]), rows, cap=np.inf)
-    np.testing.assert_allclose(u, [0.0, 0.2], atol=1e-12)
+    A, b = np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([0.1, 0.1])
+    np.testing.assert_allclose(_project(np.array([0.0, 0.2]), A, b), [0.0, 0.2], atol=1e-12)
+
+
+def _scene(rng: np.random.Generator, seg: Segment, r: float, m: float, size: float = 0.6) -> np.ndarray | None:
+    n = int(rng.integers(2, 7))
+    c = rng.uniform(0.6 - size, 0.6, (n, 2))
+    d = np.hypot(*(c[:, None] - c[None]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    if d.min() < 2 * r + m or (np.abs(c[:, 1] - 0.5) < r + m).any():
+        return None                                       # start safe
+    return c
 
 
 def test_barrier_keeps_every_pair_within_its_allowance() -> None:
-    """After the barrier, each pair's closing speed along the line of centres is at most
+    """After the barrier level, each pair's closing speed along the line of centres is at most
     (σ − 2r − m)/T (each robot takes half), and each obstacle's at most (σ − r − m)/T."""
     rng = np.random.default_rng(3)
     model = khepera2()
-    from nsbcontrol.obstacles import Segment
-
     seg = Segment((0.0, 0.5), (0.6, 0.5))
-    layer = SafetyLayer((seg,), model, 0.2, noise_margin("uniform", 0.005))
-    r, m, T = model.body_radius, layer.margin, 0.2
-    for _ in range(100):
-        n = int(rng.integers(2, 7))
-        c = rng.uniform(0, 0.6, (n, 2))
+    m, T = noise_margin("uniform", 0.005), 0.2
+    r = model.body_radius
+    barrier = BodyBarrier(r, m, T, (seg,), max_speed=0.2)
+    checked = 0
+    while checked < 100:
+        c = _scene(rng, seg, r, m)
+        if c is None:
+            continue
+        n = len(c)
+        checked += 1
+        out = barrier.level(c, 0.0, rng.normal(0, 0.2, 2 * n)).output.reshape(n, 2)
         d = np.hypot(*(c[:, None] - c[None]).transpose(2, 0, 1))
-        np.fill_diagonal(d, np.inf)
-        if d.min() < 2 * r + m or (np.abs(c[:, 1] - 0.5) < r + m).any():
-            continue                                      # start safe
-        u = rng.normal(0, 0.2, (n, 2))
-        out = layer.barrier(c, u, 0.2)
         for i in range(n):
             for j in range(i + 1, n):
                 rhat = (c[i] - c[j]) / d[i, j]
@@ -71,6 +87,34 @@ def test_barrier_keeps_every_pair_within_its_allowance() -> None:
                 assert closing <= (d[i, j] - 2 * r - m) / T + 1e-9
             od = seg.distance(c[i:i + 1])
             assert -(od.normal[0] @ out[i]) <= (od.distance[0] - r - m) / T + 1e-9
+
+
+def test_barrier_level_is_eq6_with_its_active_set() -> None:
+    """In a stack, the barrier's closed-form level (per-vehicle active sets) gives what the dense
+    path's explicit SVD nesting of the same active sets as equality levels gives, and its report
+    is consistent: output = own velocity + projection of the lower levels' (eq. 6)."""
+    rng = np.random.default_rng(4)
+    model = khepera2()
+    seg = Segment((0.0, 0.5), (0.6, 0.5))
+    m, T = noise_margin("uniform", 0.005), 0.2
+    r = model.body_radius
+    acted = 0
+    for _ in range(200):
+        c = _scene(rng, seg, r, m, size=0.3)
+        if c is None:
+            continue
+        barrier = BodyBarrier(r, m, T, (seg,), max_speed=0.2)
+        stack = [barrier, Barycenter(rng.uniform(0, 0.6, 2), gain=2.0),
+                 RigidFormation(formations.line(len(c), 0.3, float(rng.uniform(0, 3))))]
+        fast = compose(stack, c, path="fast")
+        dense = compose(stack, c, path="dense")
+        np.testing.assert_allclose(fast.velocity, dense.velocity, atol=1e-10)
+        below = compose(stack[1:], c, path="fast").velocity.reshape(-1)
+        lvl = barrier.level(c, 0.0, below)
+        np.testing.assert_allclose(lvl.output, lvl.details.velocity + lvl.details.project(below), atol=1e-12)
+        np.testing.assert_allclose(lvl.output, fast.velocity.reshape(-1), atol=1e-12)
+        acted += int(not np.allclose(fast.velocity.reshape(-1), barrier.demand(c, below.reshape(-1))))
+    assert acted > 10
 
 
 def _mission(**over: Any) -> Any:
@@ -178,6 +222,42 @@ def test_traps_are_escaped_and_the_paper_law_stays_in_them(name: str) -> None:
     paper = simulate(_law(m, "paper")).summary
     assert safe.phases[0].reached_at is not None and safe.contacts.count == 0
     assert paper.phases[0].reached_at is None and paper.final_errors["barycenter"] > 0.2
+
+
+#: Concave obstacles: a cup around the robot's goal direction, the inner corner of an L approached
+#: along its bisector, the inside of a ∧. The escape follows the boundary out (a corner escape
+#: goes against the demand's sideways part) and is released only where the way is open.
+CONCAVE = {
+    "inside a cup": dict(
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[0.0, 0.0, 90.0]]}},
+        obstacles=[{"polygon": [[-0.3, 0.1], [-0.3, 0.5], [0.3, 0.5], [0.3, 0.1], [0.25, 0.1], [0.25, 0.45],
+                                [-0.25, 0.45], [-0.25, 0.1]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.0, 0.9]}}]),
+    "inner corner of an L": dict(
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[0.0, 0.0, 45.0]]}},
+        obstacles=[{"polyline": [[-0.2, 0.4], [0.4, 0.4], [0.4, -0.2]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.8, 0.8]}}]),
+    "inside a wedge": dict(
+        robots={"model": "khepera2", "count": 1, "initial": {"poses": [[0.0, 0.0, 90.0]]}},
+        obstacles=[{"polyline": [[-0.35, 0.1], [0.0, 0.45], [0.35, 0.1]]}],
+        tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [0.0, 0.9]}}]),
+}
+
+
+@pytest.mark.parametrize("name", list(CONCAVE))
+def test_concave_obstacles_are_left_and_the_paper_law_fails_in_them(name: str) -> None:
+    """The safe law reaches the goal behind a concave obstacle without contact from three starts;
+    the paper's law either stays in it or pushes through it (a contact)."""
+    for seed, (dx, dth) in enumerate([(0.0, 0.0), (0.06, -30.0), (-0.05, 40.0)]):
+        spec = dict(CONCAVE[name])
+        x, y, th = spec["robots"]["initial"]["poses"][0]  # type: ignore[index]
+        spec["robots"] = {**spec["robots"], "initial": {"poses": [[x + dx, y, th + dth]]}}  # type: ignore[dict-item]
+        m = _mission(duration=60.0, seed=seed, **spec)
+        s = simulate(m).summary
+        assert s.judge(m) == (True, ""), (name, seed, s.judge(m))
+        assert s.final_errors["barycenter"] < 0.01
+    paper = simulate(_law(_mission(duration=60.0, **CONCAVE[name]), "paper")).summary
+    assert paper.contacts.count > 0 or paper.phases[0].reached_at is None
 
 
 def test_the_papers_law_is_one_switch_away_and_unchanged() -> None:

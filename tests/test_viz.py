@@ -18,7 +18,8 @@ from nsbcontrol.viz.animate import animate
 from nsbcontrol.viz.compare import compare
 
 PANELS = {"fig4_snapshots": 5, "fig5_paths": 1, "fig6_formation_errors": 1, "fig7_barycenter": 1,
-          "distances": 2, "obstacle_activity": 1, "commands": 2, "task_errors": 3}
+          "distances": 2, "obstacle_activity": 1, "commands": 2,
+          "task_errors": 4}   # the body barrier of the safe law, then the paper's three tasks
 
 
 @pytest.fixture(scope="module")

@@ -223,7 +223,7 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
     for task in reversed(tasks):
         w_in = task.demand(p, w)
         change = w_in - w
-        w, kept, steps = _nest_dense(task.dense_levels(p, t, damping), w_in, damping)
+        w, kept, steps = _nest_dense(task.dense_levels_on(p, t, w_in, damping), w_in, damping)
         per_task.append((task, kept, steps, change))
     per_task.reverse()
     rows: list[Row] = []
@@ -258,11 +258,12 @@ def _strict_dense(tasks: list[Task], p: FloatArray, t: float,
     rows: list[Row] = []
     active: list[ActiveObstacle] = []
     for k, task in enumerate(tasks):
-        subs = task.dense_levels(p, t, damping)
-        if any(s.one_sided for s in subs):
+        if task.set_based:   # which rows act depends on what the lower tasks compose on their own
             w_below = (_strict_dense(tasks[k + 1:], p, t, damping)[0] if k + 1 < len(tasks)
                        else np.zeros(n2))
-            subs = _nest_dense(subs, w_below, damping)[1]
+            subs = _nest_dense(task.dense_levels_on(p, t, w_below, damping), w_below, damping)[1]
+        else:
+            subs = task.dense_levels(p, t, damping)
         start = v_acc.copy()
         rank = 0
         for sub in subs:

@@ -67,6 +67,16 @@ class RobotModel(ABC):
         the actuator state at the end (n, 2).
         """
 
+    def advance(self, poses: FloatArray, running: Command | None, age: float) -> FloatArray:
+        """The poses (n, 3) ``age`` s after ``poses`` were measured, moved on by the ``running``
+        command (unchanged without one): where the robots are when the next command takes effect."""
+        if running is None or age <= 0.0:
+            return poses
+        K = 4
+        block = np.broadcast_to(running.actuators, (K,) + running.actuators.shape).copy()
+        moved: FloatArray = self.integrate(poses, block, running.actuators.copy(), age / K)[0][-1]
+        return moved
+
     def slowed(self, cmd: Command, factor: FloatArray) -> Command:
         """``cmd`` with each robot's linear speed scaled by ``factor`` (n,) and its turn rate kept
         (a point robot: its velocity scaled), as the robots would take it."""

@@ -12,8 +12,11 @@ from ..compose import CompositionResult, compose
 from ..errors import MissionError
 from ..mission.build import build_obstacles
 from ..mission.schema import EventSpec, Mission, ShapeSpec, TaskSpec
-from ..obstacles import Obstacle, Point
+from ..obstacles import Circle, Obstacle, Point
+from ..robots import RobotModel
+from ..safety import noise_margin
 from ..tasks import Task, TaskContext
+from ..tasks.body_barrier import BodyBarrier
 from ..tasks.escape import Escape
 
 FloatArray = NDArray[np.float64]
@@ -28,7 +31,7 @@ class MissionController:
     the new count, explicit offsets lose the failed robot's row), keeping the robots' slot order.
     """
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: Mission, model: RobotModel | None = None) -> None:
         self.mission = mission
         self.n = mission.robots.count
         self.order = [t.name for t in mission.tasks]
@@ -51,6 +54,24 @@ class MissionController:
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
         #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
         self.escape = Escape() if c.law == "safe" and c.safety.escape else None
+        #: The safe law's top level on the bodies of ``model`` (None without a model or an
+        #: obstacle task, or under the paper's law).
+        self.barrier = self._barrier(model)
+
+    def _barrier(self, model: RobotModel | None) -> BodyBarrier | None:
+        c = self.mission.controller
+        avoidance = self._of_kind("obstacle_avoidance")
+        if model is None or avoidance is None or c.law != "safe" or not c.safety.barrier:
+            return None
+        return BodyBarrier(model.body_radius, self.margin, self.mission.timing.control_period, (),
+                           bool(getattr(avoidance.spec, "avoid_robots", True)),
+                           float(getattr(model, "max_speed", np.inf)))
+
+    @property
+    def margin(self) -> float:
+        """The distance the safe law keeps beyond contact, m: the mission's, or from its noise bound."""
+        c, noise = self.mission.controller, self.mission.sensing.noise
+        return c.safety.margin if c.safety.margin is not None else noise_margin(noise.kind, noise.position)
 
     def _of_kind(self, kind: str) -> TaskSpec | None:
         return next((t for t in self.specs.values() if t.kind == kind), None)
@@ -165,10 +186,16 @@ class MissionController:
 
     def stack(self) -> list[Task]:
         """The task stack for the active robots, highest priority first (each task built by its
-        registered kind from its current spec)."""
+        registered kind from its current spec; the safe law's barrier on top)."""
         if self._stack is None:
             ctx = self.context()
             self._stack = [self.specs[name].build(ctx) for name in self.order]
+            if self.barrier is not None:
+                # failed robots stay where they stopped: bodies of the robots' radius
+                r = self.barrier.radius
+                failed = tuple(Circle(p, r) for p in self.failed.values())
+                self.barrier.obstacles = tuple(self.obstacles) + failed
+                self._stack.insert(0, self.barrier)
         return self._stack
 
     def compose(self, t: float, points: FloatArray) -> tuple[FloatArray, CompositionResult | None]:

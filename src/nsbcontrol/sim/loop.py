@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from ..mission.schema import EventSpec, Mission
 from ..robots import Command, RobotModel
-from ..safety import SafetyLayer, noise_margin
+from ..safety import SafetyLayer
 from ..tasks import ObstacleAvoidance
 from ..world import Clock, PoseSample, RobotIO
 from .controller import MissionController
@@ -36,7 +36,7 @@ class ControlLoop:
                  truth: bool = True) -> None:
         self.mission = mission
         self.model = model
-        self.ctrl = MissionController(mission)
+        self.ctrl = MissionController(mission, model)
         self.n = mission.robots.count
         tm = mission.timing
         self._dt = tm.physics_step
@@ -55,16 +55,13 @@ class ControlLoop:
         return next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
 
     def _safety_layer(self) -> SafetyLayer | None:
-        """The barrier and the command check of the safe law, for the stack's avoidance task."""
+        """The command check of the safe law, for the stack's avoidance task."""
         c = self.mission.controller
         oa = self._avoidance()
-        if c.law != "safe" or oa is None or not (c.safety.barrier or c.safety.command_check):
+        if c.law != "safe" or oa is None or not c.safety.command_check:
             return None
-        noise = self.mission.sensing.noise
-        margin = c.safety.margin if c.safety.margin is not None else noise_margin(noise.kind, noise.position)
         return SafetyLayer(tuple(self.ctrl.obstacles), self.model, self.mission.timing.control_period,
-                           margin, oa.avoid_robots, barrier_enabled=c.safety.barrier,
-                           check_enabled=c.safety.command_check)
+                           self.ctrl.margin, oa.avoid_robots)
 
     def time(self, j: int) -> float:
         """Time of control step ``j``, s: a whole number of physics steps, in every world."""
@@ -94,25 +91,27 @@ class ControlLoop:
         if due:     # every event starts a phase; simultaneous events share one
             self.phase += 1
             self.phase_starts.append((t, "+".join(ev.kind for ev in due)))
+        present = measured
+        if self.safety is not None or ctrl.barrier is not None:
+            # where the robots will be when this command takes effect: the measurement moved on by
+            # the command they still run, for its age and the command latency
+            known = age[np.isfinite(age)] if age is not None else np.zeros(0)
+            ahead = (float(known.max()) if known.size else 0.0) + self.mission.timing.command_latency
+            present = model.advance(measured, self._last, ahead)
+        if ctrl.barrier is not None:
+            moving = np.ones(self.n, dtype=bool)
+            moving[list(ctrl.failed)] = False
+            act = ctrl.active
+            ctrl.barrier.observe((points - present[:, :2])[act], moving[act])
         if self.mission.sensing.feedback == "reference":
             u_d, result = ctrl.compose(t, self.reference)
             u = u_d + self.mission.sensing.tracking_gain * (self.reference - points)
             self.reference = self.reference + self.mission.timing.control_period * u_d
         else:
             u, result = ctrl.compose(t, points)
+        cmd = model.command(measured, u)
         if self.safety is not None:
-            # where the robots will be when this command takes effect: the measurement moved on by
-            # the command they still run, for its age and the command latency
-            known = age[np.isfinite(age)] if age is not None else np.zeros(0)
-            ahead = (float(known.max()) if known.size else 0.0) + self.mission.timing.command_latency
-            present = self.safety.present(measured, self._last, ahead)
-            if self.safety.barrier_enabled:
-                moving = np.ones(self.n, dtype=bool)
-                moving[list(ctrl.failed)] = False
-                u = self.safety.barrier(present[:, :2], u, float(getattr(model, "max_speed", np.inf)), moving)
-            cmd = self.safety.check(present, model.command(measured, u))
-        else:
-            cmd = model.command(measured, u)
+            cmd = self.safety.check(present, cmd)
         failed = np.zeros(self.n, dtype=bool)
         failed[list(ctrl.failed)] = True
         cmd.actuators[failed] = 0.0

@@ -266,6 +266,12 @@ class Task(ABC):
         rhs, err = self._scaled_error(p, t, J.shape[0])
         return [DenseLevel(J, rhs, err)]
 
+    def dense_levels_on(self, p: FloatArray, t: float, w_below: FloatArray,
+                        damping: Damping | None = None) -> list[DenseLevel]:
+        """The dense levels for the lower levels' velocity ``w_below`` (2n,): a task whose active
+        rows depend on it (a barrier's active set) overrides this. Default: :meth:`dense_levels`."""
+        return self.dense_levels(p, t, damping)
+
     def velocity(self, p: FloatArray, t: float = 0.0, damping: Damping | None = None) -> FloatArray:
         """Eq. (5): ``v = J⁺ (sigma_d_dot + Lambda sigma_tilde)`` (2n,), m/s."""
         J = self.jacobian(p)

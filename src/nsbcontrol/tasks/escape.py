@@ -9,11 +9,16 @@ obstacle task's own null space, at the demand's speed — so the priorities of N
 obstacle task still holds σ_o ≥ d, the lower tasks only lose the part that was blocked).
 
 * It triggers when the demand ``w`` points into the obstacle and its sideways part is small,
-  ``|t̂·w| < 0.3 (−r̂·w)``, and releases when the demand points clearly away from the obstacle
-  (``r̂·w > 0.3 ‖w‖``) or strongly the other way along it (``s t̂·w < −0.6 (−r̂·w)``), or when the
-  obstacle is no longer within d. Until then the vehicle follows the obstacle's boundary (as a
-  bug algorithm does), so it also leaves concave pockets: along the ceiling, down the wall, around
-  its end. The hysteresis keeps pairs from chattering.
+  ``|t̂·w| < 0.3 (−r̂·w)``, or when sliding along the obstacle the way the demand goes closes on
+  an obstacle within d (a concave corner: the inner corner of an L, a cup, a ∧), and then goes
+  the other way. It releases when the demand points clearly away from the obstacle
+  (``r̂·w > 0.3 ‖w‖``) and the way along it is open, or, for an escape not started in a corner,
+  on a strong demand the other way along the obstacle (``s t̂·w < −0.6 (−r̂·w)``) that does not
+  lead back into a corner (looking 3 d ahead); or when the obstacle is farther than 2 d. Until
+  then the vehicle follows the obstacle's boundary, as a bug algorithm does, held at d from it
+  (turned out inside d, back in beyond it, so it goes round convex ends instead of drifting off
+  its tangent), so it leaves concave pockets: along the ceiling, down the wall, around its end.
+  The hysteresis keeps pairs from chattering.
 * The direction is latched as a sense of rotation ``s`` around the obstacle, not as a target, so it
   keeps working around rounded ends and corners: around an environment obstacle, the side whose
   extent along ``t̂`` is shorter (the nearer end of a segment, generically any shape's vertices);
@@ -42,24 +47,31 @@ TRIGGER = 0.3
 RELEASE = 0.6
 #: An escape ends when the demand points clearly away from the obstacle: r̂·w > LEAVE ‖w‖.
 LEAVE = 0.3
+#: A latched escape lasts while its obstacle is within KEEP · d (or until released).
+KEEP = 2.0
+#: The escape holds its vehicle at d from the obstacle: it turns out (in) by HOLD (σ − d)/d rad-ish.
+HOLD = 1.0
+#: A slide counts as running into a corner when it closes on an obstacle by more than this, m.
+CLOSING = 0.005
 
 
 @dataclass
 class Escape:
-    """The latched escapes of a team: robot → (source 0/1, index in the team or obstacle list, s)."""
+    """The latched escapes of a team: robot → (source 0/1, index in the team or obstacle list, s,
+    corner 0/1)."""
 
-    latched: dict[int, tuple[int, int, int]] = field(default_factory=dict)
+    latched: dict[int, tuple[int, int, int, int]] = field(default_factory=dict)
     #: How many escapes were triggered (for reports).
     triggered: int = 0
 
     def apply(self, w: FloatArray, vehicle: IntArray, source: IntArray, index: IntArray,
-              order: IntArray, normal: FloatArray, p: FloatArray, ids: IntArray,
-              obstacles: tuple[Obstacle, ...], reach: float) -> FloatArray:
+              order: IntArray, distance: FloatArray, normal: FloatArray, p: FloatArray, ids: IntArray,
+              obstacles: tuple[Obstacle, ...], d: float) -> FloatArray:
         """The demands ``w`` (n, 2) with trapped vehicles' replaced by their escape.
 
-        The candidates (vehicle, source, index, order, normal r̂) are the obstacle task's, indices in
-        the working robots' numbering; ``ids`` (n,) maps them to robot indices in the team;
-        ``reach`` (m, 3 d) is how far ahead along the demand an obstacle still blocks the way.
+        The candidates (vehicle, source, index, order, distance σ_o, normal r̂) are the obstacle
+        task's, indices in the working robots' numbering; ``ids`` (n,) maps them to robot indices in
+        the team; ``d`` is the task's safety distance.
         """
         out = w.copy()
         seen: set[int] = set()
@@ -73,29 +85,90 @@ class Escape:
             if latch is None and order[k] != 0:
                 continue                 # a new escape starts from the closest obstacle only
             seen.add(robot)
-            r = normal[k]
-            t = np.array([-r[1], r[0]])
-            wi = w[i]
-            inward = -float(r @ wi)
-            side = float(t @ wi)
-            speed = float(np.hypot(wi[0], wi[1]))
-            if latch is not None:
-                s = latch[2]
-                away = -inward > LEAVE * speed and (key[0] == 1 or not _blocked(obstacles[key[1]], p[i], wi,
-                                                                                  reach))
-                if away or (inward > 0.0 and s * side < -RELEASE * inward):
-                    del self.latched[robot]
-                    continue
-            elif inward > 0.0 and abs(side) < TRIGGER * inward:
-                s = 1 if key[0] == 1 else _shorter_side(obstacles[key[1]], p[i], t, side)
-                self.latched[robot] = (*key, s)
-                self.triggered += 1
-            else:
-                continue
-            out[i] = s * speed * t
+            self._vehicle(out, i, robot, key, float(distance[k]), normal[k], p, obstacles, d)
         for robot in [r for r in self.latched if r not in seen]:
-            del self.latched[robot]      # its obstacle is no longer a candidate: the escape is over
+            # beyond d of its obstacle the vehicle keeps following the boundary (around a convex end
+            # the tangent leaves it) until released, or until it is far from it
+            source_, idx = self.latched[robot][:2]
+            where = np.flatnonzero(ids == robot)
+            found = _separation(source_, idx, where, p, ids, obstacles)
+            if found is None or found[0] > KEEP * d:
+                del self.latched[robot]
+                continue
+            self._vehicle(out, int(where[0]), robot, (source_, idx), found[0], found[1], p, obstacles, d)
         return out
+
+    def _vehicle(self, out: FloatArray, i: int, robot: int, key: tuple[int, int], sigma: float,
+                 r: FloatArray, p: FloatArray, obstacles: tuple[Obstacle, ...], d: float) -> None:
+        """Trigger, follow or release the escape of vehicle ``i`` (robot ``robot``) from the
+        obstacle ``key`` at distance ``sigma`` with outward normal ``r``; writes ``out[i]``."""
+        t = np.array([-r[1], r[0]])
+        wi = out[i]
+        inward = -float(r @ wi)
+        side = float(t @ wi)
+        speed = float(np.hypot(wi[0], wi[1]))
+        latch = self.latched.get(robot)
+        if latch is not None:
+            s, corner = latch[2], latch[3]
+            away = -inward > LEAVE * speed and (key[0] == 1 or not _blocked(obstacles[key[1]], p[i], wi,
+                                                                              3.0 * d))
+            # a corner escape goes against the demand's sideways part by design: it ends only
+            # where the way to the demand is open, as a bug algorithm leaves a boundary; nor
+            # does any escape turn back into a corner it has left (looking 3 d ahead)
+            back = (not corner and inward > 0.0 and s * side < -RELEASE * inward
+                    and (key[0] == 1 or not _closing(obstacles, p[i], np.sign(side) * t, d, 3.0 * d)))
+            if away or back:
+                del self.latched[robot]
+                return
+        elif inward <= 0.0 or sigma >= d:
+            return
+        elif abs(side) < TRIGGER * inward:
+            s = 1 if key[0] == 1 else _shorter_side(obstacles[key[1]], p[i], t, side)
+            self.latched[robot] = (*key, s, 0)
+            self.triggered += 1
+        elif key[0] == 0 and _closing(obstacles, p[i], np.sign(side) * t, d):
+            # sliding along the obstacle leads into a concave corner (of it or another
+            # obstacle): leave along it the other way
+            s = -1 if side > 0.0 else 1
+            self.latched[robot] = (*key, s, 1)
+            self.triggered += 1
+        else:
+            return
+        # along the boundary at the demand's speed, held at d from it: drawn back beyond d (the
+        # tangent leaves a convex end) and pushed out inside (a slide at full speed outruns the
+        # task's λ_o push and would graze the obstacle, where the command check freezes it)
+        direction = s * t + HOLD * (d - sigma) / d * r
+        out[i] = speed * direction / float(np.hypot(direction[0], direction[1]))
+
+
+def _separation(source: int, idx: int, where: IntArray, p: FloatArray, ids: IntArray,
+                obstacles: tuple[Obstacle, ...]) -> tuple[float, FloatArray] | None:
+    """Distance and outward normal from a latched obstacle (or robot) to its vehicle, or None when
+    either is no longer in the team."""
+    if len(where) == 0:
+        return None
+    q = p[int(where[0])]
+    if source == 0:
+        od = obstacles[idx].distance(q[None, :])
+        return float(od.distance[0]), od.normal[0]
+    other = np.flatnonzero(ids == idx)
+    if len(other) == 0:
+        return None
+    diff = q - p[int(other[0])]
+    s = float(np.hypot(diff[0], diff[1]))
+    return (s, diff / s) if s > 1e-12 else None
+
+
+def _closing(obstacles: tuple[Obstacle, ...], p: FloatArray, direction: FloatArray, d: float,
+             reach: float | None = None) -> bool:
+    """Whether moving from ``p`` along the unit ``direction`` for ``reach`` (default d) brings
+    ``p`` closer to some obstacle than it is now (and than d): the slide runs into a concave corner."""
+    ahead = p + np.outer(np.linspace(0.1, 1.0, 10) * (d if reach is None else reach), direction)
+    for ob in obstacles:
+        now = min(float(ob.distance(p[None, :]).distance[0]), d)
+        if (ob.distance(ahead).distance < now - CLOSING).any():
+            return True
+    return False
 
 
 def _blocked(obstacle: Obstacle, p: FloatArray, w: FloatArray, reach: float) -> bool:

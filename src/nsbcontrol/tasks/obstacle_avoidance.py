@@ -309,11 +309,11 @@ class ObstacleAvoidance(SetBasedTask):
 
     def _escaped(self, p: FloatArray, c: Candidates, w: FloatArray) -> FloatArray:
         """The demands ``w`` (n, 2) after the escape, from the candidates ``c`` at ``p``."""
-        if self.escape is None or not len(c):
+        if self.escape is None or not (len(c) or self.escape.latched):
             return w
         ids = self.ids if self.ids is not None else np.arange(len(p))
-        out: FloatArray = self.escape.apply(w, c.vehicle, c.source, c.index, c.order, c.normal, p, ids,
-                                            self.obstacles, 3.0 * self.d)
+        out: FloatArray = self.escape.apply(w, c.vehicle, c.source, c.index, c.order, c.distance,
+                                            c.normal, p, ids, self.obstacles, self.d)
         return out
 
     def report_active(self, c: Candidates) -> tuple[ActiveObstacle, ...]:
@@ -339,10 +339,10 @@ class ObstacleAvoidance(SetBasedTask):
                 np.ascontiguousarray(p), np.ascontiguousarray(w), self.d, self.lambda_o, speed,
                 advancing, pk.shapes, pk.params, pk.edges, *self._neighbours(p))
             c = Candidates(ints, flts)
-        if len(c) == 0:
-            return Level(self, w_below, lambda: LevelDetails(
-                np.zeros(2 * n), _identity, np.zeros(0), 0, ()))
         escaped = not np.array_equal(w, w_below.reshape(n, 2))
+        if len(c) == 0:     # nothing to avoid; a latched escape still follows its boundary
+            own = (w - w_below.reshape(n, 2)).reshape(-1)
+            return Level(self, w.reshape(-1), lambda: LevelDetails(own, _identity, np.zeros(0), 0, ()))
 
         def details() -> LevelDetails:
             vel = self._nest(c, np.zeros((n, 2)), speed, use_active=True).reshape(-1)
