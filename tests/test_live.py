@@ -54,13 +54,16 @@ def emu():  # type: ignore[no-untyped-def]
 
 def test_every_command_and_its_reply(emu: KheperaEmulator) -> None:
     k = Khepera2(emu.port, robot=3)
-    assert k.version() == (5, 2)
+    assert k.version() == ("5.02", "5.01")                        # K-Team's documented reply
     k.set_speed(10, -5)
-    assert emu.units == (10, -5) and k.read_speed() == (10, -5)
+    assert emu.units == (10, -5)
+    assert wait_until(lambda: k.read_speed() == (10, -5))        # measured speeds: after the lag
     k.stop()
     assert emu.units == (0, 0)
+    assert wait_until(lambda: k.read_speed() == (0, 0))
     k.set_position(1000, -1000)
-    assert k.read_position() == (1000, -1000)
+    # the wheels' lag tail below half a unit (4 mm/s, τ = 30 ms) turns them ≤ 0.12 mm: ≤ 2 pulses
+    np.testing.assert_allclose(k.read_position(), (1000, -1000), atol=2)
     emu.proximity = [1, 2, 3, 4, 5, 6, 7, 1023]
     assert k.proximity() == [1, 2, 3, 4, 5, 6, 7, 1023]
     k.led(0, 1)
@@ -119,7 +122,7 @@ def test_a_robot_that_stops_answering(emu: KheperaEmulator) -> None:
 
 def test_a_port_that_disappears(emu: KheperaEmulator) -> None:
     k = Khepera2(emu.port, robot=4)
-    assert k.version() == (5, 2)
+    assert k.version() == ("5.02", "5.01")
     emu.close()
     with pytest.raises(RobotIOError, match=r"robot 4 .*(link failed|no answer|tries)"):
         k.read_speed()
@@ -147,11 +150,49 @@ def test_malformed_datagrams_are_counted_and_dropped() -> None:
         for k in range(10):
             for b in bad:
                 sock.sendto(b, src.address)
-            sock.sendto(encode({0: (0.5 + k, 0.6, 0.1, 1.0), 1: (0.7, 0.8, 0.2, 1.0)}), src.address)
+            sock.sendto(encode({0: (0.5 + k, 0.6, 0.1, 1.0 + k), 1: (0.7, 0.8, 0.2, 1.0 + k)}), src.address)
         assert src.wait_for(lambda s: s.datagrams == 10 and s.malformed == 10 * len(bad), timeout=10)
         sample = src.latest()
         np.testing.assert_allclose(sample.poses[0], [9.5, 0.6, 0.1])
         assert np.all(sample.age < 10)
+    finally:
+        sock.close()
+        src.close()
+
+
+def test_frozen_absurd_and_jumping_poses_are_refused() -> None:
+    """A vision system that re-sends its last frame (same pose, same stamp) does not keep a pose
+    young; a pose outside the arena, a jump faster than the robot, a stamp going back are rejected
+    and counted; a sender whose frames come late ages by its stamps."""
+    src = UdpPoseSource(2, arena=((-1.0, -1.0), (2.0, 2.0)), max_speed=0.2)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        t0 = 100.0
+        sock.sendto(encode({0: (0.5, 0.5, 0.0, t0), 1: (1.0, 1.0, 0.0, t0)}), src.address)
+        assert src.wait_for(lambda s: s.datagrams == 1, timeout=10)
+        first = time.monotonic()                                   # after the first frame arrived
+        taken = src.latest().age.copy()
+        for _ in range(5):                                         # frozen: the same frame again
+            sock.sendto(encode({0: (0.5, 0.5, 0.0, t0)}), src.address)
+        sock.sendto(encode({0: (1e300, 0.5, 0.0, t0 + 1)}), src.address)     # absurd, finite
+        sock.sendto(encode({0: (1.5, 0.5, 0.0, t0 + 1)}), src.address)      # 1 m in 1 s: a jump
+        sock.sendto(encode({1: (1.0, 1.0, 0.0, t0 - 1)}), src.address)      # the stamp goes back
+        assert src.wait_for(lambda s: s.datagrams == 9, timeout=10)
+        rep = src.report()
+        assert rep["frozen"] == 5 and rep["rejected: outside the arena"] == 1
+        assert rep["rejected: jump"] == 1 and rep["rejected: stamp went back"] == 1
+        sample = src.latest()
+        np.testing.assert_allclose(sample.poses, [[0.5, 0.5, 0.0], [1.0, 1.0, 0.0]])
+        assert np.all(sample.age >= taken)                         # nothing made them younger
+        sock.sendto(encode({0: (0.52, 0.5, 0.0, t0 + 0.5)}), src.address)   # 4 cm/s: fine
+        assert src.wait_for(lambda s: s.datagrams == 10, timeout=10)
+        assert src.latest().poses[0, 0] == 0.52
+        # a frame that arrives now but was taken 2 ms of sender time after the first one is as old
+        # as that (the first frame fixed the offset between the clocks), not fresh from its arrival
+        sock.sendto(encode({1: (1.0, 1.0, 0.0, t0 + 0.002)}), src.address)
+        assert src.wait_for(lambda s: s.datagrams == 11, timeout=10)
+        now = time.monotonic()
+        assert src.latest().age[1] >= now - first - 0.002
     finally:
         sock.close()
         src.close()
@@ -211,8 +252,8 @@ def test_watchdog_stops_every_robot_when_poses_go_stale(rig: Rig, tmp_path: Path
     sent_before = [len(e.received) for e in rig.emus]
     thread.join(timeout=15)
     assert not thread.is_alive()
-    halted = result["s"].halted
-    assert "stale" in str(halted) and "every robot was stopped" in str(halted)
+    s = result["s"]
+    assert "stale" in str(s.halted) and s.stopped == [0, 1, 2, 3, 4] and s.may_be_moving == []
     limit = runner.stale_after
     for e, k in zip(rig.emus, sent_before, strict=True):
         assert e.units == (0, 0) and e.received[-1] == "D,0,0"
@@ -241,7 +282,8 @@ def _free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT"])
 def test_signals_send_zero_speeds_to_every_robot(tmp_path: Path, sig: int) -> None:
     rig = Rig(port=_free_udp_port())
     robots = tmp_path / "robots.yaml"
@@ -262,7 +304,7 @@ def test_signals_send_zero_speeds_to_every_robot(tmp_path: Path, sig: int) -> No
         rig.close()
     assert proc.returncode == 1
     assert "Traceback" not in err
-    assert "stopped by a signal" in err
+    assert f"stopped by {signal.Signals(sig).name}" in err and "confirmed stopped" in err
     for e in rig.emus:
         assert e.units == (0, 0) and e.received[-1] == "D,0,0"
     assert (tmp_path / "run" / "log.parquet").is_file()
@@ -298,7 +340,8 @@ class Replay(RobotIO):
             self.sent.append(command.actuators.copy())
             self.k += 1
 
-    def stop(self, robots: np.ndarray | None = None) -> list[RobotIOError]:
+    def stop(self, robots: np.ndarray | None = None,
+             suspect: frozenset[int] = frozenset()) -> list[RobotIOError]:
         self.stops += 1
         return []
 

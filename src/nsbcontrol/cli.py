@@ -301,13 +301,11 @@ def live(
     from .io.robot_io import RobotIO, SerialRobots
     from .io.udp import UdpPoseSource
     from .live import LiveRunner, load_robots_file
+    from .mission.build import build_model
     from .rundir import default_run_dir
 
     m = _mission(mission)
-    cfg = load_robots_file(robots)
-    missing = sorted(set(range(m.robots.count)) - set(cfg.robots))
-    if missing:
-        raise NSBError(f"{robots}: robots: no port for robot(s) {missing} of {m.robots.count}")
+    cfg = load_robots_file(robots, m.robots.count)
     folder = out if out is not None else default_run_dir(f"{m.name}-live")
     io: RobotIO
     if cfg.ros2:
@@ -316,7 +314,9 @@ def live(
         io = Ros2Robots(m.robots.count, [str(cfg.robots[i].topic) for i in range(m.robots.count)])
         console.print(f"live: {m.name}, {m.robots.count} robots on ROS 2 topics")
     else:
-        source = UdpPoseSource(m.robots.count, cfg.poses.host, cfg.poses.port)
+        model = build_model(m.robots)
+        source = UdpPoseSource(m.robots.count, cfg.poses.host, cfg.poses.port, cfg.poses.bounds(m),
+                               float(getattr(model, "max_speed", 1.0)))
         links: list[Khepera2] = []
         try:
             for i in range(m.robots.count):
@@ -344,6 +344,13 @@ def live(
     console.print(f"run folder: [bold]{folder}[/bold]")
     if summary.halted:
         err_console.print(f"halted: {summary.halted}", style="red", markup=False)
+    if summary.may_be_moving:
+        err_console.print(f"ROBOT(S) {summary.may_be_moving} MAY STILL BE MOVING: their stop was not "
+                          f"confirmed ({'; '.join(summary.stop_failures)}). Switch them off by hand.",
+                          style="bold red", markup=False)
+    elif summary.halted:
+        err_console.print(f"robots {summary.stopped} were confirmed stopped", markup=False)
+    if summary.halted or summary.may_be_moving:
         raise typer.Exit(1)
 
 

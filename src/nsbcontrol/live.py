@@ -1,16 +1,22 @@
 """Run a mission on real robots: the same per-step code as the simulator, in real time, safely.
 
 Every control period the runner reads the latest poses, runs :class:`~nsbcontrol.sim.loop.ControlLoop`
-and sends each robot its wheel speeds; it measures its own period, jitter and missed deadlines.
-Safety first: before anything moves every robot must answer and every pose be fresh; a robot
-whose pose is older than ``stale_periods`` measurement periods, or whose link fails, is stopped
-(``D,0,0``) and the run halts (``on_failure: halt``) or goes on without it as a failure event
-(``on_failure: drop``); Ctrl-C and SIGTERM stop every robot before the runner exits. The log is
+and sends every robot its wheel speeds at once, waiting for the replies until a deadline; it
+measures its own period, jitter and missed deadlines. Safety first: before anything moves every
+robot must answer, every pose be fresh and every kernel be compiled; a robot whose pose is stale,
+whose link fails or whose replies keep missing their deadline halts the run (``on_failure: halt``)
+or is dropped as a failure event and sent zero speeds until one is confirmed (``on_failure:
+drop``; a run with no robot left halts). On any halt — and on SIGINT, SIGTERM, SIGHUP (a closed
+terminal, a dropped SSH session) or SIGQUIT — the healthy robots are stopped first, all at once,
+then the failed links are retried; the summary says which robots were confirmed stopped and which
+may still be moving. A Khepera II has no command watchdog: if this process dies without running
+its stops (SIGKILL, a power cut, a crash of the PC), the robots keep their last speeds. The log is
 written as it goes (a crash loses at most about a second) in the format of ``nsb run``.
 """
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
@@ -20,7 +26,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from . import __version__
@@ -32,6 +37,7 @@ from .sim.engine import summarize_loop
 from .sim.loop import ControlLoop, run_loop
 from .summary import RunSummary
 from .world import Clock, RobotIO, WallClock
+from .yamlfile import load_yaml
 
 
 class _Strict(BaseModel):
@@ -52,6 +58,19 @@ class RobotLink(_Strict):
 class UdpPoses(_Strict):
     host: str = Field("127.0.0.1", description="Address to bind (loopback by default).")
     port: int = Field(5600, ge=0, le=65535, description="UDP port of the pose datagrams.")
+    arena: tuple[tuple[float, float], tuple[float, float]] | None = Field(
+        None, description="[[x_min, y_min], [x_max, y_max]] (m): poses outside are rejected. Default: the "
+                          "mission's arena task grown by 0.5 m, else ±100 m.")
+
+    def bounds(self, mission: Mission) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The box a pose must fall in: this file's, the mission's arena task grown by 0.5 m, or ±100 m."""
+        if self.arena is not None:
+            return self.arena
+        box = next((t.spec for t in mission.tasks if t.kind == "arena"), None)
+        if box is not None:
+            lo, hi = box.min, box.max
+            return (lo[0] - 0.5, lo[1] - 0.5), (hi[0] + 0.5, hi[1] + 0.5)
+        return (-100.0, -100.0), (100.0, 100.0)
 
 
 class RobotsFile(_Strict):
@@ -64,6 +83,12 @@ class RobotsFile(_Strict):
     on_failure: Literal["halt", "drop"] = Field(
         "halt", description="Stop everything, or drop the robot as a failure event.")
     start_timeout: float = Field(5.0, gt=0, description="Time to wait for every pose at the start, s.")
+    reply_deadline: float = Field(0.5, gt=0, le=1.0, description=(
+        "The replies to a period's commands are awaited this fraction of the control period."))
+    max_late: int = Field(3, ge=1, description=(
+        "A robot whose replies miss the deadline this many periods in a row counts as failed."))
+    max_missed: int = Field(10, ge=0, description=(
+        "The run halts when the control loop has missed more deadlines than this."))
 
 
     @model_validator(mode="after")
@@ -74,6 +99,12 @@ class RobotsFile(_Strict):
         kinds = {link.port is None for link in self.robots.values()}
         if len(kinds) > 1:
             raise ValueError("all robots on serial ports, or all on ROS 2 topics, not a mix")
+        seen: dict[str, int] = {}
+        for i, link in sorted(self.robots.items()):
+            where = link.port if link.port is not None else link.topic
+            if where in seen:
+                raise ValueError(f"robots {seen[where]} and {i} are both on {where}: one link per robot")
+            seen[str(where)] = i
         return self
 
     @property
@@ -81,31 +112,54 @@ class RobotsFile(_Strict):
         return any(link.topic is not None for link in self.robots.values())
 
 
-def load_robots_file(path: str | Path) -> RobotsFile:
+def load_robots_file(path: str | Path, count: int | None = None) -> RobotsFile:
+    """Read ROBOTS.yaml (guarded YAML: no expanding aliases, no duplicated keys); with ``count``,
+    also check that it gives a link to exactly the mission's robots 0 … count − 1."""
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-        return RobotsFile.model_validate(data)
+        text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MissionError("no such file", str(p)) from None
-    except yaml.YAMLError as exc:
-        raise MissionError(f"not valid YAML ({exc})", str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(f"cannot read the file ({exc})", str(p)) from None
+    data, lines = load_yaml(text, str(p))
+    try:
+        config = RobotsFile.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        field = ".".join(str(x) for x in err["loc"]) or None
-        raise MissionError(err["msg"].removeprefix("Value error, "), str(p), field=field) from None
+        loc = tuple(err["loc"])
+        field = ".".join(str(x) for x in loc) or None
+        line = next((lines[loc[:k]] for k in range(len(loc), 0, -1) if loc[:k] in lines), None)
+        raise MissionError(err["msg"].removeprefix("Value error, "), str(p), line, field) from None
+    if count is not None:
+        missing = sorted(set(range(count)) - set(config.robots))
+        unknown = sorted(set(config.robots) - set(range(count)))
+        if unknown:
+            raise MissionError(f"robot(s) {unknown} are not in the mission (its robots are 0 … {count - 1})",
+                               str(p), lines.get(("robots", str(unknown[0]))), "robots")
+        if missing:
+            raise MissionError(f"no port for robot(s) {missing} of {count}", str(p), lines.get(("robots",)),
+                               "robots")
+    return config
+
+
+#: Every signal that asks the process to end and can be caught: each stops the robots first.
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                     if hasattr(signal, name))
 
 
 @contextmanager
 def stop_on_signals() -> Iterator[threading.Event]:
-    """SIGINT/SIGTERM set the returned event (the loop then stops the robots and exits)."""
+    """SIGINT, SIGTERM, SIGHUP and SIGQUIT set the returned event (the loop then stops the robots
+    and exits); the signal's name is kept in ``event.signal``."""
     stop = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield stop
         return
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
 
     def handler(signum: int, frame: object) -> None:
+        stop.signal = signal.Signals(signum).name  # type: ignore[attr-defined]
         stop.set()
 
     for s in old:
@@ -126,6 +180,13 @@ class LiveRunner:
         self.T = mission.timing.control_period
         self.stale_after = config.stale_periods * mission.timing.measurement_period
         self.halted: str | None = None
+        #: Links that failed (stopped last, after the healthy ones).
+        self.suspect: set[int] = set()
+        #: Dropped robots whose zero speeds are not confirmed yet.
+        self.unconfirmed: set[int] = set()
+        #: Late replies per robot: in all, and in a row.
+        self._late = np.zeros(io.n, dtype=np.int64)
+        self._streak = np.zeros(io.n, dtype=np.int64)
 
     def _wait_for_poses(self) -> None:
         end = time.monotonic() + self.config.start_timeout
@@ -137,9 +198,20 @@ class LiveRunner:
         raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for robot(s) "
                            f"{stale.tolist()}; nothing was moved")
 
+    def _warm_up(self, m: Mission, start: np.ndarray) -> None:
+        """One step of a throwaway loop and one log write, so that the real loop never compiles a
+        kernel or imports a module while the robots move."""
+        warm = ControlLoop(m, self.model, 2, start, truth=False)
+        warm.step(0, 0.0, start, None, np.zeros(len(start)))
+        scratch = self.out / ".warm-up.parquet"
+        warm.log.save(scratch, 1)
+        scratch.unlink(missing_ok=True)
+        json.dumps(self.io.report())
+
     def run(self, duration: float | None = None, clock: Clock | None = None) -> RunSummary:
         """Run for ``duration`` s (default: the mission's) on ``clock`` (default: the wall clock,
-        stopped by SIGINT/SIGTERM); returns the summary, also written to ``summary.json``."""
+        stopped by the signals of :data:`STOP_SIGNALS`); returns the summary, also written to
+        ``summary.json``."""
         duration = self.mission.duration if duration is None else min(duration, self.mission.duration)
         m = self.mission.model_copy(update={"duration": duration})
         steps = round(duration / self.T)
@@ -149,40 +221,51 @@ class LiveRunner:
         self.io.check()                     # every robot answers before anything moves
         self._wait_for_poses()
         start = self.io.poses().poses.copy()
+        self._warm_up(m, start)
         loop = ControlLoop(m, self.model, steps, start, truth=False)
-        loop.ctrl.compose(0.0, self.model.control_points(start))   # warm the kernels: no late first step
         monitor = loop.safety_monitor()
         log_path = self.out / "log.parquet"
         last_flush = time.monotonic()
         wall = time.perf_counter()
         done = 0
 
-        def flush(count: int, t: float) -> None:
+        def after_step(count: int, t: float) -> None:
             nonlocal done, last_flush
             done = count
+            if isinstance(clock, WallClock) and clock.missed > self.config.max_missed:
+                raise RobotIOError(f"the control loop missed {clock.missed} deadlines (more than "
+                                   f"max_missed = {self.config.max_missed}): the machine is too slow "
+                                   "or too busy for this control period")
             if time.monotonic() - last_flush >= 1.0:       # incremental: lose ≤ ~1 s
                 self._flush(loop, log_path, done)
                 last_flush = time.monotonic()
 
+        failures: list[RobotIOError] = []
         with stop_on_signals() as stop:
             if clock is None:
                 clock = WallClock(self.T, stop)
             try:
                 done = run_loop(loop, self.io, clock, monitor,
                                 on_sample=lambda j, t, sample: self._check_fresh(sample.age, loop, t),
-                                send=lambda cmd, t: self._send(cmd, loop, t), after_step=flush)
+                                send=lambda cmd, t: self._send(cmd, loop, t), after_step=after_step)
                 if done < steps or stop.is_set():
-                    self.halted = "stopped by a signal"
+                    self.halted = f"stopped by {getattr(stop, 'signal', 'a signal')}"
             except RobotIOError as exc:
                 self.halted = str(exc)
             finally:
-                failed = self.io.stop()
+                failures = self.io.stop(suspect=frozenset(self.suspect))
                 self._flush(loop, log_path, done)
+        moving = sorted({e.robot for e in failures if e.robot is not None})
+        if any(e.robot is None for e in failures):
+            moving = list(range(self.io.n))
         loop.log = loop.log.rows(0, done)
+        loop.mission = m.model_copy(update={"duration": round(done * self.T, 9)})   # what was run
         summary = summarize_loop(
             loop, monitor, start, wall, live=True,
             loop={**clock.report(), "steps": done} if isinstance(clock, WallClock) else None,
-            halted=self.halted, stop_failures=[str(e) for e in failed])
+            halted=self.halted, stop_failures=[str(e) for e in failures],
+            stopped=[i for i in range(self.io.n) if i not in moving], may_be_moving=moving,
+            io={**self.io.report(), "late_replies": self._late.tolist()})
         summary.save(self.out / "summary.json")
         return summary
 
@@ -193,12 +276,19 @@ class LiveRunner:
         if stop:
             loop.log.save(path, stop)
 
-    def _fail(self, robot: int, why: str, loop: ControlLoop, t: float) -> None:
-        self.io.stop(np.array([robot]))
+    def _fail(self, robot: int, why: str, loop: ControlLoop, t: float, link: bool = False) -> None:
+        """Robot ``robot`` cannot be driven (``why`` names it; ``link``: its link failed)."""
+        if link:
+            self.suspect.add(robot)
         if self.config.on_failure == "halt":
-            raise RobotIOError(f"halted: {why}; every robot was stopped", robot)
-        if robot not in loop.ctrl.failed:
-            loop.ctrl.schedule(EventSpec.model_validate({"at": t, "failure": {"robot": robot}}))
+            raise RobotIOError(why)
+        if robot in loop.ctrl.failed or robot in self.unconfirmed:
+            return
+        self.unconfirmed.add(robot)          # zero speeds until a stop is confirmed
+        loop.ctrl.schedule(EventSpec.model_validate({"at": t, "failure": {"robot": robot}}))
+        dropped = set(loop.ctrl.failed) | self.unconfirmed
+        if len(dropped) >= loop.n:
+            raise RobotIOError(f"no robot left to drive (the last one: {why})")
 
     def _check_fresh(self, age: np.ndarray, loop: ControlLoop, t: float) -> None:
         for i in np.flatnonzero(~(age <= self.stale_after)):
@@ -207,9 +297,25 @@ class LiveRunner:
                                    f"limit {self.stale_after:.2f} s)", loop, t)
 
     def _send(self, cmd: Any, loop: ControlLoop, t: float) -> None:
-        working = np.array([i for i in range(loop.n) if i not in loop.ctrl.failed], dtype=np.intp)
-        for i in working:
-            try:
-                self.io.send(cmd, np.array([i]))
-            except RobotIOError as exc:
-                self._fail(int(i), str(exc), loop, t)
+        """The period's commands to every robot still driven and to the dropped ones whose stop is
+        not confirmed yet (their command is zero once the failure event is applied)."""
+        targets = np.array(sorted({i for i in range(loop.n) if i not in loop.ctrl.failed} | self.unconfirmed),
+                           dtype=np.intp)
+        delivery = self.io.deliver(cmd, targets, self.config.reply_deadline * self.T)
+        for i in targets.tolist():
+            ok = i not in delivery.failed and i not in delivery.late
+            if ok and i in self.unconfirmed and i in loop.ctrl.failed:
+                self.unconfirmed.discard(i)       # its zero speeds were acknowledged
+        late_now = np.zeros(loop.n, dtype=bool)
+        late_now[delivery.late] = True
+        self._streak = np.where(late_now, self._streak + 1, 0)
+        self._late += late_now
+        for i, exc in delivery.failed.items():
+            if i not in loop.ctrl.failed:
+                self._fail(i, str(exc), loop, t, link=True)
+            self.suspect.add(i)
+        for i in np.flatnonzero(self._streak >= self.config.max_late).tolist():
+            if i not in loop.ctrl.failed:
+                self._fail(i, f"robot {i}: no reply within the deadline "
+                              f"({self.config.reply_deadline * self.T * 1e3:.0f} ms) "
+                              f"{int(self._streak[i])} periods in a row", loop, t, link=True)

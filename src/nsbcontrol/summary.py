@@ -158,6 +158,11 @@ class RunSummary:
     loop: LoopReport | None = None
     halted: str | None = None
     stop_failures: list[str] = field(default_factory=list)
+    #: A live run's end: robots confirmed stopped, and robots whose stop was not confirmed.
+    stopped: list[int] = field(default_factory=list)
+    may_be_moving: list[int] = field(default_factory=list)
+    #: A live run's links and pose source: firmware, exchanges, retries, late replies, datagrams.
+    io: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SUMMARY_SCHEMA_VERSION
 
     # -- reading ---------------------------------------------------------------------------------
@@ -175,7 +180,9 @@ class RunSummary:
             words.append(f"{self.stalls.count} stall(s)")
         if self.halted:
             words.append(f"halted: {self.halted}")
-        return (not c and self.converged and not self.halted), ", ".join(words)
+        if self.may_be_moving:
+            words.append(f"robot(s) {self.may_be_moving} MAY STILL BE MOVING")
+        return (not c and self.converged and not self.halted and not self.may_be_moving), ", ".join(words)
 
     def judge(self, mission: Mission) -> tuple[bool, str]:
         """(success, the reasons when not) by the mission's ``metrics.success``: every phase reached
@@ -363,4 +370,14 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
         safety.append(["control loop", f"mean period {_fmt(lp.mean_period, ' s', 4)}, jitter "
                                        f"{_fmt(lp.jitter, ' s', 4)}, {lp.missed_deadlines} missed "
                                        "deadlines"])
+    if s.live:
+        late = s.io.get("late_replies")
+        if late is not None:
+            safety.append(["late replies (per robot)", str(late)])
+        poses = s.io.get("poses")
+        if poses:
+            safety.append(["pose datagrams", ", ".join(f"{k} {v}" for k, v in poses.items())])
+        safety.append(["robots confirmed stopped", str(s.stopped)])
+        if s.may_be_moving:
+            safety.append(["MAY STILL BE MOVING", f"{s.may_be_moving}: " + "; ".join(s.stop_failures)])
     return {"phases": phases, "safety": safety}

@@ -49,6 +49,15 @@ class Trajectory:
     xy: FloatArray
 
 
+@dataclass
+class Delivery:
+    """What became of one period's commands: the links that ``failed`` (robot → error) and the
+    robots whose reply was ``late`` (not back by the deadline: the command may still arrive)."""
+
+    failed: dict[int, RobotIOError] = field(default_factory=dict)
+    late: list[int] = field(default_factory=list)
+
+
 class RobotIO(ABC):
     """n robots: their latest timestamped poses, and their commands."""
 
@@ -62,9 +71,26 @@ class RobotIO(ABC):
     def send(self, command: Command, robots: IntArray | None = None) -> None:
         """Send each robot (default: all) its command for the coming control period."""
 
+    def deliver(self, command: Command, robots: IntArray, deadline: float) -> Delivery:
+        """Send ``robots`` their commands, waiting at most ``deadline`` s for the replies (never
+        raises). Default: one robot after the other; a transport with independent links overrides
+        this to send to all at once."""
+        from .errors import RobotIOError
+
+        out = Delivery()
+        for i in robots:
+            try:
+                self.send(command, np.array([i], dtype=np.intp))
+            except RobotIOError as exc:
+                out.failed[int(i)] = exc
+        return out
+
     @abstractmethod
-    def stop(self, robots: IntArray | None = None) -> list[RobotIOError]:
-        """Zero speeds to the robots (default: all); returns the links that failed (never raises)."""
+    def stop(self, robots: IntArray | None = None,
+             suspect: frozenset[int] = frozenset()) -> list[RobotIOError]:
+        """Zero speeds to the robots (default: all): the others first, then the ``suspect`` ones
+        (links that failed: each try may wait its timeout); returns the stops that failed (never
+        raises). A robot not in the list returned was confirmed stopped."""
 
     def truth(self) -> FloatArray | None:
         """The true poses (n, 3) now, where the world knows them (a simulator); None for real robots."""
@@ -73,6 +99,10 @@ class RobotIO(ABC):
     def trajectory(self) -> Trajectory | None:
         """True positions since the last call (a simulator, at its physics rate); None for real robots."""
         return None
+
+    def report(self) -> dict[str, Any]:
+        """What the links and the pose source went through, for the summary (JSON-ready). Default: {}."""
+        return {}
 
     def check(self) -> Any:
         """Make sure every robot answers before anything moves (raise RobotIOError if one does not)."""

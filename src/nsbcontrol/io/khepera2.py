@@ -9,7 +9,10 @@ then raised as :class:`~nsbcontrol.errors.RobotIOError` naming the robot and the
 from __future__ import annotations
 
 import termios
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from ..errors import RobotIOError
 from ..robots.khepera2 import MAX_UNITS
@@ -19,6 +22,7 @@ BAUDS = (9600, 19200, 38400, 57600, 115200)
 #: One position-counter pulse, m.
 PULSE = 0.08e-3
 INT32 = (-(2**31), 2**31 - 1)
+T = TypeVar("T")
 
 
 @dataclass
@@ -42,10 +46,13 @@ class Khepera2:
             raise RobotIOError(f"baud: expected one of {BAUDS}, got {baud}", robot, port)
         self.port, self.robot, self.retries = port, robot, retries
         self.stats = LinkStats()
+        #: One exchange at a time on the line (the loop's sender thread and a stop may meet).
+        self._lock = threading.Lock()
         try:
+            # exclusive: a second process (or a second robot of ROBOTS.yaml) on the port is refused
             self._serial = serial.Serial(port, baudrate=baud, bytesize=serial.EIGHTBITS,
                                          parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_TWO,
-                                         timeout=timeout, write_timeout=timeout)
+                                         timeout=timeout, write_timeout=timeout, exclusive=True)
         except (serial.SerialException, OSError) as exc:
             raise RobotIOError(f"cannot open the port ({exc})", robot, port) from None
 
@@ -53,9 +60,27 @@ class Khepera2:
     def transact(self, letter: str, args: tuple[int, ...] = (), fields: int | None = 0,
                  bounds: tuple[int, int] = INT32) -> list[int]:
         """Send ``letter,args…`` and return the integer fields of the checked answer."""
+        return self._exchange(letter, args, lambda parts: _integers(parts, fields, bounds))
+
+    def transact_text(self, letter: str, args: tuple[int, ...] = (), fields: int | None = None) -> list[str]:
+        """Send ``letter,args…`` and return the answer's fields as text (e.g. the version's
+        ``5.02``)."""
+        def check(parts: list[str]) -> list[str]:
+            if fields is not None and len(parts) != fields:
+                raise ValueError(f"expected {fields} values, got {len(parts)}")
+            if any(not p or not p.isprintable() for p in parts):
+                raise ValueError("an empty or unprintable field")
+            return parts
+        return self._exchange(letter, args, check)
+
+    def _exchange(self, letter: str, args: tuple[int, ...], parse: Callable[[list[str]], T]) -> T:
+        line = ",".join([letter, *(str(int(a)) for a in args)]) + "\r"
+        with self._lock:
+            return self._tries(letter, line, parse)
+
+    def _tries(self, letter: str, line: str, parse: Callable[[list[str]], T]) -> T:
         import serial
 
-        line = ",".join([letter, *(str(int(a)) for a in args)]) + "\r"
         last = "no answer"
         for attempt in range(self.retries + 1):
             if attempt:
@@ -72,26 +97,15 @@ class Khepera2:
                 last = "no answer within the timeout"
                 continue
             try:
-                values = self._parse(raw, letter, fields, bounds)
-            except ValueError as exc:
+                parts = raw.decode("ascii").strip().split(",")
+                if parts[0] != letter.lower():
+                    raise ValueError(f"expected the echo {letter.lower()!r}")
+                return parse(parts[1:])
+            except (ValueError, UnicodeDecodeError) as exc:
                 self.stats.garbled += 1
                 last = f"garbled answer {raw!r} ({exc})"
                 continue
-            return values
         raise RobotIOError(f"{letter} failed after {self.retries + 1} tries: {last}", self.robot, self.port)
-
-    @staticmethod
-    def _parse(raw: bytes, letter: str, fields: int | None, bounds: tuple[int, int]) -> list[int]:
-        text = raw.decode("ascii").strip()
-        parts = text.split(",")
-        if parts[0] != letter.lower():
-            raise ValueError(f"expected the echo {letter.lower()!r}")
-        values = [int(p) for p in parts[1:]]
-        if fields is not None and len(values) != fields:
-            raise ValueError(f"expected {fields} values, got {len(values)}")
-        if any(not bounds[0] <= v <= bounds[1] for v in values):
-            raise ValueError(f"a value outside [{bounds[0]}, {bounds[1]}]")
-        return values
 
     # -- commands ------------------------------------------------------------------------------
     def set_speed(self, left: int, right: int) -> None:
@@ -122,9 +136,10 @@ class Khepera2:
         """``N``: the 8 infra-red proximity sensors, 10-bit values."""
         return self.transact("N", fields=8, bounds=(0, 1023))
 
-    def version(self) -> tuple[int, int]:
-        """``B``: BIOS version and protocol revision."""
-        version, revision = self.transact("B", fields=2, bounds=(0, 10**6))
+    def version(self) -> tuple[str, str]:
+        """``B``: BIOS version and protocol revision as the firmware writes them (K-Team's manual:
+        ``b,5.02,5.01``)."""
+        version, revision = self.transact_text("B", fields=2)
         return version, revision
 
     def led(self, number: int, state: int) -> None:
@@ -136,3 +151,12 @@ class Khepera2:
 
     def close(self) -> None:
         self._serial.close()
+
+
+def _integers(parts: list[str], fields: int | None, bounds: tuple[int, int]) -> list[int]:
+    values = [int(p) for p in parts]
+    if fields is not None and len(values) != fields:
+        raise ValueError(f"expected {fields} values, got {len(values)}")
+    if any(not bounds[0] <= v <= bounds[1] for v in values):
+        raise ValueError(f"a value outside [{bounds[0]}, {bounds[1]}]")
+    return values

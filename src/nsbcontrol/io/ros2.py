@@ -87,7 +87,8 @@ class Ros2Robots(RobotIO):
         for i in (range(self.n) if robots is None else robots):
             self._publish(int(i), command.v[i], command.omega[i])
 
-    def stop(self, robots: NDArray[np.intp] | None = None) -> list[RobotIOError]:
+    def stop(self, robots: NDArray[np.intp] | None = None,
+             suspect: frozenset[int] = frozenset()) -> list[RobotIOError]:
         for i in (range(self.n) if robots is None else robots):
             self._publish(int(i), 0.0, 0.0)
         return []

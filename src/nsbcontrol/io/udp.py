@@ -57,10 +57,26 @@ def decode(data: bytes, n: int) -> dict[int, tuple[float, float, float, float]]:
 
 
 class UdpPoseSource:
-    """Receives pose datagrams on ``host:port`` (127.0.0.1 by default) in a background thread."""
+    """Receives pose datagrams on ``host:port`` (127.0.0.1 by default) in a background thread.
 
-    def __init__(self, n: int, host: str = "127.0.0.1", port: int = 0) -> None:
+    Every pose is checked before it counts: outside ``arena`` ((x_min, y_min), (x_max, y_max), m) or
+    a jump from the robot's last pose faster than ``max_speed`` (m/s, by the sender's stamps) and
+    it is rejected; a stamp that goes back is rejected; the same pose with the same stamp again (a
+    frozen vision system re-sending its last frame) is counted as frozen and does not make the
+    pose any younger. A pose's age is the larger of its age on arrival and its age by the sender's
+    stamp (the stamps' offset from this clock taken as its smallest value seen): a sender that
+    keeps sending old frames ages too.
+    """
+
+    #: A jump may exceed max_speed · Δt by this much (measurement noise, m).
+    JUMP_SLACK = 0.05
+
+    def __init__(self, n: int, host: str = "127.0.0.1", port: int = 0,
+                 arena: tuple[tuple[float, float], tuple[float, float]] | None = None,
+                 max_speed: float | None = None) -> None:
         self.n = n
+        self.arena = None if arena is None else np.asarray(arena, dtype=np.float64)
+        self.max_speed = max_speed
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.bind((host, port))
@@ -72,8 +88,11 @@ class UdpPoseSource:
         self._poses = np.full((n, 3), np.nan)
         self._stamps = np.full(n, np.nan)
         self._received = np.full(n, -np.inf)
+        self._offset = np.inf            # min(arrival − stamp): this clock minus the sender's
         self.datagrams = 0
         self.malformed = 0
+        self.frozen = 0
+        self.rejected: dict[str, int] = {"outside the arena": 0, "jump": 0, "stamp went back": 0}
         self._lock = threading.Lock()
         self._new = threading.Condition(self._lock)
         self._stop = threading.Event()
@@ -97,16 +116,51 @@ class UdpPoseSource:
                 continue
             with self._new:
                 self.datagrams += 1
-                for i, (x, y, th, st) in poses.items():
-                    self._poses[i] = (x, y, th)
-                    self._stamps[i] = st
-                    self._received[i] = now
+                for i, pose in poses.items():
+                    self._take(i, pose, now)
                 self._new.notify_all()
+
+    def _take(self, i: int, pose: tuple[float, float, float, float], now: float) -> None:
+        x, y, th, st = pose
+        last = self._stamps[i]
+        if np.isfinite(last):
+            if st == last:
+                if (x, y, th) == tuple(self._poses[i]):
+                    self.frozen += 1
+                else:
+                    self.rejected["stamp went back"] += 1
+                return
+            if st < last:
+                self.rejected["stamp went back"] += 1
+                return
+        if self.arena is not None and not (self.arena[0, 0] <= x <= self.arena[1, 0]
+                                           and self.arena[0, 1] <= y <= self.arena[1, 1]):
+            self.rejected["outside the arena"] += 1
+            return
+        if self.max_speed is not None and np.isfinite(last):
+            step = math.hypot(x - self._poses[i, 0], y - self._poses[i, 1])
+            if step > self.max_speed * (st - last) + self.JUMP_SLACK:
+                self.rejected["jump"] += 1
+                return
+        self._poses[i] = (x, y, th)
+        self._stamps[i] = st
+        self._received[i] = now
+        self._offset = min(self._offset, now - st)
 
     def latest(self) -> PoseSample:
         with self._lock:
-            return PoseSample(self._poses.copy(), self._stamps.copy(),
-                              time.monotonic() - self._received)
+            now = time.monotonic()
+            age = now - self._received
+            if np.isfinite(self._offset):
+                by_stamp = now - (self._stamps + self._offset)
+                age = np.fmax(age, np.where(np.isfinite(by_stamp), by_stamp, np.inf))
+            return PoseSample(self._poses.copy(), self._stamps.copy(), age)
+
+    def report(self) -> dict[str, int]:
+        """Datagrams received, malformed, frozen repeats and rejected poses (by reason)."""
+        with self._lock:
+            return {"datagrams": self.datagrams, "malformed": self.malformed, "frozen": self.frozen,
+                    **{f"rejected: {k}": v for k, v in self.rejected.items()}}
 
     def wait_for(self, predicate: Callable[[UdpPoseSource], bool], timeout: float) -> bool:
         """Block until ``predicate(self)`` holds (checked on every datagram) or ``timeout`` s."""

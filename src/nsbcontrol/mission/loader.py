@@ -1,4 +1,4 @@
-"""Read and write mission files: YAML (safe_load) checked by the schema; errors give file, line, field."""
+"""Read and write mission files: guarded YAML checked by the schema; errors give file, line, field."""
 
 from __future__ import annotations
 
@@ -12,31 +12,18 @@ from pydantic import ValidationError
 from ..errors import MissionError, NSBError
 from ..registry import load_plugin
 from ..spec import Loc, describe_error
+from ..yamlfile import load_yaml
 from .schema import Mission
 
 
-def _lines(text: str) -> dict[Loc, int]:
-    """Map each key path of a YAML document to its 1-based line."""
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
+def _lines(text: str | None) -> dict[Loc, int]:
+    """Map each key path of a YAML document to its 1-based line (empty if it cannot be read)."""
+    if text is None:
         return {}
-    out: dict[Loc, int] = {}
-
-    def walk(node: yaml.Node | None, path: Loc) -> None:
-        if node is None:
-            return
-        out.setdefault(path, node.start_mark.line + 1)
-        if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                out[(*path, str(key.value))] = key.start_mark.line + 1
-                walk(value, (*path, str(key.value)))
-        elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                walk(item, (*path, i))
-
-    walk(root, ())
-    return out
+    try:
+        return load_yaml(text, "mission")[1]
+    except MissionError:
+        return {}
 
 
 def _dotted(loc: Loc) -> str:
@@ -56,7 +43,7 @@ def parse_mission(data: Any, source: str = "mission", text: str | None = None) -
         return Mission.model_validate(data)
     except ValidationError as exc:
         loc, msg = describe_error(exc.errors()[0], Mission)
-        lines = _lines(text) if text is not None else {}
+        lines = _lines(text)
         line = None
         for k in range(len(loc), -1, -1):
             if loc[:k] in lines:
@@ -72,7 +59,7 @@ def _load_plugins(data: dict[str, Any], source: str, text: str | None) -> dict[s
     plugins = data.get("plugins")
     if plugins is None:
         return data
-    line = _lines(text).get(("plugins",)) if text is not None else None
+    line = _lines(text).get(("plugins",))
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise MissionError("expected a list of plug-ins (.py files or module names)", source, line, "plugins")
     base = Path(source).parent if Path(source).is_file() else Path.cwd()
@@ -99,15 +86,9 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
 
 
 def loads_mission(text: str, source: str = "mission") -> Mission:
-    """Validate a mission given as YAML text."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise MissionError(f"not valid YAML: {problem}", source,
-                           mark.line + 1 if mark is not None else None) from None
-    return parse_mission(data, source, text)
+    """Validate a mission given as YAML text (read by :func:`~nsbcontrol.yamlfile.load_yaml`:
+    safe_load, refusing expanding aliases, deep nesting and duplicate keys)."""
+    return parse_mission(load_yaml(text, source)[0], source, text)
 
 
 def dump_mission(mission: Mission, header: str = "") -> str:

@@ -68,7 +68,8 @@ class SimulatedRobots(RobotIO, Clock):
             self.pending = self.pending.copy()
             self.pending[robots] = command.actuators[robots]
 
-    def stop(self, robots: IntArray | None = None) -> list[RobotIOError]:
+    def stop(self, robots: IntArray | None = None,
+             suspect: frozenset[int] = frozenset()) -> list[RobotIOError]:
         zero = self.model.stop(self.n).actuators
         if robots is None:
             self.pending = zero

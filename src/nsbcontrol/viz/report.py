@@ -24,6 +24,11 @@ def _table(rows: list[list[str]]) -> str:
     return f"<tr>{head}</tr>{body}"
 
 
+def _duration(ran: float, planned: float) -> str:
+    """What was run (a live run may halt early, or be cut short), beside what the mission asked."""
+    return f"{ran:g} s" if abs(ran - planned) < 1e-9 else f"{ran:g} s (of the mission's {planned:g} s)"
+
+
 def build_report(run: RunData) -> str:
     s, m = run.summary, run.mission
     ok, text = s.verdict()
@@ -32,7 +37,7 @@ def build_report(run: RunData) -> str:
     safety = _rows(sections["safety"])
     about = _rows([list(row) for row in [
         ("mission", m.name), ("description", m.description or "—"), ("seed", str(m.seed)),
-        ("robots", f"{m.robots.count} × {m.robots.model}"), ("duration", f"{m.duration:g} s"),
+        ("robots", f"{m.robots.count} × {m.robots.model}"), ("duration", _duration(s.duration, m.duration)),
         ("control / measurement / physics",
          f"{m.timing.control_period:g} / {m.timing.measurement_period:g} / {m.timing.physics_step:g} s"),
         ("tasks (highest priority first)", " > ".join(t.name for t in m.tasks)),
