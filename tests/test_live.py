@@ -11,6 +11,7 @@ import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -132,6 +133,64 @@ def test_a_port_that_disappears(emu: KheperaEmulator) -> None:
         Khepera2(emu.port, baud=1234)
 
 
+def test_the_emulator_answers_as_a_robot_does() -> None:
+    """E reports the measured (lagged) wheel speeds, not the command; N sees the other robots and
+    the obstacles of its world where its sensors point; O and K answer in their documented form."""
+    from nsbcontrol.io.emulator import EmulatedWorld
+    from nsbcontrol.obstacles import Segment
+
+    world = EmulatedWorld(obstacles=[Segment((-0.5, 0.07), (0.5, 0.07))])    # 3.5 cm to its left
+    slow = KheperaEmulator((0.0, 0.0, 0.0), wheel_lag=5.0, world=world)
+    ahead = KheperaEmulator((0.1, 0.0, np.pi), world=world)                  # 2 cm beyond its front
+    try:
+        k = Khepera2(slow.port)
+        k.set_speed(10, 10)
+        left, right = k.read_speed()
+        # τ = 5 s: a wheel cannot be at 10 units a moment after the command (within 2.5 s: < 4)
+        assert slow.units == (10, 10) and 0 <= left < 4 and 0 <= right < 4
+        k.stop()
+        prox = k.proximity()
+
+        def reading(gap: float) -> tuple[float, float]:
+            """1023 e^(−gap/1 cm), the gap found on rays sampled every 2.5 mm (so up to 2.5 mm short)."""
+            return 1023 * np.exp(-gap / 0.01) - 1, 1023 * np.exp(-(gap - 0.0025) / 0.01) + 1
+
+        r = 0.04                                             # the Khepera II is 8 cm across
+        lo, hi = reading(0.03)                               # the segment, 7 cm − r from the centre
+        assert lo <= prox[0] <= hi
+        assert prox[2] > reading(0.1 - 2 * r)[0] * 0.5       # the robot in front (10° off the axis)
+        assert prox[5] == 0 and prox[6] == 0 and prox[7] == 0  # nothing right or behind
+        assert k.transact("O", fields=8, bounds=(0, 1023)) == [450] * 8
+        assert len(k.transact("K", fields=6)) == 6
+    finally:
+        slow.close()
+        ahead.close()
+
+
+def test_the_lab_check_finds_the_silent_robot(tmp_path: Path) -> None:
+    """`nsb robots check` against three emulators and a pose stream, robot 1 silent: its row says
+    why, the others pass (firmware, round trip, a spin read back), and the exit code is 1."""
+    port = _free_udp_port()
+    emus = [KheperaEmulator((0.3 * i, 0.0, 0.0)) for i in range(3)]
+    streamer = PoseStreamer(lambda: {i: tuple(e.pose) for i, e in enumerate(emus)}, ("127.0.0.1", port), 0.05)
+    emus[1].mute = True
+    robots = tmp_path / "robots.yaml"
+    robots.write_text(yaml.safe_dump({"robots": {i: {"port": e.port, "timeout": 0.05} for i, e in enumerate(emus)},
+                                      "poses": {"port": port}}))
+    try:
+        out = subprocess.run([sys.executable, "-m", "nsbcontrol", "robots", "check", str(robots), "--listen", "1"],
+                             capture_output=True, text=True, timeout=120, env={**os.environ, "COLUMNS": "250"})
+    finally:
+        streamer.close()
+        for e in emus:
+            e.close()
+    assert out.returncode == 1, out.stdout + out.stderr
+    rows = {int(m.group(1)): m.group(0) for m in re.finditer(r"│ (\d) .*", out.stdout)}
+    assert "no answer" in rows[1] and "ok" in rows[0] and "ok" in rows[2]
+    assert "5.02/5.01" in rows[0] and "1 of 3 robot(s) not ready" in out.stderr
+    assert emus[0].received[:2] == ["B", "E"] and "D,3,-3" in emus[0].received and emus[0].units == (0, 0)
+
+
 def test_datagram_round_trip() -> None:
     poses = {0: (0.1, -0.2, 3.0, 12.5), 3: (1.0, 2.0, -1.0, 12.6)}
     assert decode(encode(poses), 4) == poses
@@ -201,11 +260,12 @@ def test_frozen_absurd_and_jumping_poses_are_refused() -> None:
 class Rig:
     """Five emulators at the paper's initial poses, a UDP pose source and a streamer."""
 
-    def __init__(self, seed: int = 7, noise: float = 0.005, port: int | None = None) -> None:
+    def __init__(self, seed: int = 7, noise: float = 0.005, port: int | None = None,
+                 link_delay: float = 0.0) -> None:
         """``port``: stream to that UDP port for another process to receive (no source here)."""
         self.mission = load_example("paper").model_copy(update={"seed": seed})
         p0 = start_poses(self.mission)
-        self.emus = [KheperaEmulator(tuple(p)) for p in p0]
+        self.emus = [KheperaEmulator(tuple(p), link_delay=link_delay) for p in p0]
         self.hidden: set[int] = set()
         self.source = UdpPoseSource(5) if port is None else None
         self.port = self.source.address[1] if self.source is not None else port
@@ -217,9 +277,10 @@ class Rig:
         return RobotsFile.model_validate({"robots": {i: {"port": e.port} for i, e in enumerate(self.emus)},
                                           "poses": {"port": self.port}, **kw})
 
-    def io(self) -> SerialRobots:
+    def io(self, timeout: float = 0.1) -> SerialRobots:
         assert self.source is not None
-        return SerialRobots([Khepera2(e.port, robot=i) for i, e in enumerate(self.emus)], self.source)
+        return SerialRobots([Khepera2(e.port, robot=i, timeout=timeout) for i, e in enumerate(self.emus)],
+                            self.source)
 
     def moving(self) -> bool:
         return any(e.units != (0, 0) for e in self.emus)
@@ -274,6 +335,90 @@ def test_drop_policy_goes_on_without_the_stale_robot(rig: Rig, tmp_path: Path) -
     assert result["s"].halted is None
     assert result["s"].failed == [4]
     assert rig.emus[4].units == (0, 0)
+
+
+def _run_in_thread(runner: LiveRunner, duration: float) -> tuple[threading.Thread, dict[str, RunSummary]]:
+    result: dict[str, RunSummary] = {}
+    thread = threading.Thread(target=lambda: result.update(s=runner.run(duration=duration)))
+    thread.start()
+    return thread, result
+
+
+def test_a_dead_link_halts_and_the_healthy_robots_are_stopped_first(rig: Rig, tmp_path: Path) -> None:
+    """Robot 2 stops answering mid-run: the run halts on its link, every other robot gets its
+    D,0,0 before the dead link's last stop try, having had at most a period's commands more than
+    the detection takes; the summary names the robots stopped and the one that may still move."""
+    runner = LiveRunner(rig.mission, rig.io(), rig.config(), tmp_path / "run")
+    thread, result = _run_in_thread(runner, 20.0)
+    assert wait_until(rig.moving, 10)
+    dead = rig.emus[2]
+    dead.mute = True
+    muted_at = [len(e.received) for e in rig.emus]
+    thread.join(timeout=20)
+    assert not thread.is_alive()
+    s = result["s"]
+    # whichever comes first: its tries' timeouts, or max_late periods without a reply
+    assert s.halted is not None and s.halted.count("robot 2") == 1
+    assert "no answer" in s.halted or "no reply within the deadline" in s.halted
+    assert s.stopped == [0, 1, 3, 4] and s.may_be_moving == [2]
+    assert len(s.stop_failures) == 1 and "robot 2" in s.stop_failures[0]
+    last_try = dead.received_at[-1]
+    for i, e in enumerate(rig.emus):
+        if i == 2:
+            continue
+        assert e.units == (0, 0) and e.received[-1] == "D,0,0"
+        assert e.received_at[-1] < last_try                     # healthy first
+        moves = [c for c in e.received[muted_at[i]:] if c.startswith("D,") and c != "D,0,0"]
+        # detection: the link's 3 tries of 0.1 s, or max_late late periods; then one stop
+        assert len(moves) <= runner.config.max_late + 2
+    assert runner.io.report()["links"][2]["timeouts"] >= 3
+
+
+def test_drop_mode_sends_a_dead_link_zero_speeds_until_one_is_confirmed(rig: Rig, tmp_path: Path) -> None:
+    """on_failure: drop with a dead link: the run goes on without robot 4, which is sent D,0,0
+    every period until its link answers again; then it is confirmed stopped."""
+    runner = LiveRunner(rig.mission, rig.io(), rig.config(on_failure="drop"), tmp_path / "run")
+    thread, result = _run_in_thread(runner, 6.0)
+    assert wait_until(rig.moving, 10)
+    rig.emus[4].mute = True
+    assert wait_until(lambda: 4 in runner.unconfirmed, 10)
+    zeros_before = rig.emus[4].received.count("D,0,0")
+    assert wait_until(lambda: rig.emus[4].received.count("D,0,0") >= zeros_before + 2, 10)  # it keeps trying
+    rig.emus[4].mute = False
+    thread.join(timeout=20)
+    s = result["s"]
+    assert s.halted is None and s.failed == [4] and 4 not in runner.unconfirmed
+    assert rig.emus[4].units == (0, 0) and s.stopped == [0, 1, 2, 3, 4] and s.may_be_moving == []
+    after = rig.emus[0].received[-5:]
+    assert any(c.startswith("D,") for c in after)              # the others were driven on
+
+
+def test_drop_mode_with_no_robot_left_halts(rig: Rig, tmp_path: Path) -> None:
+    """A vision outage drops every robot: the run halts instead of idling to a clean exit."""
+    runner = LiveRunner(rig.mission, rig.io(), rig.config(on_failure="drop"), tmp_path / "run")
+    thread, result = _run_in_thread(runner, 20.0)
+    assert wait_until(rig.moving, 10)
+    rig.hidden.update(range(5))
+    thread.join(timeout=20)
+    s = result["s"]
+    assert s.halted is not None and "no robot left" in s.halted
+    assert all(e.units == (0, 0) for e in rig.emus) and s.may_be_moving == []
+    assert s.duration < 20.0 and s.duration == pytest.approx(s.loop.steps * 0.2 if s.loop else -1)
+
+
+def test_replies_later_than_the_deadline_are_reported_and_halt() -> None:
+    """Replies that take 150 ms (within the links' 0.3 s timeout) against a 100 ms deadline (half
+    the period): every robot is late every period; after max_late periods the run halts saying so,
+    the summary counts them, and the stops (answered, if late) are confirmed."""
+    rig = Rig(link_delay=0.15)
+    try:
+        runner = LiveRunner(rig.mission, rig.io(timeout=0.3), rig.config(), Path(tempfile.mkdtemp()) / "run")
+        s = runner.run(duration=10.0)
+    finally:
+        rig.close()
+    assert s.halted is not None and "no reply within the deadline (100 ms) 3 periods in a row" in s.halted
+    assert min(s.io["late_replies"]) >= 3 and s.may_be_moving == [] and s.stopped == [0, 1, 2, 3, 4]
+    assert all(e.units == (0, 0) and e.received[-1] == "D,0,0" for e in rig.emus)
 
 
 def _free_udp_port() -> int:
@@ -482,10 +627,20 @@ def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:
     ({"robots": {0: {"port": "/dev/a"}}}, r"no port for robot\(s\) \[1, 2, 3, 4\]"),
     ({"robots": {i: {"port": f"/dev/nope{i}"} for i in range(5)}}, r"robot 0 \(/dev/nope0\): cannot open the port"),
     ({"robots": {}, "stale_periods": -1}, "stale_periods"),
-], ids=["ros2-without-rclpy", "port-and-topic", "mixed", "missing-robots", "missing-port", "bad-field"])
-def test_bad_robots_file_exits_2(tmp_path: Path, robots: dict[str, object], expect: str) -> None:
+    ({"robots": {0: {"port": "/dev/a"}, 1: {"port": "/dev/a"}, 2: {"port": "/dev/c"}, 3: {"port": "/dev/d"},
+                 4: {"port": "/dev/e"}}}, "robots 0 and 1 are both on /dev/a: one link per robot"),
+    ({"robots": {**{i: {"port": f"/dev/p{i}"} for i in range(5)}, 7: {"port": "/dev/p7"}}},
+     r"robots\.yaml:\d+: robots: robot\(s\) \[7\] are not in the mission \(its robots are 0 … 4\)"),
+    ({"robots": {**{i: {"port": f"/dev/p{i}"} for i in range(5)}, -1: {"port": "/dev/pm"}}},
+     r"robot\(s\) \[-1\] are not in the mission"),
+    ("robots:\n  0: {port: /dev/p0}\n  1: {port: /dev/p1}\n  0: {port: /dev/p9}\n",
+     r"robots\.yaml:4: the key '0' appears twice \(also on line 2\)"),
+    ("robots: &r [*r]\n", "an alias refers to a node that contains it"),
+], ids=["ros2-without-rclpy", "port-and-topic", "mixed", "missing-robots", "missing-port", "bad-field",
+        "two-robots-one-port", "robot-not-in-mission", "negative-robot", "duplicated-key", "recursive-alias"])
+def test_bad_robots_file_exits_2(tmp_path: Path, robots: dict[str, object] | str, expect: str) -> None:
     path = tmp_path / "robots.yaml"
-    path.write_text(yaml.safe_dump(robots))
+    path.write_text(robots if isinstance(robots, str) else yaml.safe_dump(robots))
     env = {**os.environ, "COLUMNS": "200"}
     out = subprocess.run([sys.executable, "-m", "nsbcontrol", "live", "paper", "--robots", str(path),
                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=120, env=env)

@@ -58,3 +58,12 @@ def test_cli_usage_error_exits_2() -> None:
                          text=True, timeout=120, env={"PATH": "", "COLUMNS": "120"})
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
+
+
+def test_a_folder_named_like_a_shipped_mission_does_not_hide_it(tmp_path: Path) -> None:
+    """`nsb study paper --out paper` leaves a folder `paper`; `nsb validate paper` there still
+    means the shipped mission, while a file of that name would be read."""
+    (tmp_path / "paper").mkdir()
+    out = subprocess.run([sys.executable, "-m", "nsbcontrol", "validate", "paper"], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 0 and "'paper'" in out.stdout, out.stderr

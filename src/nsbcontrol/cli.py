@@ -54,7 +54,9 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     if ref is None:
         return load_example("paper")
     path = Path(ref)
-    if not path.exists() and not path.suffix and ref in example_names():
+    # a shipped mission's name, unless a file of that name is here (a folder of that name, such as
+    # the study folder `nsb study paper --out paper` wrote, does not hide it)
+    if not path.is_file() and not path.suffix and ref in example_names():
         return load_example(ref)
     return load_mission(path)
 
@@ -239,8 +241,62 @@ def compare_cmd(
     console.print("wrote " + ", ".join(str(f) for f in files))
 
 
-robots_app = typer.Typer(no_args_is_help=True, help="Real robots: emulators for dry runs.")
+robots_app = typer.Typer(no_args_is_help=True, help="Real robots: the lab check, emulators for dry runs.")
 app.add_typer(robots_app, name="robots")
+
+
+@robots_app.command("check")
+def robots_check(
+    robots: Annotated[Path, typer.Argument(help="ROBOTS.yaml: ports and the pose source.")],
+    listen_for: Annotated[float, typer.Option("--listen", min=0.0,
+                                              help="Listen to the pose source this long, s.")] = 2.0,
+    spin: Annotated[bool, typer.Option(help="Spin each robot in place briefly to test its wheels.")] = True,
+    min_rate: Annotated[float, typer.Option(min=0.0, help="Poses per second each robot needs.")] = 5.0,
+) -> None:
+    """The lab check: talk to every robot (firmware, round trip, a short spin of each wheel read
+    back through the position counters) and listen to the pose source; exit 1 if anything is wrong."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .io.labcheck import check_link, listen
+    from .io.udp import UdpPoseSource
+    from .live import load_robots_file
+
+    cfg = load_robots_file(robots)
+    if cfg.ros2:
+        raise NSBError(f"{robots}: robots check talks to serial robots; these are on ROS 2 topics")
+    ids = sorted(cfg.robots)
+    n = max(ids) + 1 if ids else 0
+    source = UdpPoseSource(n, cfg.poses.host, cfg.poses.port)
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, len(ids))) as pool:
+            pending = [pool.submit(check_link, i, str(cfg.robots[i].port), cfg.robots[i].baud,
+                                   cfg.robots[i].timeout, cfg.robots[i].retries, spin) for i in ids]
+            heard = listen(source, ids, listen_for) if listen_for > 0 else {}
+            checks = [f.result() for f in pending]
+    finally:
+        source.close()
+    table = Table(title=f"{robots}: lab check (poses on {cfg.poses.host}:{cfg.poses.port})")
+    for col in ("robot", "port", "firmware", "round trip", "spin (L, R pulses)", "poses/s", "jitter",
+                "verdict"):
+        table.add_column(col)
+    bad = 0
+    for c in checks:
+        rate, jitter = heard.get(c.robot, (None, None))
+        if listen_for > 0 and (rate is None or rate < min_rate):
+            c.problems.append(f"the pose source sent {0.0 if rate is None else rate:.1f} poses/s "
+                              f"(need {min_rate:g})")
+        bad += not c.ok
+        table.add_row(str(c.robot), c.port, c.firmware or "—",
+                      "—" if c.round_trip is None else f"{c.round_trip * 1e3:.1f} ms",
+                      "—" if c.spin is None else f"{c.spin[0]}, {c.spin[1]}",
+                      "—" if rate is None else f"{rate:.1f}",
+                      "—" if jitter is None else f"{jitter * 1e3:.1f} ms",
+                      "[green]ok[/green]" if c.ok else "[red]" + "; ".join(c.problems) + "[/red]")
+    console.print(table)
+    if bad:
+        err_console.print(f"{bad} of {len(checks)} robot(s) not ready", style="red")
+        raise typer.Exit(1)
+    console.print(f"[green]all {len(checks)} robots ready[/green]")
 
 
 @robots_app.command("emulate")
@@ -250,23 +306,30 @@ def robots_emulate(
     udp_port: Annotated[int, typer.Option(min=1, max=65535, help="Stream poses to 127.0.0.1:PORT.")] = 5600,
     write: Annotated[Path | None, typer.Option(help="Write a ROBOTS.yaml for `nsb live` here.")] = None,
     noise: Annotated[float, typer.Option(min=0.0, help="Bound of the position noise, m.")] = 0.005,
+    link_delay: Annotated[float, typer.Option(min=0.0,
+                                              help="Extra time per reply, s (Bluetooth: ~0.045).")] = 0.0,
+    baud: Annotated[int, typer.Option(help="Baud rate the replies take their time at.")] = 115200,
 ) -> None:
     """Start emulated Khepera II robots on pseudo-terminals; print their ports; run until Ctrl-C."""
     import numpy as np
     import yaml
 
-    from .io.emulator import KheperaEmulator
+    from .io.emulator import EmulatedWorld, KheperaEmulator
     from .io.udp import PoseStreamer
     from .live import stop_on_signals
+    from .mission.build import build_obstacles
     from .sim.engine import start_poses
 
     poses = np.zeros((count, 3))
     poses[:, 0] = 0.3 * np.arange(count)
+    world = EmulatedWorld()
     if mission is not None:
         m = _mission(mission)
         count = m.robots.count
         poses = start_poses(m)
-    emus = [KheperaEmulator(tuple(p)) for p in poses]
+        world.obstacles = build_obstacles(m)
+    emus = [KheperaEmulator(tuple(p), baud=baud, link_delay=link_delay, world=world,
+                            rng=np.random.default_rng(i)) for i, p in enumerate(poses)]
     streamer = PoseStreamer(lambda: {i: tuple(e.pose) for i, e in enumerate(emus)},
                             ("127.0.0.1", udp_port), noise=noise, rng=np.random.default_rng(0))
     config = {"robots": {i: {"port": e.port} for i, e in enumerate(emus)},

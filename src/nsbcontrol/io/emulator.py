@@ -83,6 +83,8 @@ class KheperaEmulator:
         self.mute = False
         self.garble = False
         self.received: list[str] = []
+        #: When each line of :attr:`received` came in (time.monotonic).
+        self.received_at: list[float] = []
         self._lock = threading.Lock()
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
@@ -208,6 +210,7 @@ class KheperaEmulator:
                 if not line.strip():
                     continue
                 self.received.append(line)
+                self.received_at.append(time.monotonic())
                 if self.mute or (self.drop and self.rng.random() < self.drop):
                     continue
                 garbled = self.garble or (self.garble_rate and self.rng.random() < self.garble_rate)

@@ -48,6 +48,8 @@ class Khepera2:
         self.stats = LinkStats()
         #: One exchange at a time on the line (the loop's sender thread and a stop may meet).
         self._lock = threading.Lock()
+        #: A reply is owed: the last try timed out (a reply later than one more timeout is lost).
+        self._owed = 0
         try:
             # exclusive: a second process (or a second robot of ROBOTS.yaml) on the port is refused
             self._serial = serial.Serial(port, baudrate=baud, bytesize=serial.EIGHTBITS,
@@ -87,6 +89,12 @@ class Khepera2:
                 self.stats.retries += 1
             self.stats.commands += 1
             try:
+                if self._owed:
+                    # a reply that missed its timeout may still be on its way: take it off the
+                    # line first, or it would pass for the answer to this command (the answers
+                    # carry no sequence number; a late "d" would confirm a stop never answered)
+                    self._serial.read_until(b"\n")
+                    self._owed = 0
                 self._serial.reset_input_buffer()
                 self._serial.write(line.encode("ascii"))
                 raw = self._serial.read_until(b"\n")
@@ -94,6 +102,7 @@ class Khepera2:
                 raise RobotIOError(f"the link failed ({exc})", self.robot, self.port) from None
             if not raw.endswith(b"\n"):
                 self.stats.timeouts += 1
+                self._owed = 1
                 last = "no answer within the timeout"
                 continue
             try:

@@ -1,0 +1,78 @@
+"""Benchmark (not a test): the live loop's period, jitter and missed deadlines, parallel links vs one by one.
+
+Five emulated Khepera II at the paper's initial poses, their poses streamed over loopback UDP every
+60 ms, the paper's mission driven by ``LiveRunner`` on the wall clock for ``--seconds``. Each link
+delay (0 ms, and 45 ms per reply as over Bluetooth) is run twice in the same session: the shipped
+transport (every link at once, replies awaited half a period) and the baseline that sends to the
+robots one after another, waiting for each reply (``RobotIO.deliver``'s default).
+Usage: python bench/bench_live.py [--seconds 8] [--delays 0,0.045]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from nsbcontrol.io.emulator import KheperaEmulator
+from nsbcontrol.io.khepera2 import Khepera2
+from nsbcontrol.io.robot_io import SerialRobots
+from nsbcontrol.io.udp import PoseStreamer, UdpPoseSource
+from nsbcontrol.live import LiveRunner, RobotsFile
+from nsbcontrol.mission import load_example
+from nsbcontrol.robots import Command
+from nsbcontrol.sim.engine import start_poses
+from nsbcontrol.world import Delivery, RobotIO
+
+
+class OneAfterAnother(SerialRobots):
+    """The baseline: each robot's command sent and its reply awaited before the next robot's."""
+
+    def deliver(self, command: Command, robots: np.ndarray, deadline: float) -> Delivery:
+        return RobotIO.deliver(self, command, robots, deadline)
+
+
+def run(delay: float, seconds: float, parallel: bool) -> dict[str, object]:
+    mission = load_example("paper")
+    emus = [KheperaEmulator(tuple(p), link_delay=delay) for p in start_poses(mission)]
+    source = UdpPoseSource(5)
+    streamer = PoseStreamer(lambda: {i: tuple(e.pose) for i, e in enumerate(emus)}, source.address, 0.06,
+                            noise=0.005, rng=np.random.default_rng(1))
+    links = [Khepera2(e.port, robot=i, timeout=0.3) for i, e in enumerate(emus)]
+    io = (SerialRobots if parallel else OneAfterAnother)(links, source)
+    config = RobotsFile.model_validate({"robots": {i: {"port": e.port} for i, e in enumerate(emus)},
+                                        "max_missed": 10_000, "max_late": 10_000})
+    try:
+        s = LiveRunner(mission, io, config, Path(tempfile.mkdtemp()) / "run").run(duration=seconds)
+    finally:
+        streamer.close()
+        io.close()
+        for e in emus:
+            e.close()
+    lp = s.loop
+    assert lp is not None
+    return {"mean period (ms)": 1e3 * (lp.mean_period or np.nan), "jitter (ms)": 1e3 * (lp.jitter or np.nan),
+            "max period (ms)": 1e3 * (lp.max_period or np.nan), "missed": lp.missed_deadlines,
+            "steps": lp.steps, "late replies": int(sum(s.io["late_replies"])), "halted": s.halted}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--delays", default="0,0.045")
+    args = ap.parse_args()
+    for delay in (float(d) for d in args.delays.split(",")):
+        rows = {mode: run(delay, args.seconds, mode == "parallel")
+                for mode in ("parallel", "one after another")}
+        print(f"link delay {delay * 1e3:.0f} ms per reply, {args.seconds:g} s (target period 200 ms):")
+        for mode, r in rows.items():
+            print(f"  {mode:18s} " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
+                                               for k, v in r.items()))
+        a, b = rows["parallel"]["missed"], rows["one after another"]["missed"]
+        print(f"  missed deadlines: parallel {a}, one after another {b}")
+
+
+if __name__ == "__main__":
+    main()
