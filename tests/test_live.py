@@ -133,6 +133,17 @@ def test_a_port_that_disappears(emu: KheperaEmulator) -> None:
         Khepera2(emu.port, baud=1234)
 
 
+def test_a_port_is_opened_exclusively(emu: KheperaEmulator) -> None:
+    """A second driver (another nsb live, a stray terminal program) on a robot's port is refused."""
+    first = Khepera2(emu.port, robot=0)
+    try:
+        with pytest.raises(RobotIOError, match=r"robot 1 .*cannot open the port"):
+            Khepera2(emu.port, robot=1)
+        assert first.version() == ("5.02", "5.01")
+    finally:
+        first.close()
+
+
 def test_the_emulator_answers_as_a_robot_does() -> None:
     """E reports the measured (lagged) wheel speeds, not the command; N sees the other robots and
     the obstacles of its world where its sensors point; O and K answer in their documented form."""
@@ -530,6 +541,48 @@ def test_live_run_in_real_time_against_emulators(rig: Rig, tmp_path: Path) -> No
 
     written = render(tmp_path / "live")                 # nsb report works on a live run folder
     assert (tmp_path / "live" / "report.html") in written
+    # it says what was run, beside what the mission asked
+    assert "4 s (of the mission&#x27;s 100 s)" in (tmp_path / "live" / "report.html").read_text() or \
+        "4 s (of the mission's 100 s)" in (tmp_path / "live" / "report.html").read_text()
+
+
+WARM = """
+import sys
+import numpy as np
+from pathlib import Path
+import nsbcontrol.live as live
+from nsbcontrol.mission import load_example
+from nsbcontrol.world import FakeClock, PoseSample, RobotIO
+from nsbcontrol.sim.engine import start_poses
+
+class Still(RobotIO):
+    n = 5
+    def __init__(self, p): self.p = p
+    def poses(self): return PoseSample(self.p.copy(), np.zeros(5), np.zeros(5))
+    def send(self, command, robots=None): pass
+    def stop(self, robots=None, suspect=frozenset()): return []
+
+real = live.run_loop
+def watched(*args, **kw):
+    before = set(sys.modules)
+    done = real(*args, **kw)
+    print("NEW", sorted(set(sys.modules) - before))
+    return done
+live.run_loop = watched
+m = load_example("paper").model_copy(update={"duration": 3.0})
+config = live.RobotsFile.model_validate({"robots": {i: {"port": f"/dev/x{i}"} for i in range(5)}})
+live.LiveRunner(m, Still(start_poses(m)), config, Path(sys.argv[1])).run(clock=FakeClock())
+"""
+
+
+def test_the_loop_never_imports_a_module_while_robots_move(tmp_path: Path) -> None:
+    """In a fresh process (nothing imported yet by other tests), the warm-up before the first
+    command loads everything the loop uses: no module is imported while the loop runs (a lazy
+    import, like pyarrow at the first log flush, stalled a real loop for up to 0.35 s)."""
+    out = subprocess.run([sys.executable, "-c", WARM, str(tmp_path / "run")], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.returncode == 0, out.stderr
+    assert "NEW []" in out.stdout, out.stdout
 
 
 def test_ros2_message_mapping_without_ros() -> None:

@@ -73,7 +73,7 @@ def test_unknown_kinds_list_the_known_ones() -> None:
         "robots.model: unknown robot model 'khepera3'; did you mean 'khepera2'?":
             paper.replace("model: khepera2", "model: khepera3"),
         "controller.composition: unknown composition 'strikt'; did you mean 'strict'?":
-            paper + "controller: {composition: strikt}\n",
+            paper.replace("controller: {law: safe}", "controller: {law: safe, composition: strikt}"),
     }
     for expected, text in cases.items():
         with pytest.raises(MissionError) as err:
@@ -111,7 +111,7 @@ def test_controller_options_give_the_same_run_by_an_independent_path(option: str
     """The dense SVD path and the numpy obstacle path are independent implementations of eq. (6):
     chosen in the mission file, they reproduce the default run."""
     base = simulate(loads_mission(_short_paper()))
-    other = simulate(loads_mission(_short_paper(f"controller: {option}\n")))
+    other = simulate(loads_mission(_short_paper(f"controller: {option}\n").replace("controller: {law: safe}\n", "")))
     assert other.mission.controller != base.mission.controller
     np.testing.assert_allclose(other.log.u, base.log.u, atol=1e-9)
     np.testing.assert_allclose(other.log.pose, base.log.pose, atol=1e-9)

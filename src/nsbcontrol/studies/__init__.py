@@ -102,8 +102,12 @@ def _cluster(client: Client | str | None, workers: int | None,
             c.close()
         return
     n = workers or os.cpu_count() or 1
+    # without a dashboard the scheduler still serves /health and /metrics, by default on 8787:
+    # a free port instead, so two studies (or a study and the tests) on one machine do not collide
+    quiet = None if dashboard else {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":8787" if dashboard else None) as cluster, Client(cluster) as c:
+                      dashboard_address=":8787" if dashboard else None, scheduler_kwargs=quiet) as cluster, \
+            Client(cluster) as c:
         yield c
 
 
