@@ -148,18 +148,24 @@ STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SI
                      if hasattr(signal, name))
 
 
+class StopEvent(threading.Event):
+    """Set by a stop signal; ``signal`` is its name ("a signal" until one came)."""
+
+    signal = "a signal"
+
+
 @contextmanager
-def stop_on_signals() -> Iterator[threading.Event]:
+def stop_on_signals() -> Iterator[StopEvent]:
     """SIGINT, SIGTERM, SIGHUP and SIGQUIT set the returned event (the loop then stops the robots
     and exits); the signal's name is kept in ``event.signal``."""
-    stop = threading.Event()
+    stop = StopEvent()
     if threading.current_thread() is not threading.main_thread():
         yield stop
         return
     old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
 
     def handler(signum: int, frame: object) -> None:
-        stop.signal = signal.Signals(signum).name  # type: ignore[attr-defined]
+        stop.signal = signal.Signals(signum).name
         stop.set()
 
     for s in old:
@@ -249,7 +255,7 @@ class LiveRunner:
                                 on_sample=lambda j, t, sample: self._check_fresh(sample.age, loop, t),
                                 send=lambda cmd, t: self._send(cmd, loop, t), after_step=after_step)
                 if done < steps or stop.is_set():
-                    self.halted = f"stopped by {getattr(stop, 'signal', 'a signal')}"
+                    self.halted = f"stopped by {stop.signal}"
             except RobotIOError as exc:
                 self.halted = str(exc)
             finally:
