@@ -13,10 +13,15 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
+# the tests also drive the ROS 2 transport over a real middleware (loopback only)
+$(VENV)/.installed-ros2: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[dev,ros2]'
+	touch $@
+
 demo: $(VENV)/.installed
 	MPLBACKEND=Agg $(BIN)/nsb run
 
-test: $(VENV)/.installed
+test: $(VENV)/.installed-ros2
 	$(BIN)/ruff check src tests bench examples
 	$(BIN)/mypy
 	MPLBACKEND=Agg $(BIN)/python -m pytest

@@ -473,9 +473,12 @@ def test_start_checks_refuse_to_move_without_poses(rig: Rig, tmp_path: Path) -> 
     assert source is not None                         # … and everything sent has been received
     assert source.wait_for(lambda s: s.datagrams + s.malformed >= rig.streamer.sent, timeout=10)
     assert wait_until(lambda: bool(np.all(source.latest().age > 2 * runner.stale_after)))
-    with pytest.raises(RobotIOError, match=r"no fresh pose .* nothing was moved"):
-        runner.run(duration=2.0)
+    s = runner.run(duration=2.0)
+    assert s.halted is not None and re.search(r"no fresh pose .* nothing was moved", s.halted)
     assert all(not any(c.startswith("D,") and c != "D,0,0" for c in e.received) for e in rig.emus)
+    # the run still leaves its summary: no step, every robot confirmed stopped
+    back = RunSummary.load(tmp_path / "run" / "summary.json")
+    assert back.halted == s.halted and back.duration == 0.0 and back.stopped == [0, 1, 2, 3, 4]
 
 
 class Replay(RobotIO):
@@ -607,7 +610,13 @@ def test_ros2_transport_without_rclpy_is_one_clear_error(monkeypatch: pytest.Mon
     from nsbcontrol.io.ros2 import Ros2Robots
 
     monkeypatch.setitem(sys.modules, "rclpy", None)       # as on a machine without ROS 2
-    with pytest.raises(RobotIOError, match=r"needs rclpy: pip install 'nsbcontrol\[ros2\]'"):
+    with pytest.raises(RobotIOError, match=r"needs rclpy and its messages \(.*rclpy.*\): pip install "
+                                           r"'nsbcontrol\[ros2\]'"):
+        Ros2Robots(5)
+    monkeypatch.delitem(sys.modules, "rclpy")
+    monkeypatch.setitem(sys.modules, "geometry_msgs", None)   # rclpy there, a message package not
+    monkeypatch.setitem(sys.modules, "geometry_msgs.msg", None)
+    with pytest.raises(RobotIOError, match=r"\(.*geometry_msgs.*\)"):               # the cause is named
         Ros2Robots(5)
 
 
@@ -672,7 +681,7 @@ def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("robots, expect", [
     pytest.param({"robots": {i: {"topic": f"/robot{i}"} for i in range(5)}},
-                 r"needs rclpy: pip install 'nsbcontrol\[ros2\]'",
+                 r"needs rclpy and its messages .*: pip install 'nsbcontrol\[ros2\]'",
                  marks=pytest.mark.skipif(importlib.util.find_spec("rclpy") is not None,
                                           reason="this case is about a machine without rclpy")),
     ({"robots": {0: {"port": "/dev/a", "topic": "/robot0"}}}, "robot 0: give exactly one of port or topic"),

@@ -352,8 +352,9 @@ def robots_emulate(
             e.close()
 
 
-@app.command()
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def live(
+    ctx: typer.Context,
     mission: Annotated[str, typer.Argument(help="Mission file or shipped mission's name.")],
     robots: Annotated[Path, typer.Option(help="ROBOTS.yaml: ports, pose source, safety policy.")],
     out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<name>-live-<time>/).")] = None,
@@ -369,12 +370,17 @@ def live(
 
     m = _mission(mission)
     cfg = load_robots_file(robots, m.robots.count)
+    ros_args = list(ctx.args)      # after `--`: ROS arguments (`-- --ros-args -r __ns:=/lab`)
+    if ros_args and (not cfg.ros2 or ros_args[0] != "--ros-args"):
+        raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
+                       "after `-- --ros-args`")
     folder = out if out is not None else default_run_dir(f"{m.name}-live")
     io: RobotIO
     if cfg.ros2:
         from .io.ros2 import Ros2Robots
 
-        io = Ros2Robots(m.robots.count, [str(cfg.robots[i].topic) for i in range(m.robots.count)])
+        io = Ros2Robots(m.robots.count, [cfg.robots[i].topics() for i in range(m.robots.count)], cfg.ros,
+                        ros_args)
         console.print(f"live: {m.name}, {m.robots.count} robots on ROS 2 topics")
     else:
         model = build_model(m.robots)

@@ -17,6 +17,7 @@ written as it goes (a crash loses at most about a second) in the format of ``nsb
 from __future__ import annotations
 
 import json
+import re
 import signal
 import threading
 import time
@@ -44,15 +45,77 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+#: A ROS 2 topic name: tokens of letters, digits and underscores not starting with a digit,
+#: separated by single slashes, absolute or relative, no trailing slash (``~`` is refused: the
+#: node's private namespace would silently rename it).
+ROS_NAME = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _ros_name(value: str | None, what: str) -> str | None:
+    if value is not None and (not ROS_NAME.match(value) or "__" in value):
+        raise ValueError(f"{what} {value!r} is not a valid ROS 2 name (tokens of letters, digits and "
+                         "_ not starting with a digit, separated by single /, no trailing /)")
+    return value
+
+
 class RobotLink(_Strict):
-    """A robot's link: a serial ``port``, or a ROS 2 ``topic`` namespace (``/robot0`` →
-    ``/robot0/pose`` in, ``/robot0/cmd_vel`` out; needs the ``ros2`` extra)."""
+    """A robot's link: a serial ``port``, or ROS 2 topics — a ``topic`` namespace (``/robot0`` →
+    ``/robot0/pose`` in, ``/robot0/cmd_vel`` out) and/or its own ``pose_topic`` and ``cmd_topic``
+    (needs the ``ros2`` extra)."""
 
     port: str | None = Field(None, description="Serial port of the robot (e.g. /dev/rfcomm0).")
     topic: str | None = Field(None, description="ROS 2 namespace of the robot (e.g. /robot0).")
+    pose_topic: str | None = Field(None, description="ROS 2 pose topic (default {topic}/pose).")
+    cmd_topic: str | None = Field(None, description="ROS 2 command topic (default {topic}/cmd_vel).")
     baud: int = Field(115200, description="Baud rate (9600 to 115200).")
     timeout: float = Field(0.1, gt=0, description="Answer timeout, s.")
     retries: int = Field(2, ge=0, description="Retries of a command before the link counts as failed.")
+
+    @model_validator(mode="after")
+    def _names(self) -> RobotLink:
+        for what in ("topic", "pose_topic", "cmd_topic"):
+            _ros_name(getattr(self, what), what)
+        return self
+
+    @property
+    def ros(self) -> bool:
+        return any(x is not None for x in (self.topic, self.pose_topic, self.cmd_topic))
+
+    def topics(self) -> tuple[str, str]:
+        """(pose topic, command topic)."""
+        ns = (self.topic or "").rstrip("/")
+        return (self.pose_topic or f"{ns}/pose", self.cmd_topic or f"{ns}/cmd_vel")
+
+
+class QosSpec(_Strict):
+    """Quality of service of one ROS 2 stream."""
+
+    reliability: Literal["best_effort", "reliable"] = Field(description="Delivery guarantee.")
+    depth: int = Field(ge=1, le=1000, description="History depth (keep last N).")
+    durability: Literal["volatile", "transient_local"] = Field(
+        "volatile", description="transient_local: a late subscriber gets the last samples.")
+
+
+class RosOptions(_Strict):
+    """The ROS 2 transport: node, message types, QoS, frames and time."""
+
+    node_name: str = Field("nsbcontrol", description="Name of the runner's node.")
+    pose_type: Literal["pose_stamped", "odometry"] = Field(
+        "pose_stamped", description="geometry_msgs/PoseStamped or nav_msgs/Odometry poses.")
+    cmd_type: Literal["twist", "twist_stamped"] = Field(
+        "twist", description="geometry_msgs/Twist or TwistStamped (Jazzy's diff_drive_controller).")
+    frame_id: str | None = Field(None, description="Poses must be in this frame (header.frame_id).")
+    pose_qos: QosSpec = Field(QosSpec(reliability="best_effort", depth=5, durability="volatile"),
+                              description="Poses: sensor-data QoS (as mocap and odometry publish).")
+    cmd_qos: QosSpec = Field(QosSpec(reliability="reliable", depth=1, durability="volatile"),
+                             description="Commands: reliable, depth 1 (no stale commands queued).")
+    use_sim_time: bool = Field(False, description="Follow /clock (a simulator's time), not the wall clock.")
+
+    @model_validator(mode="after")
+    def _name(self) -> RosOptions:
+        if not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", self.node_name):
+            raise ValueError(f"node_name {self.node_name!r} is not a valid ROS 2 node name")
+        return self
 
 
 class UdpPoses(_Strict):
@@ -78,6 +141,8 @@ class RobotsFile(_Strict):
 
     robots: dict[int, RobotLink] = Field(description="Robot index (from 0) → its link.")
     poses: UdpPoses = Field(default_factory=UdpPoses, description="Pose source.")  # type: ignore[arg-type]
+    ros: RosOptions = Field(default_factory=RosOptions,  # type: ignore[arg-type]
+                            description="The ROS 2 transport's options (robots on topics only).")
     stale_periods: float = Field(3.0, gt=0,
                                  description="A pose older than this many measurement periods is stale.")
     on_failure: Literal["halt", "drop"] = Field(
@@ -94,22 +159,24 @@ class RobotsFile(_Strict):
     @model_validator(mode="after")
     def _one_transport(self) -> RobotsFile:
         for i, link in self.robots.items():
-            if (link.port is None) == (link.topic is None):
+            if (link.port is None) == (not link.ros):
                 raise ValueError(f"robot {i}: give exactly one of port or topic")
+            if link.ros and link.topic is None and (link.pose_topic is None or link.cmd_topic is None):
+                raise ValueError(f"robot {i}: without a topic namespace give both pose_topic and cmd_topic")
         kinds = {link.port is None for link in self.robots.values()}
         if len(kinds) > 1:
             raise ValueError("all robots on serial ports, or all on ROS 2 topics, not a mix")
         seen: dict[str, int] = {}
         for i, link in sorted(self.robots.items()):
-            where = link.port if link.port is not None else link.topic
-            if where in seen:
-                raise ValueError(f"robots {seen[where]} and {i} are both on {where}: one link per robot")
-            seen[str(where)] = i
+            for where in ([link.port] if link.port is not None else list(link.topics())):
+                if where in seen:
+                    raise ValueError(f"robots {seen[where]} and {i} are both on {where}: one link per robot")
+                seen[str(where)] = i
         return self
 
     @property
     def ros2(self) -> bool:
-        return any(link.topic is not None for link in self.robots.values())
+        return any(link.ros for link in self.robots.values())
 
 
 def load_robots_file(path: str | Path, count: int | None = None) -> RobotsFile:
@@ -194,15 +261,17 @@ class LiveRunner:
         self._late = np.zeros(io.n, dtype=np.int64)
         self._streak = np.zeros(io.n, dtype=np.int64)
 
-    def _wait_for_poses(self) -> None:
+    def _wait_for_poses(self, stop: threading.Event) -> None:
         end = time.monotonic() + self.config.start_timeout
         while time.monotonic() < end:
             if np.all(self.io.poses().age <= self.stale_after):
                 return
-            time.sleep(0.01)
-        stale = np.flatnonzero(~(self.io.poses().age <= self.stale_after))
+            if stop.wait(0.01):
+                return
+        stale = np.flatnonzero(~(self.io.poses().age <= self.stale_after)).tolist()
+        why = self.io.missing_poses(stale)
         raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for robot(s) "
-                           f"{stale.tolist()}; nothing was moved")
+                           f"{stale}{f' ({why})' if why else ''}; nothing was moved")
 
     def _warm_up(self, m: Mission, start: np.ndarray) -> None:
         """One step of a throwaway loop and one log write, so that the real loop never compiles a
@@ -224,16 +293,10 @@ class LiveRunner:
         make_run_dir(self.out)
         write_mission(self.mission, self.out / "mission.yaml",    # as given, not cut short
                       f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n")
-        self.io.check()                     # every robot answers before anything moves
-        self._wait_for_poses()
-        start = self.io.poses().poses.copy()
-        self._warm_up(m, start)
-        loop = ControlLoop(m, self.model, steps, start, truth=False)
-        monitor = loop.safety_monitor()
         log_path = self.out / "log.parquet"
-        last_flush = time.monotonic()
         wall = time.perf_counter()
         done = 0
+        last_flush = time.monotonic()
 
         def after_step(count: int, t: float) -> None:
             nonlocal done, last_flush
@@ -247,15 +310,29 @@ class LiveRunner:
                 last_flush = time.monotonic()
 
         failures: list[RobotIOError] = []
+        # the runner's handlers from the first word to a robot on: a signal during the start
+        # checks ends the run as cleanly as one while the robots move
         with stop_on_signals() as stop:
             if clock is None:
-                clock = WallClock(self.T, stop)
+                clock = WallClock(self.T, stop, source=self.io.time_source())
             try:
-                done = run_loop(loop, self.io, clock, monitor,
-                                on_sample=lambda j, t, sample: self._check_fresh(sample.age, loop, t),
-                                send=lambda cmd, t: self._send(cmd, loop, t), after_step=after_step)
-                if done < steps or stop.is_set():
-                    self.halted = f"stopped by {stop.signal}"
+                self.io.check()                     # every robot answers before anything moves
+                self._wait_for_poses(stop)
+                start = self.io.poses().poses.copy()
+                if not stop.is_set():
+                    self._warm_up(m, start)
+            except RobotIOError as exc:
+                start = self.io.poses().poses.copy()
+                self.halted = str(exc)
+            loop = ControlLoop(m, self.model, steps, np.nan_to_num(start), truth=False)
+            monitor = loop.safety_monitor()
+            try:
+                if self.halted is None and not stop.is_set():
+                    done = run_loop(loop, self.io, clock, monitor,
+                                    on_sample=lambda j, t, sample: self._check_fresh(sample.age, loop, t),
+                                    send=lambda cmd, t: self._send(cmd, loop, t), after_step=after_step)
+                if self.halted is None and (done < steps or stop.is_set()):
+                    self.halted = f"stopped by {stop.signal}" + ("" if done else " before anything moved")
             except RobotIOError as exc:
                 self.halted = str(exc)
             finally:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -104,6 +105,15 @@ class RobotIO(ABC):
         """What the links and the pose source went through, for the summary (JSON-ready). Default: {}."""
         return {}
 
+    def time_source(self) -> Callable[[], float] | None:
+        """The clock the loop must follow (s), where it is not the wall clock (a simulator's
+        /clock); None: the wall clock."""
+        return None
+
+    def missing_poses(self, robots: list[int]) -> str:
+        """Why these robots have no fresh pose, where the transport knows more (QoS, frames)."""
+        return ""
+
     def check(self) -> Any:
         """Make sure every robot answers before anything moves (raise RobotIOError if one does not)."""
         return None
@@ -142,7 +152,8 @@ class FakeClock(Clock):
 class WallClock(Clock):
     """Real time (``time.monotonic``) with absolute deadlines ``t0 + t``, so jitter does not
     accumulate; a step that starts more than half a ``period`` late counts as a missed deadline.
-    Setting ``stop`` (a signal handler does) ends the wait at once."""
+    Setting ``stop`` (a signal handler does) ends the wait at once. With another time ``source``
+    (a simulator's /clock over ROS 2), the wait polls it every ``poll`` s of real time."""
 
     period: float
     stop: threading.Event = field(default_factory=threading.Event)
@@ -150,22 +161,32 @@ class WallClock(Clock):
     compute: list[float] = field(default_factory=list)
     missed: int = 0
     t0: float = 0.0
+    source: Callable[[], float] | None = None
+    poll: float = 0.002
+
+    def _now(self) -> float:
+        return time.monotonic() if self.source is None else self.source()
 
     def start(self) -> None:
-        self.t0 = time.monotonic()
+        self.t0 = self._now()
 
     def wait_until(self, t: float) -> bool:
-        now = time.monotonic()
+        now = self._now()
         if self.starts:
             self.compute.append(now - self.starts[-1])
         deadline = self.t0 + t
         if now > deadline + 0.5 * self.period:
             self.missed += 1
-        elif self.stop.wait(max(0.0, deadline - now)):
-            return False
+        elif self.source is None:
+            if self.stop.wait(max(0.0, deadline - now)):
+                return False
+        else:
+            while self._now() < deadline:
+                if self.stop.wait(self.poll):
+                    return False
         if self.stop.is_set():
             return False
-        self.starts.append(time.monotonic())
+        self.starts.append(self._now())
         return True
 
     def report(self) -> dict[str, Any]:
