@@ -698,8 +698,14 @@ def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:
     ("robots:\n  0: {port: /dev/p0}\n  1: {port: /dev/p1}\n  0: {port: /dev/p9}\n",
      r"robots\.yaml:4: the key '0' appears twice \(also on line 2\)"),
     ("robots: &r [*r]\n", "an alias refers to a node that contains it"),
+    *[({"robots": {i: {"topic": bad if i == 0 else f"/robot{i}"} for i in range(5)}},
+       rf"robots\.0: topic '{re.escape(bad)}' is not a valid ROS 2 name")
+      for bad in ("/robot0/", "/robot 0", "0robot", "~/r0")],
+    ({"robots": {i: {"topic": f"/robot{i}"} for i in range(5)}, "ros": {"node_name": "my node"}},
+     "node_name 'my node' is not a valid ROS 2 node name"),
 ], ids=["ros2-without-rclpy", "port-and-topic", "mixed", "missing-robots", "missing-port", "bad-field",
-        "two-robots-one-port", "robot-not-in-mission", "negative-robot", "duplicated-key", "recursive-alias"])
+        "two-robots-one-port", "robot-not-in-mission", "negative-robot", "duplicated-key", "recursive-alias",
+        "topic-trailing-slash", "topic-space", "topic-digit", "topic-private", "node-name"])
 def test_bad_robots_file_exits_2(tmp_path: Path, robots: dict[str, object] | str, expect: str) -> None:
     path = tmp_path / "robots.yaml"
     path.write_text(robots if isinstance(robots, str) else yaml.safe_dump(robots))

@@ -403,22 +403,23 @@ def live(
         summary = LiveRunner(m, io, cfg, folder).run(duration)
     finally:
         io.close()
-    try:
-        from .rundir import render
+    if summary.duration > 0:    # a run halted before its first step has no log to report on
+        try:
+            from .rundir import render
 
-        render(folder)
-    except NSBError as exc:     # the run is over and its files are safe; say why there is no report
-        err_console.print(f"no report: {exc}", style="yellow", markup=False)
+            render(folder)
+        except NSBError as exc:     # the run is over and its files are safe; say why there is no report
+            err_console.print(f"no report: {exc}", style="yellow", markup=False)
     _report(summary, m)
     console.print(f"run folder: [bold]{folder}[/bold]")
     if summary.halted:
-        err_console.print(f"halted: {summary.halted}", style="red", markup=False)
+        err_console.print(f"halted: {summary.halted}", style="red", markup=False, soft_wrap=True)
     if summary.may_be_moving:
         err_console.print(f"ROBOT(S) {summary.may_be_moving} MAY STILL BE MOVING: their stop was not "
                           f"confirmed ({'; '.join(summary.stop_failures)}). Switch them off by hand.",
-                          style="bold red", markup=False)
+                          style="bold red", markup=False, soft_wrap=True)
     elif summary.halted:
-        err_console.print(f"robots {summary.stopped} were confirmed stopped", markup=False)
+        err_console.print(f"robots {summary.stopped} were confirmed stopped", markup=False, soft_wrap=True)
     if summary.halted or summary.may_be_moving:
         raise typer.Exit(1)
 

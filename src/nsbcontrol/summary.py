@@ -141,7 +141,8 @@ class RunSummary:
     duration: float
     robots: int
     model: str
-    initial_poses: list[list[float]]
+    #: The poses the run started from (null for a robot never seen: a live run halted at the start).
+    initial_poses: list[list[float | None]]
     phases: list[Phase]
     min_robot_distance: RobotPairDistance | None
     min_obstacle_clearance: Clearance | None
@@ -311,7 +312,8 @@ def summarize(mission: Mission, log: Log, safety: dict[str, Any],
     return RunSummary.from_dict({
         "mission": mission.name, "seed": mission.seed, "nsbcontrol": _version(),
         "duration": mission.duration, "robots": mission.robots.count, "model": model,
-        "initial_poses": start.round(6).tolist(), "phases": [asdict(p) for p in phases],
+        "initial_poses": [[None if not np.isfinite(v) else float(v) for v in row] for row in start.round(6)],
+        "phases": [asdict(p) for p in phases],
         **safety,
         "stalls": {"count": len(stalls), "episodes": [asdict(s) for s in stalls]},
         "saturations": {"v": int(log.saturated_v.sum()), "omega": int(log.saturated_omega.sum()),

@@ -146,11 +146,10 @@ class Ros2Robots(RobotIO):
             self._received[i] = time.monotonic()
 
     def _on_incompatible(self, i: int, info: Any) -> None:
-        kind = getattr(info.last_policy_kind, "name", str(info.last_policy_kind))
+        kind = str(getattr(info.last_policy_kind, "name", info.last_policy_kind))
+        policy = kind.upper().removeprefix("RMW_QOS_POLICY_").removesuffix("_QOS_POLICY").lower()
         with self._lock:
-            self.incompatible[i] = (f"a publisher on {self.topics[i][0]} offers a QoS incompatible with "
-                                    f"this subscription's ({kind.removesuffix('_QOS_POLICY').lower()}; "
-                                    f"pose_qos asks {self.options.pose_qos.reliability})")
+            self.incompatible[i] = policy
 
     def poses(self) -> PoseSample:
         now = self._now()
@@ -163,7 +162,12 @@ class Ros2Robots(RobotIO):
     def missing_poses(self, robots: list[int]) -> str:
         """Why these robots have no fresh pose, as far as the transport knows (for the start failure)."""
         with self._lock:
-            why = [self.incompatible[i] for i in robots if i in self.incompatible]
+            why = []
+            for policy in sorted({self.incompatible[i] for i in robots if i in self.incompatible}):
+                topics = [self.topics[i][0] for i in robots if self.incompatible.get(i) == policy]
+                why.append(f"the publishers on {', '.join(topics)} offer a QoS incompatible with this "
+                           f"subscription's ({policy}; pose_qos asks {self.options.pose_qos.reliability}, "
+                           f"depth {self.options.pose_qos.depth}, {self.options.pose_qos.durability})")
             if self.wrong_frame:
                 why.append(f"poses arrived in frame(s) {sorted(self.wrong_frame)}, expected "
                            f"{self.options.frame_id!r}")
