@@ -30,6 +30,7 @@ bench: $(VENV)/.installed
 	$(BIN)/python bench/bench_nsb_velocity.py
 	$(BIN)/python bench/bench_simulation.py
 	$(BIN)/python bench/bench_study.py
+	$(BIN)/python bench/bench_live.py
 
 clean:
 	rm -rf $(VENV) build dist .pytest_cache .mypy_cache .ruff_cache

@@ -4,15 +4,22 @@ Five emulated Khepera II at the paper's initial poses, their poses streamed over
 60 ms, the paper's mission driven by ``LiveRunner`` on the wall clock for ``--seconds``. Each link
 delay (0 ms, and 45 ms per reply as over Bluetooth) is run twice in the same session: the shipped
 transport (every link at once, replies awaited half a period) and the baseline that sends to the
-robots one after another, waiting for each reply (``RobotIO.deliver``'s default).
-Usage: python bench/bench_live.py [--seconds 8] [--delays 0,0.045]
+robots one after another, waiting for each reply (``RobotIO.deliver``'s default). With ``--ros``,
+the same loop over ROS 2 (Fast DDS on loopback) against the tests' fake robots in another process.
+Usage: python bench/bench_live.py [--seconds 8] [--delays 0,0.045] [--ros]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,17 +58,48 @@ def run(delay: float, seconds: float, parallel: bool) -> dict[str, object]:
         io.close()
         for e in emus:
             e.close()
+    return {**summary_row(s), "late replies": int(sum(s.io["late_replies"]))}
+
+
+def summary_row(s: Any) -> dict[str, object]:
     lp = s.loop
     assert lp is not None
     return {"mean period (ms)": 1e3 * (lp.mean_period or np.nan), "jitter (ms)": 1e3 * (lp.jitter or np.nan),
             "max period (ms)": 1e3 * (lp.max_period or np.nan), "missed": lp.missed_deadlines,
-            "steps": lp.steps, "late replies": int(sum(s.io["late_replies"])), "halted": s.halted}
+            "steps": lp.steps, "halted": s.halted}
+
+
+def run_ros(seconds: float) -> dict[str, object]:
+    """The paper's mission over ROS 2 against fake robots publishing PoseStamped every 60 ms."""
+    from nsbcontrol.io.ros2 import Ros2Robots
+
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOCALHOST_ONLY": "1",
+           "ROS_DOMAIN_ID": "77"}
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY", "ROS_DOMAIN_ID"):
+        os.environ[key] = env[key]
+    mission = load_example("paper")
+    tmp = Path(tempfile.mkdtemp())
+    fake = subprocess.Popen([sys.executable, str(Path(__file__).parents[1] / "tests" / "ros_fake_robots.py"),
+                             str(tmp / "fake.json"), json.dumps(start_poses(mission).tolist())], env=env)
+    try:
+        io = Ros2Robots(5)
+        config = RobotsFile.model_validate({"robots": {i: {"topic": f"/robot{i}"} for i in range(5)},
+                                            "start_timeout": 30.0, "max_missed": 10_000})
+        try:
+            s = LiveRunner(mission, io, config, tmp / "run").run(duration=seconds)
+        finally:
+            io.close()
+    finally:
+        fake.send_signal(signal.SIGTERM)
+        fake.wait(timeout=20)
+    return summary_row(s)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--delays", default="0,0.045")
+    ap.add_argument("--ros", action="store_true", help="Also run over ROS 2 (needs the ros2 extra).")
     args = ap.parse_args()
     for delay in (float(d) for d in args.delays.split(",")):
         rows = {mode: run(delay, args.seconds, mode == "parallel")
@@ -72,6 +110,10 @@ def main() -> None:
                                                for k, v in r.items()))
         a, b = rows["parallel"]["missed"], rows["one after another"]["missed"]
         print(f"  missed deadlines: parallel {a}, one after another {b}")
+    if args.ros:
+        r = run_ros(args.seconds)
+        print(f"ROS 2 (Fast DDS, loopback), {args.seconds:g} s: " + ", ".join(
+            f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
 
 
 if __name__ == "__main__":

@@ -113,10 +113,10 @@ def test_a_signal_mid_run_stops_every_robot_and_exits_cleanly(tmp_path: Path, si
         proc = live(tmp_path, env, robots_file(tmp_path))
         moved = wait_until(lambda: fake.moving() or proc.poll() is not None, 60) and fake.moving()
         if not moved:
-            code, out, err = finish(proc, 10)
+            code, _, err = finish(proc, 10)
             pytest.fail(f"the robots never moved: {code} {err}")
         proc.send_signal(sig)
-        code, out, err = finish(proc)
+        code, _, err = finish(proc)
         assert wait_until(lambda: not fake.moving(), 10)
     assert code == 1, err
     assert "terminate called" not in err and "Traceback" not in err
@@ -131,7 +131,7 @@ def test_odometry_in_and_twist_stamped_out_from_a_reliable_publisher(tmp_path: P
     env = ros_env()
     with fake_robots(tmp_path, env, "--pose-type", "odometry", "--cmd-type", "twist_stamped",
                      "--reliability", "reliable") as fake:
-        code, out, err = finish(live(tmp_path, env, robots_file(tmp_path, pose_type="odometry",
+        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path, pose_type="odometry",
                                                                  cmd_type="twist_stamped"), "--duration", "3"))
         assert wait_until(lambda: fake.read()["received"] >= 5 * 10, 10)
         assert not fake.moving()
@@ -155,7 +155,7 @@ def test_start_failures_say_why_and_write_the_summary(tmp_path: Path, case: str,
 
     env = ros_env()
     with fake_robots(tmp_path, env, *fake_opts) as fake:
-        code, out, err = finish(live(tmp_path, env, robots_file(tmp_path, **ros)))
+        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path, **ros)))
         assert not fake.moving()
     assert code == 1, err
     assert "terminate called" not in err and "Traceback" not in err
@@ -172,7 +172,7 @@ def test_a_signal_during_the_start_wait_ends_at_once(tmp_path: Path) -> None:
         proc = live(tmp_path, env, robots_file(tmp_path))
         assert wait_until(lambda: (tmp_path / "run" / "mission.yaml").is_file() or proc.poll() is not None, 60)
         proc.send_signal(signal.SIGINT)
-        code, out, err = finish(proc, 30)
+        code, _, err = finish(proc, 30)
     assert code == 1 and "stopped by SIGINT before anything moved" in err, err
     assert "no fresh pose" not in err and "Traceback" not in err and "terminate called" not in err
     assert RunSummary.load(tmp_path / "run" / "summary.json").halted == "stopped by SIGINT before anything moved"
@@ -183,10 +183,10 @@ def test_sim_time_follows_the_clock_topic(tmp_path: Path) -> None:
     use_sim_time those stamps are decades old and the start fails; with it the run goes through."""
     env = ros_env()
     with fake_robots(tmp_path, env, "--clock"):
-        code, out, err = finish(live(tmp_path, env, robots_file(tmp_path), "--duration", "2"))
+        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path), "--duration", "2"))
         assert code == 1 and "no fresh pose" in err, err
         (tmp_path / "run").rename(tmp_path / "wall")
-        code, out, err = finish(live(tmp_path, env, robots_file(tmp_path, use_sim_time=True), "--duration", "2"))
+        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path, use_sim_time=True), "--duration", "2"))
     assert code == 0, err
     s = RunSummary.load(tmp_path / "run" / "summary.json")
     assert s.halted is None and s.loop is not None and s.loop.steps == 10
@@ -195,5 +195,5 @@ def test_sim_time_follows_the_clock_topic(tmp_path: Path) -> None:
 def test_ros_arguments_are_passed_through(tmp_path: Path) -> None:
     """`-- --ros-args -r __node:=lab_runner` reaches rclpy (a bad one is rclpy's error, in one line)."""
     env = ros_env()
-    code, out, err = finish(live(tmp_path, env, robots_file(tmp_path), "--", "--ros-args", "-r"), 60)
+    code, _, err = finish(live(tmp_path, env, robots_file(tmp_path), "--", "--ros-args", "-r"), 60)
     assert code == 2 and "cannot start ROS 2" in err and "Traceback" not in err, err
