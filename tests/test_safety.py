@@ -89,6 +89,25 @@ def test_barrier_keeps_every_pair_within_its_allowance() -> None:
             assert -(od.normal[0] @ out[i]) <= (od.distance[0] - r - m) / T + 1e-9
 
 
+def test_the_command_check_predicts_the_wheels_lag() -> None:
+    """A robot at 0.2 m/s heading for a wall 6 cm of clearance away: with a 0.3 s wheel lag, a zero
+    command still coasts it about 0.2 · 0.3 (1 − e^(−T/0.3)) ≈ 3 cm in the period — into the
+    margin — which the check sees only when it starts the wheels from what they run now."""
+    from nsbcontrol.robots import Command
+    from nsbcontrol.safety import SafetyLayer
+
+    model = khepera2(wheel_lag=0.3)
+    r = model.body_radius
+    m = noise_margin("uniform", 0.005)
+    wall = Segment((0.0 + r + m + 0.025, -1.0), (0.0 + r + m + 0.025, 1.0))     # 2.5 cm beyond the margin
+    layer = SafetyLayer((wall,), model, 0.2, m, avoid_robots=False)
+    poses = np.array([[0.0, 0.0, 0.0]])
+    zero = Command(np.zeros((1, 2)), np.zeros(1), np.zeros(1), None, np.zeros(1, bool), np.zeros(1, bool))
+    running = np.full((1, 2), 0.2)                                            # both wheels at 0.2 m/s
+    assert not layer.unsafe(poses, zero)[0]                                   # an instant stop is safe
+    assert layer.unsafe(poses, zero, running)[0]                              # the coasting wheels are not
+
+
 def test_barrier_level_is_eq6_with_its_active_set() -> None:
     """In a stack, the barrier's closed-form level (per-vehicle active sets) gives what the dense
     path's explicit SVD nesting of the same active sets as equality levels gives, and its report

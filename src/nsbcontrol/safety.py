@@ -68,19 +68,21 @@ class SafetyLayer:
             obst = np.minimum(obst, ob.distance(flat).distance.reshape(paths.shape[:2]).min(axis=0))
         return pair, obst
 
-    def _paths(self, poses: FloatArray, cmd: Command) -> FloatArray:
+    def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:
         K = self.samples
         block = np.broadcast_to(cmd.actuators, (K,) + cmd.actuators.shape).copy()
-        traj = self.model.integrate(poses, block, cmd.actuators.copy(), self.period / K)[0]
+        # with a wheel lag the wheels start from what they run now, not from the new command
+        start = cmd.actuators.copy() if wheels is None else np.array(wheels, dtype=np.float64)
+        traj = self.model.integrate(poses, block, start, self.period / K)[0]
         return np.concatenate([poses[None, :, :2], traj[:, :, :2]])
 
-    def unsafe(self, poses: FloatArray, cmd: Command) -> NDArray[np.bool_]:
+    def unsafe(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None = None) -> NDArray[np.bool_]:
         """Robots (n,) whose predicted body comes closer than contact + margin to another body or
         an obstacle during the next period. A robot already inside the margin (noise can put it
         there) may not approach at all, and in the inner half of the margin only retreat by more
         than the margin by the end of the period, so the noise cannot walk it in."""
         now_pair, now_obst = self._clearances(poses[None, :, :2])
-        paths = self._paths(poses, cmd)
+        paths = self._paths(poses, cmd, wheels)
         pair, obst = self._clearances(paths)
         end_pair, end_obst = self._clearances(paths[-1:])
         r, m = self.radius, self.margin
@@ -100,12 +102,13 @@ class SafetyLayer:
         out: NDArray[np.bool_] = bad_pair.any(axis=1) | bad_obst
         return out
 
-    def check(self, poses: FloatArray, cmd: Command) -> Command:
+    def check(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None = None) -> Command:
         """The command with the linear speed of robots about to touch scaled down (ω kept),
-        re-quantized and re-checked, down to turning in place."""
+        re-quantized and re-checked, down to turning in place. ``wheels`` (n, 2): the actuators'
+        values when the command takes effect (the running command), for a model with a wheel lag."""
         if not self.check_enabled:
             return cmd
-        bad = self.unsafe(poses, cmd)
+        bad = self.unsafe(poses, cmd, wheels)
         if not bad.any():
             return cmd
         self.check_acted += 1
@@ -113,7 +116,7 @@ class SafetyLayer:
         for f in SLOWDOWN:
             factor[bad] = f
             new = self.model.slowed(cmd, factor)
-            now_bad = self.unsafe(poses, new)
+            now_bad = self.unsafe(poses, new, wheels)
             if not (now_bad & bad).any():
                 return new
             bad = bad | now_bad

@@ -111,7 +111,7 @@ class ControlLoop:
             u, result = ctrl.compose(t, points)
         cmd = model.command(measured, u)
         if self.safety is not None:
-            cmd = self.safety.check(present, cmd)
+            cmd = self.safety.check(present, cmd, None if self._last is None else self._last.actuators)
         failed = np.zeros(self.n, dtype=bool)
         failed[list(ctrl.failed)] = True
         cmd.actuators[failed] = 0.0
