@@ -62,7 +62,12 @@ def main() -> None:
     clock_pub = node.create_publisher(Clock, "/clock", 10) if args.clock else None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    spinner = threading.Thread(target=lambda: rclpy.spin(node), daemon=True)
+
+    def spin() -> None:
+        while not stop.is_set():
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin)
     spinner.start()
     t0 = time.monotonic()
     dt = 0.06
@@ -98,6 +103,7 @@ def main() -> None:
             os.replace(tmp, args.status)
             last_status = now
         stop.wait(dt)
+    spinner.join()                  # a node destroyed while it spins aborts the process
     node.destroy_node()
     rclpy.try_shutdown()
 
