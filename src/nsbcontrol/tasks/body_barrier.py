@@ -220,7 +220,8 @@ class BodyBarrier(SetBasedTask):
 
             kept = np.concatenate(sets) if sets else np.zeros(0, dtype=np.intp)
             rank = sum(int(np.linalg.matrix_rank(rows.a[S])) for S in sets if len(S))
-            return LevelDetails(own, project, rows.lower[kept] - rows.sigma[kept], rank, ())
+            # the violation of the rows applied (zero while a body is outside its margin)
+            return LevelDetails(own, project, np.maximum(0.0, rows.lower[kept] - rows.sigma[kept]), rank, ())
 
         return Level(self, out.reshape(-1), details)
 
