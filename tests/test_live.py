@@ -457,6 +457,7 @@ def test_signals_send_zero_speeds_to_every_robot(tmp_path: Path, sig: int) -> No
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.communicate()            # reaped, its pipes closed: nothing leaks into the next test
         rig.close()
     assert proc.returncode == 1
     assert "Traceback" not in err

@@ -17,6 +17,7 @@ written as it goes (a crash loses at most about a second) in the format of ``nsb
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import threading
@@ -230,11 +231,22 @@ def stop_on_signals() -> Iterator[StopEvent]:
         yield stop
         return
     old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    # The handler must not call stop.set() itself: it runs in the main thread between two
+    # bytecodes, possibly while that thread holds the event's (non-reentrant) lock inside
+    # stop.wait(), and would then wait for itself for ever. It writes a byte to a pipe; a watcher
+    # thread sets the event.
+    wake_r, wake_w = os.pipe()
 
     def handler(signum: int, frame: object) -> None:
         stop.signal = signal.Signals(signum).name
-        stop.set()
+        os.write(wake_w, b"!")
 
+    def watch() -> None:
+        if os.read(wake_r, 1):         # b"" when the pipe is closed: no signal came
+            stop.set()
+
+    watcher = threading.Thread(target=watch, name="stop-signal watcher", daemon=True)
+    watcher.start()
     for s in old:
         signal.signal(s, handler)
     try:
@@ -242,6 +254,9 @@ def stop_on_signals() -> Iterator[StopEvent]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        os.close(wake_w)
+        watcher.join(timeout=1.0)
+        os.close(wake_r)
 
 
 class LiveRunner:
