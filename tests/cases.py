@@ -1,6 +1,9 @@
-"""Generators of random, seeded NSB cases (robots, obstacles, stacks) shared by the tests."""
+"""Generators of random, seeded NSB cases (robots, obstacles, stacks) shared by the tests, and their polling helper."""
 
 from __future__ import annotations
+
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -58,3 +61,14 @@ def random_case(rng: np.random.Generator, n: int | None = None, activation: str 
                        gain=rng.uniform(0.2, 2.0, 2 * n) if rng.random() < 0.5 else 1.0),
     ]
     return stack, p
+
+
+def wait_until(cond: Callable[[], bool], timeout: float = 10.0, poll: float = 0.005) -> bool:
+    """Poll a condition until it holds or the timeout passes (waiting on a condition, not a fixed
+    sleep standing in for one)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(poll)
+    return cond()

@@ -14,7 +14,6 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -35,15 +34,7 @@ from nsbcontrol.sim.engine import start_poses
 from nsbcontrol.summary import RunSummary
 from nsbcontrol.world import FakeClock, PoseSample, RobotIO
 
-
-def wait_until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
-    """Poll a condition until it holds or the timeout passes (not a fixed sleep)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
+from .cases import wait_until
 
 
 @pytest.fixture

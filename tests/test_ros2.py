@@ -10,8 +10,7 @@ import os
 import signal
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -23,19 +22,12 @@ from nsbcontrol.mission import load_example
 from nsbcontrol.sim.engine import start_poses
 from nsbcontrol.summary import RunSummary
 
+from .cases import wait_until
+
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("rclpy") is None, reason="needs the ros2 extra")
 
 HERE = Path(__file__).parent
 _domains = itertools.count()
-
-
-def wait_until(cond: Callable[[], bool], timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 def ros_env() -> dict[str, str]:

@@ -11,8 +11,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -24,21 +22,13 @@ from nsbcontrol.mission import example_text, loads_mission
 from nsbcontrol.studies import parse_seeds, wilson
 from nsbcontrol.studies.stats import Z95
 
+from .cases import wait_until
 from .test_missions import nsb_here
 
 SHORT = (example_text("paper").replace("duration: 100.0", "duration: 8.0").replace("at: 50.0", "at: 4.0")
          .replace("phase_time_limits: [25.0, 30.0]", "phase_time_limits: [3.0, 3.0]"))
 SETS = ["tasks.0.obstacle_avoidance.activation=advancing,distance"]
 SEEDS = list(range(6))
-
-
-def wait_for(cond: Callable[[], bool], timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return cond()
 
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
@@ -168,7 +158,7 @@ def test_a_killed_study_resumes_without_redoing_runs(serial, mission_file: Path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env={**os.environ, "MPLBACKEND": "Agg"})
     parts = out / "parts"
-    assert wait_for(lambda: parts.is_dir() and len(list(parts.glob("*.json"))) >= 3, timeout=120)
+    assert wait_until(lambda: parts.is_dir() and len(list(parts.glob("*.json"))) >= 3, timeout=120)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     before = {p.name: p.stat().st_mtime_ns for p in parts.glob("*.json")}
