@@ -54,18 +54,18 @@ class SafetyLayer:
 
     # -- the command check ---------------------------------------------------------------------
     def _clearances(self, paths: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Minimum over the predicted samples of each pair's centre distance (n, n) and of each
-        robot's obstacle distance (n,); ``paths`` (K, n, 2), sample 0 the present."""
-        n = paths.shape[1]
-        pair = np.full((n, n), np.inf)
+        """Each pair's centre distance (K, n, n) and each robot's obstacle distance (K, n) at every
+        sample of ``paths`` (K, n, 2), sample 0 the present (inf where nothing is checked)."""
+        K, n = paths.shape[:2]
+        pair = np.full((K, n, n), np.inf)
         if self.avoid_robots and n > 1:
             d = paths[:, :, None, :] - paths[:, None, :, :]
-            pair = np.hypot(d[..., 0], d[..., 1]).min(axis=0)
-            np.fill_diagonal(pair, np.inf)
-        obst = np.full(n, np.inf)
+            pair = np.hypot(d[..., 0], d[..., 1])
+            pair[:, np.arange(n), np.arange(n)] = np.inf
+        obst = np.full((K, n), np.inf)
         flat = paths.reshape(-1, 2)
         for ob in self.obstacles:
-            obst = np.minimum(obst, ob.distance(flat).distance.reshape(paths.shape[:2]).min(axis=0))
+            obst = np.minimum(obst, ob.distance(flat).distance.reshape(K, n))
         return pair, obst
 
     def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:
@@ -81,10 +81,10 @@ class SafetyLayer:
         an obstacle during the next period. A robot already inside the margin (noise can put it
         there) may not approach at all, and in the inner half of the margin only retreat by more
         than the margin by the end of the period, so the noise cannot walk it in."""
-        now_pair, now_obst = self._clearances(poses[None, :, :2])
-        paths = self._paths(poses, cmd, wheels)
-        pair, obst = self._clearances(paths)
-        end_pair, end_obst = self._clearances(paths[-1:])
+        # one pass over the samples: the present (0), the lowest over the period, the end (−1)
+        pairs, obsts = self._clearances(self._paths(poses, cmd, wheels))
+        now_pair, pair, end_pair = pairs[0], pairs.min(axis=0), pairs[-1]
+        now_obst, obst, end_obst = obsts[0], obsts.min(axis=0), obsts[-1]
         r, m = self.radius, self.margin
         # inside the margin: no approach; in its inner half, where the noise could walk a robot
         # in, only a retreat larger than what the noise can fake
