@@ -44,9 +44,6 @@ class SafetyLayer:
     margin: float
     avoid_robots: bool = True
     samples: int = 8
-    check_enabled: bool = True
-    #: How often the check changed a command (for reports).
-    check_acted: int = 0
 
     @property
     def radius(self) -> float:
@@ -106,12 +103,9 @@ class SafetyLayer:
         """The command with the linear speed of robots about to touch scaled down (ω kept),
         re-quantized and re-checked, down to turning in place. ``wheels`` (n, 2): the actuators'
         values when the command takes effect (the running command), for a model with a wheel lag."""
-        if not self.check_enabled:
-            return cmd
         bad = self.unsafe(poses, cmd, wheels)
         if not bad.any():
             return cmd
-        self.check_acted += 1
         factor = np.ones(len(poses))
         for f in SLOWDOWN:
             factor[bad] = f

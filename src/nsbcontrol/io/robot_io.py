@@ -35,8 +35,6 @@ class SerialRobots(RobotIO):
         self._pool = ThreadPoolExecutor(max_workers=max(1, self.n), thread_name_prefix="khepera-link")
         #: Each link's last command still in flight (a link carries one exchange at a time).
         self._inflight: dict[int, Future[None]] = {}
-        #: Replies that came back late, per robot (for reports).
-        self.late = np.zeros(self.n, dtype=np.int64)
 
     def poses(self) -> PoseSample:
         return self.source.latest()
@@ -80,8 +78,6 @@ class SerialRobots(RobotIO):
             exc = fut.exception()
             if exc is not None:
                 out.failed[i] = _as_link_error(exc, i)
-        for i in out.late:
-            self.late[i] += 1
         out.late.sort()
         return out
 
@@ -115,7 +111,7 @@ class SerialRobots(RobotIO):
 
     def report(self) -> dict[str, Any]:
         return {"firmware": [list(v) for v in getattr(self, "firmware", [])],
-                "links": [{"robot": i, "port": link.port, **asdict(link.stats), "late": int(self.late[i])}
+                "links": [{"robot": i, "port": link.port, **asdict(link.stats)}
                           for i, link in enumerate(self.links)],
                 "poses": self.source.report()}
 

@@ -81,8 +81,6 @@ class BodyBarrier(SetBasedTask):
         self.max_speed = float(max_speed)
         self.offsets: FloatArray | None = None
         self.moving: BoolArray | None = None
-        #: How many vehicle-steps the barrier changed (for reports).
-        self.acted = 0
 
     @classmethod
     def example(cls, rng: np.random.Generator) -> tuple[BodyBarrier, FloatArray]:
@@ -205,7 +203,6 @@ class BodyBarrier(SetBasedTask):
         for i, S in enumerate(sets):
             if len(S):
                 out[i] = meet_rows(rows.a[S], rows.b[S], w[i])
-                self.acted += 1
         change = (w - w_below.reshape(n, 2)).reshape(-1)
 
         def details() -> LevelDetails:

@@ -61,8 +61,6 @@ class Escape:
     corner 0/1)."""
 
     latched: dict[int, tuple[int, int, int, int]] = field(default_factory=dict)
-    #: How many escapes were triggered (for reports).
-    triggered: int = 0
 
     def apply(self, w: FloatArray, vehicle: IntArray, source: IntArray, index: IntArray,
               order: IntArray, distance: FloatArray, normal: FloatArray, p: FloatArray, ids: IntArray,
@@ -125,13 +123,11 @@ class Escape:
         elif abs(side) < TRIGGER * inward:
             s = 1 if key[0] == 1 else _shorter_side(obstacles[key[1]], p[i], t, side)
             self.latched[robot] = (*key, s, 0)
-            self.triggered += 1
         elif key[0] == 0 and _closing(obstacles, p[i], np.sign(side) * t, d):
             # sliding along the obstacle leads into a concave corner (of it or another
             # obstacle): leave along it the other way
             s = -1 if side > 0.0 else 1
             self.latched[robot] = (*key, s, 1)
-            self.triggered += 1
         else:
             return
         # along the boundary at the demand's speed, held at d from it: drawn back beyond d (the
