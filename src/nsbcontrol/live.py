@@ -39,7 +39,7 @@ from .sim.engine import summarize_loop
 from .sim.loop import ControlLoop, run_loop
 from .summary import RunSummary
 from .world import Clock, RobotIO, WallClock
-from .yamlfile import load_yaml
+from .yamlfile import line_of, load_yaml, read_text
 
 
 class _Strict(BaseModel):
@@ -184,21 +184,15 @@ def load_robots_file(path: str | Path, count: int | None = None) -> RobotsFile:
     """Read ROBOTS.yaml (guarded YAML: no expanding aliases, no duplicated keys); with ``count``,
     also check that it gives a link to exactly the mission's robots 0 … count − 1."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError("no such file", str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(f"cannot read the file ({exc})", str(p)) from None
-    data, lines = load_yaml(text, str(p))
+    data, lines = load_yaml(read_text(p), str(p))
     try:
         config = RobotsFile.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = tuple(err["loc"])
         field = ".".join(str(x) for x in loc) or None
-        line = next((lines[loc[:k]] for k in range(len(loc), 0, -1) if loc[:k] in lines), None)
-        raise MissionError(err["msg"].removeprefix("Value error, "), str(p), line, field) from None
+        raise MissionError(err["msg"].removeprefix("Value error, "), str(p), line_of(lines, loc),
+                           field) from None
     if count is not None:
         missing = sorted(set(range(count)) - set(config.robots))
         unknown = sorted(set(config.robots) - set(range(count)))

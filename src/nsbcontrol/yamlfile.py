@@ -10,6 +10,8 @@ only then constructs the data. It also returns each key path's line, for error m
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -22,6 +24,25 @@ Loc = tuple[str | int, ...]
 MAX_NODES = 200_000
 #: Nesting depth of mappings and sequences.
 MAX_DEPTH = 64
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """A YAML file's text; a missing or unreadable file is a MissionError naming it."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError("no such file", str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(f"cannot read the file ({exc})", str(p)) from None
+
+
+def line_of(lines: dict[Loc, int], loc: Loc) -> int | None:
+    """The line of ``loc``, or of its nearest enclosing key that has one (None if none has)."""
+    for k in range(len(loc), -1, -1):
+        if loc[:k] in lines:
+            return lines[loc[:k]]
+    return None
 
 
 def load_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
