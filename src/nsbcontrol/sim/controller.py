@@ -14,7 +14,7 @@ from ..mission.build import build_obstacles
 from ..mission.schema import EventSpec, Mission, ShapeSpec, TaskSpec
 from ..obstacles import Circle, Obstacle, Point
 from ..robots import RobotModel
-from ..safety import noise_margin
+from ..safety import SafetyLayer, noise_margin
 from ..tasks import Task, TaskContext
 from ..tasks.body_barrier import BodyBarrier
 from ..tasks.escape import Escape
@@ -54,18 +54,20 @@ class MissionController:
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
         #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
         self.escape = Escape() if c.law == "safe" and c.safety.escape else None
-        #: The safe law's top level on the bodies of ``model`` (None without a model or an
-        #: obstacle task, or under the paper's law).
-        self.barrier = self._barrier(model)
-
-    def _barrier(self, model: RobotModel | None) -> BodyBarrier | None:
-        c = self.mission.controller
+        # The safe law's layers on the bodies of ``model``, each None when switched off, without
+        # a model or an obstacle task, or under the paper's law: the top level of the stack and
+        # the check of the commands below it.
+        self.barrier: BodyBarrier | None = None
+        self.command_check: SafetyLayer | None = None
         avoidance = self._of_kind("obstacle_avoidance")
-        if model is None or avoidance is None or c.law != "safe" or not c.safety.barrier:
-            return None
-        return BodyBarrier(model.body_radius, self.margin, self.mission.timing.control_period, (),
-                           bool(getattr(avoidance.spec, "avoid_robots", True)),
-                           float(getattr(model, "max_speed", np.inf)))
+        if model is not None and avoidance is not None and c.law == "safe":
+            avoid_robots = bool(getattr(avoidance.spec, "avoid_robots", True))
+            T = mission.timing.control_period
+            if c.safety.barrier:
+                self.barrier = BodyBarrier(model.body_radius, self.margin, T, (), avoid_robots,
+                                           float(getattr(model, "max_speed", np.inf)))
+            if c.safety.command_check:
+                self.command_check = SafetyLayer(tuple(self.obstacles), model, T, self.margin, avoid_robots)
 
     @property
     def margin(self) -> float:

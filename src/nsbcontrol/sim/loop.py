@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 
 from ..mission.schema import EventSpec, Mission
 from ..robots import Command, RobotModel
-from ..safety import SafetyLayer
 from ..tasks import ObstacleAvoidance
 from ..world import Clock, PoseSample, RobotIO
 from .controller import MissionController
@@ -47,21 +46,11 @@ class ControlLoop:
         self.phase = 0
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
-        self.safety = self._safety_layer()
         self._last: Command | None = None       # the command the robots are running
 
     def _avoidance(self) -> ObstacleAvoidance | None:
         """The stack's obstacle-avoidance task: its d and robots are what safety is measured by."""
         return next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
-
-    def _safety_layer(self) -> SafetyLayer | None:
-        """The command check of the safe law, for the stack's avoidance task."""
-        c = self.mission.controller
-        oa = self._avoidance()
-        if c.law != "safe" or oa is None or not c.safety.command_check:
-            return None
-        return SafetyLayer(tuple(self.ctrl.obstacles), self.model, self.mission.timing.control_period,
-                           self.ctrl.margin, oa.avoid_robots)
 
     def time(self, j: int) -> float:
         """Time of control step ``j``, s: a whole number of physics steps, in every world."""
@@ -92,7 +81,7 @@ class ControlLoop:
             self.phase += 1
             self.phase_starts.append((t, "+".join(ev.kind for ev in due)))
         present = measured
-        if self.safety is not None or ctrl.barrier is not None:
+        if ctrl.command_check is not None or ctrl.barrier is not None:
             # where the robots will be when this command takes effect: the measurement moved on by
             # the command they still run, for its age and the command latency
             known = age[np.isfinite(age)] if age is not None else np.zeros(0)
@@ -110,8 +99,8 @@ class ControlLoop:
         else:
             u, result = ctrl.compose(t, points)
         cmd = model.command(measured, u)
-        if self.safety is not None:
-            cmd = self.safety.check(present, cmd, None if self._last is None else self._last.actuators)
+        if ctrl.command_check is not None:
+            cmd = ctrl.command_check.check(present, cmd, None if self._last is None else self._last.actuators)
         failed = np.zeros(self.n, dtype=bool)
         failed[list(ctrl.failed)] = True
         cmd.actuators[failed] = 0.0
