@@ -135,6 +135,20 @@ def test_a_port_is_opened_exclusively(emu: KheperaEmulator) -> None:
         first.close()
 
 
+def test_the_emulator_drops_and_garbles_replies_when_asked() -> None:
+    """Its fault options, drawn from its own generator: every reply dropped (the driver times out
+    and retries), every reply garbled (the driver counts it and retries)."""
+    for kw, stat in (({"drop": 1.0}, "timeouts"), ({"garble_rate": 1.0}, "garbled")):
+        e = KheperaEmulator(**kw, rng=np.random.default_rng(3))   # type: ignore[arg-type]
+        try:
+            k = Khepera2(e.port, robot=0, retries=1, timeout=0.05)
+            with pytest.raises(RobotIOError, match="E failed after 2 tries"):
+                k.read_speed()
+            assert getattr(k.stats, stat) == 2 and e.received == ["E", "E"]
+        finally:
+            e.close()
+
+
 def test_the_emulator_answers_as_a_robot_does() -> None:
     """E reports the measured (lagged) wheel speeds, not the command; N sees the other robots and
     the obstacles of its world where its sensors point; O and K answer in their documented form."""
@@ -408,17 +422,21 @@ def test_drop_mode_with_no_robot_left_halts(rig: Rig, tmp_path: Path) -> None:
     assert s.duration < 20.0 and s.duration == pytest.approx(s.loop.steps * 0.2 if s.loop else -1)
 
 
-def test_replies_later_than_the_deadline_are_reported_and_halt() -> None:
-    """Replies that take 150 ms (within the links' 0.3 s timeout) against a 100 ms deadline (half
-    the period): every robot is late every period; after max_late periods the run halts saying so,
-    the summary counts them, and the stops (answered, if late) are confirmed."""
-    rig = Rig(link_delay=0.15)
+@pytest.mark.parametrize("delay, deadline", [(0.15, 0.5), (0.045, 0.1)], ids=["150ms-vs-100ms", "45ms-vs-20ms"])
+def test_replies_later_than_the_deadline_are_reported_and_halt(delay: float, deadline: float) -> None:
+    """Replies that take longer (within the links' 0.3 s timeout) than the deadline — 150 ms against
+    half the period, or a Bluetooth-like 45 ms against a tenth of it: every robot is late every
+    period; after max_late periods the run halts saying so, the summary counts them, and the stops
+    (answered, if late) are confirmed."""
+    rig = Rig(link_delay=delay)
     try:
-        runner = LiveRunner(rig.mission, rig.io(timeout=0.3), rig.config(), Path(tempfile.mkdtemp()) / "run")
+        runner = LiveRunner(rig.mission, rig.io(timeout=0.3), rig.config(reply_deadline=deadline),
+                            Path(tempfile.mkdtemp()) / "run")
         s = runner.run(duration=10.0)
     finally:
         rig.close()
-    assert s.halted is not None and "no reply within the deadline (100 ms) 3 periods in a row" in s.halted
+    ms = round(deadline * 200)
+    assert s.halted is not None and f"no reply within the deadline ({ms} ms) 3 periods in a row" in s.halted
     assert min(s.io["late_replies"]) >= 3 and s.may_be_moving == [] and s.stopped == [0, 1, 2, 3, 4]
     assert all(e.units == (0, 0) and e.received[-1] == "D,0,0" for e in rig.emus)
 
