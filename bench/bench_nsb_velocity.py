@@ -9,7 +9,11 @@ avoidance tasks are active. Three columns are measured side by side in one run:
               the baseline that shows whether the compiled kernel pays;
 * dense     — the generic path: SVD pseudo-inverses of every level (where it fits).
 
-Usage: python bench/bench_nsb_velocity.py [--sizes 5 50 500 10000 100000]
+With ``--neighbours``: the robot-neighbour search alone, side by side — all pairs, scipy's KD-tree
+(the baseline), the compiled cell grid on one thread and on threads — which sets the thresholds
+``GRID_MIN_ROBOTS`` (grid instead of all pairs) and ``_kernels.PARALLEL_MIN`` (threads).
+
+Usage: python bench/bench_nsb_velocity.py [--sizes 5 50 500 10000 100000] [--neighbours]
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ from collections.abc import Callable
 from functools import partial
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from nsbcontrol import formations, nsb_velocity
+from nsbcontrol import _kernels, formations, nsb_velocity
 from nsbcontrol.obstacles import Segment
 from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
 
@@ -58,13 +63,53 @@ def fmt(seconds: float | None) -> str:
     return f"{seconds * 1e6:,.1f} µs" if seconds < 1e-3 else f"{seconds * 1e3:,.2f} ms"
 
 
+def neighbours(sizes: list[int], budget: float, rng: np.random.Generator) -> None:
+    """The obstacle task's candidates with all pairs and on the grid; the neighbour search alone."""
+    d = 0.16
+    head = ("n", "cand. all pairs", "cand. on grid", "KD-tree", "grid", "grid, threads", "KD/grid",
+            "1 thread/threads")
+    widths = (8, 15, 14, 12, 12, 14, 9, 17)
+    print(" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True)))
+    for n in sizes:
+        p = positions(n, rng)
+        task = paper_stack(n)[0]
+        pk = task._packed  # type: ignore[attr-defined]
+        assert pk is not None
+
+        def cands(ptr: np.ndarray, idx: np.ndarray, all_pairs: bool, p: np.ndarray = p,
+                  pk: object = pk) -> object:
+            return _kernels._candidates_serial(p, d, pk.shapes, pk.params, pk.edges,  # type: ignore[attr-defined]
+                                               True, ptr, idx, all_pairs)
+
+        none = np.zeros(1, dtype=np.intp)
+        t_all = (median_time(partial(cands, none, none, True), budget) if n <= 20_000 else None)
+
+        def on_grid(p: np.ndarray = p) -> object:
+            return cands(*_kernels._neighbours_serial(p, d), False)
+
+        t_on_grid = median_time(on_grid, budget)
+
+        def kd(p: np.ndarray = p) -> object:
+            return cKDTree(p, balanced_tree=False).query_pairs(d, output_type="ndarray")
+
+        t_kd = median_time(kd, budget)
+        t_grid = median_time(partial(_kernels._neighbours_serial, p, d), budget)
+        t_thr = median_time(partial(_kernels._neighbours_threads, p, d), budget)
+        print(f"{n:>8} {fmt(t_all):>15} {fmt(t_on_grid):>14} {fmt(t_kd):>12} {fmt(t_grid):>12} "
+              f"{fmt(t_thr):>14} {t_kd / t_grid:>8.1f}× {t_grid / t_thr:>16.2f}×", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 50, 500, 10_000, 100_000])
     ap.add_argument("--budget", type=float, default=1.0, help="seconds of calls per measurement")
+    ap.add_argument("--neighbours", action="store_true", help="time the neighbour searches alone")
     args = ap.parse_args()
     rng = np.random.default_rng(2024)
+    if args.neighbours:
+        neighbours(args.sizes, args.budget, rng)
+        return
     head = ("n", "active", "fast", "numpy", "dense", "numpy/fast", "dense/fast")
     widths = (8, 7, 12, 12, 12, 11, 11)
     print(" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True)))

@@ -48,18 +48,55 @@ def test_kernel_candidates_equal_reference() -> None:
         np.testing.assert_allclose(fast.floats, ref.floats, atol=1e-12)
 
 
-def test_kdtree_neighbours_equal_all_pairs(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_grid_neighbours_and_threads_equal_all_pairs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cell grid (and the threaded kernels) find exactly the candidates of the all-pairs scan."""
+    import nsbcontrol._kernels as kernels
     import nsbcontrol.tasks.obstacle_avoidance as oa_mod
 
     rng = np.random.default_rng(5)
     p = rng.uniform(0, 3, (400, 2))
+    p[7] = p[3]                                 # coincident robots
+    p[9] = p[8] + [0.12, 0.0]                   # exactly at the safety distance: not a candidate
     task = ObstacleAvoidance([Segment((0.5, 0.5), (2, 2))], safety_distance=0.12, avoid_robots=True)
-    tree = task.candidates(p)
-    monkeypatch.setattr(oa_mod, "KDTREE_MIN_ROBOTS", 10**9)
+    assert len(p) >= oa_mod.GRID_MIN_ROBOTS
+    grid = task.candidates(p)
+    monkeypatch.setattr(kernels, "PARALLEL_MIN", 0)
+    threads = task.candidates(p)
+    w = rng.normal(0, 0.2, (400, 2))
+    on_threads = task.level(p, 0.0, w.reshape(-1)).output
+    monkeypatch.setattr(kernels, "PARALLEL_MIN", 10**9)
+    monkeypatch.setattr(oa_mod, "GRID_MIN_ROBOTS", 10**9)
     brute = task.candidates(p)
-    assert len(tree) > 100
-    np.testing.assert_array_equal(tree.ints, brute.ints)
-    np.testing.assert_allclose(tree.floats, brute.floats)
+    assert len(brute) > 100
+    for got in (grid, threads):
+        np.testing.assert_array_equal(got.ints, brute.ints)
+        np.testing.assert_array_equal(got.floats, brute.floats)
+    np.testing.assert_array_equal(on_threads, task.level(p, 0.0, w.reshape(-1)).output)
+
+
+@pytest.mark.parametrize("spread", [0.5, 4.0, 1e7])
+def test_grid_neighbours_equal_brute_force(spread: float) -> None:
+    """Neighbour lists within r on the cell grid, dense or (robots far apart) sorted by key,
+    against a direct O(n²) scan; both directions of a pair, nothing twice."""
+    import nsbcontrol._kernels as kernels
+
+    rng = np.random.default_rng(int(spread))
+    p = rng.uniform(-spread, spread, (600, 2))
+    p[:20] = rng.uniform(0, 0.3, (20, 2))      # a dense cluster beside the spread
+    p[30] = p[31] + [0.0, 0.1]                  # a pair exactly r apart counts (≤ r)
+    r = 0.1
+    expected = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1)) <= r
+    np.fill_diagonal(expected, False)
+    for kernel in (kernels._neighbours_serial, kernels._neighbours_threads):
+        ptr, idx = kernel(p, r)
+        got = np.zeros_like(expected)
+        rows = np.repeat(np.arange(len(p)), np.diff(ptr))
+        got[rows, idx] = True
+        assert len(idx) == expected.sum()       # no pair listed twice
+        np.testing.assert_array_equal(got, expected)
+        pairs = kernels.pairs_from_lists(ptr, idx)
+        assert len(pairs) == expected.sum() // 2 and np.all(pairs[:, 0] < pairs[:, 1])
+    assert len(kernels.neighbours(np.zeros((0, 2)), r)[1]) == 0
 
 
 def test_contributions_sum_to_velocity() -> None:
@@ -256,3 +293,20 @@ def test_ties_order_environment_obstacles_by_listing_then_robots_by_index() -> N
         mine = [(int(s), int(i)) for v, s, i in zip(c.vehicle, c.source, c.index, strict=True) if v == 0]
         assert mine == [(0, 0), (0, 1), (1, 1), (1, 2)]
         assert list(c.order[c.vehicle == 0]) == [0, 1, 2, 3]
+
+
+def test_vehicle_rank_equals_matrix_rank() -> None:
+    """The per-vehicle rank shortcut of the obstacle rows against an SVD rank of the stacked rows."""
+    from nsbcontrol.tasks.obstacle_avoidance import vehicle_rank
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n, c = int(rng.integers(1, 6)), int(rng.integers(0, 9))
+        vehicle = rng.integers(0, n, c).astype(np.intp)
+        angle = rng.choice([0.0, np.pi, 0.3, 1.2], c)     # repeated and opposite directions
+        normal = np.column_stack([np.cos(angle), np.sin(angle)])
+        J = np.zeros((c, 2 * n))
+        J[np.arange(c), 2 * vehicle] = normal[:, 0]
+        J[np.arange(c), 2 * vehicle + 1] = normal[:, 1]
+        expected = int(np.linalg.matrix_rank(J)) if c else 0
+        assert vehicle_rank(vehicle, normal) == expected

@@ -8,8 +8,13 @@ robots costs a few microseconds here against ~250 µs of numpy call overhead (se
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
+from numpy.typing import NDArray
+
+Array = NDArray[Any]
 
 # obstacle kinds in the packed representation
 POINT, CIRCLE, CHAIN, POLYGON = 0, 1, 2, 3
@@ -65,75 +70,114 @@ def _obstacle_distance(px, py, kind, cx, cy, radius, start, stop, edges):
     return best, nx, ny
 
 
-@njit(cache=True, nogil=True)
-def candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+#: From this many robots (or candidate rows) on, the kernels run on threads (numba ``prange``);
+#: below, a thread pool's start-up costs more than it saves (measured in ``bench/``).
+PARALLEL_MIN = 2048
+
+
+@njit(nogil=True, inline="always")
+def _vehicles(fill, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs,
+              vptr, ints, flts):
+    """Every vehicle's candidates: counted into ``vptr[i + 1]``, or (``fill``) written from row
+    ``vptr[i]`` on and sorted. The body is not a helper called per vehicle: numba would pay a
+    reference-count round trip on every array argument at each call, several times the work."""
+    n = p.shape[0]
+    m = shapes.shape[0]
+    for i in prange(n):
+        first = vptr[i] if fill else 0
+        c = first
+        px, py = p[i, 0], p[i, 1]
+        for k in range(m):
+            if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
+                    or py > params[k, 6] + d):
+                continue    # outside the bounding box grown by d: farther than d
+            s, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
+                                           params[k, 2], shapes[k, 1], shapes[k, 2], edges)
+            if s < d:
+                if fill:
+                    ints[c, 0], ints[c, 1], ints[c, 2] = i, 0, k
+                    flts[c, 0], flts[c, 1], flts[c, 2] = s, nx, ny
+                c += 1
+        if avoid_robots:
+            lo = 0 if all_pairs else nbr_ptr[i]
+            hi = n if all_pairs else nbr_ptr[i + 1]
+            for q in range(lo, hi):
+                j = q if all_pairs else nbr_idx[q]
+                if j == i:
+                    continue
+                dx, dy = px - p[j, 0], py - p[j, 1]
+                s = np.sqrt(dx * dx + dy * dy)
+                if s < d:
+                    if fill:
+                        if s > 1e-12:
+                            nx, ny = dx / s, dy / s
+                        else:   # coincident robots: the lower index goes −x, the higher +x
+                            nx, ny = (-1.0 if i < j else 1.0), 0.0
+                        ints[c, 0], ints[c, 1], ints[c, 2] = i, 1, j
+                        flts[c, 0], flts[c, 1], flts[c, 2] = s, nx, ny
+                    c += 1
+        if not fill:
+            vptr[i + 1] = c
+            continue
+        # insertion sort of this vehicle's few candidates by (distance, tie key)
+        for a in range(first + 1, c):
+            b = a
+            while b > first and _before(flts[b, 0], ints[b, 1] * m + ints[b, 2],
+                                        flts[b - 1, 0], ints[b - 1, 1] * m + ints[b - 1, 2]):
+                for col in range(3):
+                    ints[b, col], ints[b - 1, col] = ints[b - 1, col], ints[b, col]
+                    flts[b, col], flts[b - 1, col] = flts[b - 1, col], flts[b, col]
+                b -= 1
+        for a in range(first, c):
+            ints[a, 3] = a - first
+            ints[a, 4] = 1
+
+
+@njit(inline="always")
+def _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs):
     """Candidates (sigma_o < d) sorted by vehicle, then distance, then tie key.
 
     Obstacle k is ``shapes[k] = [kind, first edge, end edge]`` and ``params[k] = [cx, cy, radius,
     xmin, ymin, xmax, ymax]`` (see ``obstacles.Packed``). Robot neighbours come from the CSR lists
-    ``nbr_ptr``/``nbr_idx`` (a KD-tree's pairs), or from all pairs when ``all_pairs``. Returns
-    ``ints`` (c, 5) = [vehicle, source, index, order, active=1] and ``floats`` (c, 3) =
-    [distance, r̂x, r̂y] (two arrays: each returned array costs about a microsecond of boxing).
+    ``nbr_ptr``/``nbr_idx`` (:func:`neighbours`), or from all pairs when ``all_pairs``. Returns
+    ``ints`` (c, 5) = [vehicle, source, index, order, active=1], ``floats`` (c, 3) =
+    [distance, r̂x, r̂y] and ``vptr`` (n + 1,), vehicle i's rows being ``vptr[i]:vptr[i + 1]``.
 
-    Two passes (count, then fill) in one function: growing the arrays, or calling a helper
-    per vehicle, costs numba a reference-count round trip per iteration, ~10x the work here.
+    Two passes over the vehicles (count, then fill at each vehicle's offset), each vehicle on
+    its own, so that both passes run on threads.
     """
     n = p.shape[0]
-    m = shapes.shape[0]
+    vptr = np.zeros(n + 1, np.intp)
     ints = np.empty((0, 5), np.intp)
     flts = np.empty((0, 3))
-    c = 0
-    for fill in range(2):
-        if fill:
-            ints = np.empty((c, 5), np.intp)
-            flts = np.empty((c, 3))
-        c = 0
-        for i in range(n):
-            first = c
-            px, py = p[i, 0], p[i, 1]
-            for k in range(m):
-                if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
-                        or py > params[k, 6] + d):
-                    continue    # outside the bounding box grown by d: farther than d
-                s, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
-                                               params[k, 2], shapes[k, 1], shapes[k, 2], edges)
-                if s < d:
-                    if fill:
-                        ints[c, 0], ints[c, 1], ints[c, 2] = i, 0, k
-                        flts[c, 0], flts[c, 1], flts[c, 2] = s, nx, ny
-                    c += 1
-            if avoid_robots:
-                lo = 0 if all_pairs else nbr_ptr[i]
-                hi = n if all_pairs else nbr_ptr[i + 1]
-                for q in range(lo, hi):
-                    j = q if all_pairs else nbr_idx[q]
-                    if j == i:
-                        continue
-                    dx, dy = px - p[j, 0], py - p[j, 1]
-                    s = np.sqrt(dx * dx + dy * dy)
-                    if s < d:
-                        if fill:
-                            if s > 1e-12:
-                                nx, ny = dx / s, dy / s
-                            else:   # coincident robots: the lower index goes −x, the higher +x
-                                nx, ny = (-1.0 if i < j else 1.0), 0.0
-                            ints[c, 0], ints[c, 1], ints[c, 2] = i, 1, j
-                            flts[c, 0], flts[c, 1], flts[c, 2] = s, nx, ny
-                        c += 1
-            if fill:
-                # insertion sort of this vehicle's few candidates by (distance, tie key)
-                for a in range(first + 1, c):
-                    b = a
-                    while b > first and _before(flts[b, 0], ints[b, 1] * m + ints[b, 2],
-                                                flts[b - 1, 0], ints[b - 1, 1] * m + ints[b - 1, 2]):
-                        for col in range(3):
-                            ints[b, col], ints[b - 1, col] = ints[b - 1, col], ints[b, col]
-                            flts[b, col], flts[b - 1, col] = flts[b - 1, col], flts[b, col]
-                        b -= 1
-                for a in range(first, c):
-                    ints[a, 3] = a - first
-                    ints[a, 4] = 1
-    return ints, flts
+    _vehicles(False, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs,
+              vptr, ints, flts)
+    for i in range(n):
+        vptr[i + 1] += vptr[i]
+    ints = np.empty((vptr[n], 5), np.intp)
+    flts = np.empty((vptr[n], 3))
+    _vehicles(True, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs,
+              vptr, ints, flts)
+    return ints, flts, vptr
+
+
+@njit(cache=True, nogil=True)
+def _candidates_serial(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+    return _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _candidates_threads(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+    return _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+
+
+def candidates(p: Array, d: float, shapes: Array, params: Array, edges: Array, avoid_robots: bool,
+               nbr_ptr: Array, nbr_idx: Array, all_pairs: bool) -> tuple[Array, Array, Array]:
+    """:func:`_candidates`, on threads from :data:`PARALLEL_MIN` robots on."""
+    kernel = _candidates_threads if p.shape[0] >= PARALLEL_MIN else _candidates_serial
+    out: tuple[Array, Array, Array] = kernel(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
+                                             nbr_idx, all_pairs)
+    return out
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -141,17 +185,41 @@ def _before(d1, k1, d2, k2):
     return d1 < d2 or (d1 == d2 and k1 < k2)
 
 
+@njit(inline="always")
+def _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+           nbr_idx, all_pairs):
+    ints, flts, vptr = _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
+                                   all_pairs)
+    out = w.copy()
+    _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, False, True)
+    return ints, flts, out
+
+
 @njit(cache=True, nogil=True)
-def avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-          nbr_idx, all_pairs):
+def _avoid_serial(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                  nbr_idx, all_pairs):
+    return _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                  nbr_idx, all_pairs)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _avoid_threads(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                   nbr_idx, all_pairs):
+    return _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                  nbr_idx, all_pairs)
+
+
+def avoid(p: Array, w: Array, d: float, lam: float, speed: float, advancing: bool, shapes: Array,
+          params: Array, edges: Array, avoid_robots: bool, nbr_ptr: Array, nbr_idx: Array,
+          all_pairs: bool) -> tuple[Array, Array, Array]:
     """:func:`candidates` then :func:`nest` in one call (the control loop's path).
 
     Returns (ints, floats, w_out); ``ints[:, 4]`` is the active flag.
     """
-    ints, flts = candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs)
-    out = w.copy()
-    _nest_into(out, ints, flts, d, lam, speed, advancing, False, True)
-    return ints, flts, out
+    kernel = _avoid_threads if p.shape[0] >= PARALLEL_MIN else _avoid_serial
+    out: tuple[Array, Array, Array] = kernel(p, w, d, lam, speed, advancing, shapes, params, edges,
+                                             avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -164,19 +232,20 @@ def nest(w, ints, flts, d, lam, speed, advancing, use_keep, with_task):
     gain; ``with_task=False`` applies the projectors only.
     """
     out = w.copy()
-    _nest_into(out, ints, flts, d, lam, speed, advancing, use_keep, with_task)
+    n = w.shape[0]
+    vptr = np.zeros(n + 1, np.intp)
+    for k in range(ints.shape[0]):
+        vptr[ints[k, 0] + 1] += 1
+    for i in range(n):
+        vptr[i + 1] += vptr[i]
+    _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, use_keep, with_task)
     return out
 
 
-@njit(cache=True, nogil=True)
-def _nest_into(out, ints, flts, d, lam, speed, advancing, use_keep, with_task):
-    a = ints.shape[0] - 1
-    while a >= 0:
-        b = a       # rows b..a belong to one vehicle, sorted closest first
-        while b > 0 and ints[b - 1, 0] == ints[a, 0]:
-            b -= 1
-        i = ints[a, 0]
-        for k in range(a, b - 1, -1):
+@njit(nogil=True, inline="always")
+def _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, use_keep, with_task):
+    for i in prange(out.shape[0]):
+        for k in range(vptr[i + 1] - 1, vptr[i] - 1, -1):     # farthest first
             if use_keep and ints[k, 4] == 0:
                 continue
             nx, ny = flts[k, 1], flts[k, 2]
@@ -190,28 +259,126 @@ def _nest_into(out, ints, flts, d, lam, speed, advancing, use_keep, with_task):
             gap = (speed * err if with_task else 0.0) - radial
             out[i, 0] += gap * nx
             out[i, 1] += gap * ny
-        a = b - 1
+
+
+# -- neighbours on a cell grid -------------------------------------------------------------------
+@njit(nogil=True, inline="always")
+def _near(fill, sp, keys, head, dense, ncx, r2, order, ptr, idx):
+    """The neighbours of every robot (visited in cell order): counted into ``ptr[i + 1]``, or
+    (``fill``) written to ``idx`` from ``ptr[i]`` on. The robots of the three cells of a row next
+    to a robot are one run of the sorted positions ``sp``, found in the dense grid's ``head``
+    or by a search of the sorted cell ``keys``."""
+    n = sp.shape[0]
+    for s in prange(n):
+        i = order[s]
+        c = ptr[i] if fill else 0
+        px, py = sp[s, 0], sp[s, 1]
+        for row in range(-1, 2):
+            k = keys[s] + row * ncx
+            if dense:
+                lo, hi = head[k - 1], head[k + 2]
+            else:
+                lo, hi = np.searchsorted(keys, k - 1), np.searchsorted(keys, k + 2)
+            for q in range(lo, hi):
+                dx, dy = px - sp[q, 0], py - sp[q, 1]
+                if dx * dx + dy * dy <= r2 and q != s:
+                    if fill:
+                        idx[c] = order[q]
+                    c += 1
+        if not fill:
+            ptr[i + 1] = c
+
+
+@njit(inline="always")
+def _neighbours(p, r):
+    """CSR lists (``ptr`` (n + 1,), ``idx``) of every robot's neighbours within ``r`` (m)
+    (distance ≤ r, both directions of a pair), from a grid of cells of side r: a robot's
+    neighbours lie in its own cell or the 8 around it. O(n + pairs).
+
+    The robots are sorted by cell, row by row (a counting sort over a dense grid; a sort of the
+    cell keys when the robots are too spread out for one), so that the three cells of a row next
+    to a robot are one contiguous run of the sorted positions, and the robots are visited in
+    that order: the memory a robot's search touches is mostly what its predecessor touched.
+    """
+    n = p.shape[0]
+    ptr = np.zeros(n + 1, np.intp)
+    if n == 0:
+        return ptr, np.empty(0, np.intp)
+    h = r if r > 0.0 else 1.0
+    xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        xmin, xmax = min(xmin, p[i, 0]), max(xmax, p[i, 0])
+        ymin, ymax = min(ymin, p[i, 1]), max(ymax, p[i, 1])
+    # one empty cell of padding on every side: the cells next to any robot exist
+    ncx = np.int64((xmax - xmin) / h) + 3
+    ncy = np.int64((ymax - ymin) / h) + 3
+    dense = float(ncx) * float(ncy) <= 4.0 * n + 1024.0
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = (np.int64((p[i, 1] - ymin) / h) + 1) * ncx + np.int64((p[i, 0] - xmin) / h) + 1
+    if dense:
+        cells = ncx * ncy
+        head = np.zeros(cells + 1, np.intp)
+        for i in range(n):
+            head[key[i] + 1] += 1
+        for c in range(cells):
+            head[c + 1] += head[c]
+        fill = head[:-1].copy()
+        order = np.empty(n, np.intp)
+        for i in range(n):      # stable: ascending index inside a cell
+            order[fill[key[i]]] = i
+            fill[key[i]] += 1
+    else:
+        head = np.zeros(1, np.intp)
+        order = np.argsort(key, kind="mergesort")
+    keys = key[order]
+    sp = np.empty((n, 2))
+    for s in range(n):
+        sp[s, 0], sp[s, 1] = p[order[s], 0], p[order[s], 1]
+    r2 = r * r
+    idx = np.empty(0, np.intp)
+    _near(False, sp, keys, head, dense, ncx, r2, order, ptr, idx)
+    for i in range(n):
+        ptr[i + 1] += ptr[i]
+    idx = np.empty(ptr[n], np.intp)
+    _near(True, sp, keys, head, dense, ncx, r2, order, ptr, idx)
+    return ptr, idx
 
 
 @njit(cache=True, nogil=True)
-def neighbour_lists(n, pairs):
-    """CSR neighbour lists (pointers (n+1,), indices (2P,)) from unordered pairs (P, 2), by a
-    counting sort in O(n + P); each list ascending when the pairs come sorted (as a KD-tree's)."""
-    ptr = np.zeros(n + 1, np.intp)
-    for k in range(pairs.shape[0]):
-        ptr[pairs[k, 0] + 1] += 1
-        ptr[pairs[k, 1] + 1] += 1
+def _neighbours_serial(p, r):
+    return _neighbours(p, r)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _neighbours_threads(p, r):
+    return _neighbours(p, r)
+
+
+def neighbours(p: Array, r: float) -> tuple[Array, Array]:
+    """:func:`_neighbours` for positions ``p`` (n, 2), on threads from :data:`PARALLEL_MIN` robots on."""
+    kernel = _neighbours_threads if p.shape[0] >= PARALLEL_MIN else _neighbours_serial
+    out: tuple[Array, Array] = kernel(p, float(r))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def pairs_from_lists(ptr, idx):
+    """The unordered pairs i < j (P, 2) of CSR neighbour lists, ascending by i."""
+    n = ptr.shape[0] - 1
+    count = 0
     for i in range(n):
-        ptr[i + 1] += ptr[i]
-    fill = ptr[:-1].copy()
-    idx = np.empty(ptr[n], np.intp)
-    for k in range(pairs.shape[0]):
-        a, b = pairs[k, 0], pairs[k, 1]
-        idx[fill[a]] = b
-        fill[a] += 1
-        idx[fill[b]] = a
-        fill[b] += 1
-    return ptr, idx
+        for q in range(ptr[i], ptr[i + 1]):
+            if idx[q] > i:
+                count += 1
+    out = np.empty((count, 2), np.intp)
+    c = 0
+    for i in range(n):
+        for q in range(ptr[i], ptr[i + 1]):
+            if idx[q] > i:
+                out[c, 0], out[c, 1] = i, idx[q]
+                c += 1
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -225,3 +392,39 @@ def distances(points, shapes, params, edges):
                                            params[k, 1], params[k, 2], shapes[k, 1], shapes[k, 2],
                                            edges)[0]
     return out
+
+
+@njit(cache=True, nogil=True)
+def distances_normals(points, shapes, params, edges):
+    """Signed distance (P, m) and outward normal (P, m, 2) of every point to every packed obstacle."""
+    P, m = points.shape[0], shapes.shape[0]
+    out = np.empty((P, m))
+    nrm = np.empty((P, m, 2))
+    for i in range(P):
+        for k in range(m):
+            out[i, k], nrm[i, k, 0], nrm[i, k, 1] = _obstacle_distance(
+                points[i, 0], points[i, 1], shapes[k, 0], params[k, 0], params[k, 1], params[k, 2],
+                shapes[k, 1], shapes[k, 2], edges)
+    return out, nrm
+
+
+@njit(cache=True, nogil=True)
+def vehicle_rank(vehicle, normal, tol):
+    """Rank of rows ``r̂ᵀ`` (c, 2) on their vehicles' columns: per vehicle 1 if all its normals are
+    parallel to its first, 2 if one is not (rows of different vehicles are independent)."""
+    order = np.argsort(vehicle, kind="mergesort")
+    c = vehicle.shape[0]
+    rank = 0
+    k = 0
+    while k < c:
+        first = order[k]
+        rank += 1
+        second = False
+        k += 1
+        while k < c and vehicle[order[k]] == vehicle[first]:
+            q = order[k]
+            if not second and abs(normal[first, 0] * normal[q, 1] - normal[first, 1] * normal[q, 0]) > tol:
+                second = True
+                rank += 1
+            k += 1
+    return rank

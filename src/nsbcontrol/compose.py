@@ -33,7 +33,8 @@ class Row(NamedTuple):
 
     task: Task
     velocity: FloatArray
-    contribution: FloatArray
+    contribution: FloatArray | Callable[[], FloatArray]
+    """The contribution, or a function computing it when a report reads it."""
     sigma_tilde: FloatArray
     rank: int
     active: tuple[ActiveObstacle, ...] = ()
@@ -69,28 +70,51 @@ def _readonly(a: FloatArray) -> FloatArray:
     return a
 
 
-@dataclass(frozen=True)
 class LevelReport:
     """One task of the stack after composition (arrays read-only).
 
     ``velocity`` (n, 2) is the task's own eq.-5 velocity v_i; ``contribution`` (n, 2) is what it
     adds to the final velocity (for eq. 6, ``N_1 ⋯ N_{i−1} v_i``; for the strict scheme, its
     increment), so the contributions sum to the composed velocity. ``rank`` is the rank of ``J_i``
-    (eq. 6) or of the projected ``J_i N^A_{i−1}`` (strict).
+    (eq. 6) or of the projected ``J_i N^A_{i−1}`` (strict). ``active`` are the active obstacle tasks
+    of this level (an obstacle-avoidance task), by vehicle, closest first.
+
+    Built from a composer's :class:`Row`; the contribution (a product of the higher levels'
+    projectors, the costly part of a report) is computed when first read, so a control loop that
+    logs only the errors does not pay for it.
     """
 
-    name: str
-    kind: str
-    velocity: FloatArray
-    contribution: FloatArray
-    sigma_tilde: FloatArray
-    rank: int
-    active: tuple[ActiveObstacle, ...] = ()
-    """The active obstacle tasks of this level (an obstacle-avoidance task), by vehicle, closest first."""
+    __slots__ = ("_contribution", "_row", "_velocity", "active", "kind", "name", "rank", "sigma_tilde")
+
+    def __init__(self, row: Row) -> None:
+        self._row = row
+        self.name: str = row.task.name
+        self.kind: str = row.task.kind
+        self.sigma_tilde: FloatArray = _readonly(row.sigma_tilde)
+        self.rank = int(row.rank)
+        self.active: tuple[ActiveObstacle, ...] = row.active
+        self._velocity: FloatArray | None = None
+        self._contribution: FloatArray | None = None
+
+    @property
+    def velocity(self) -> FloatArray:
+        if self._velocity is None:
+            self._velocity = _readonly(self._row.velocity.reshape(-1, 2))
+        return self._velocity
+
+    @property
+    def contribution(self) -> FloatArray:
+        if self._contribution is None:
+            c = self._row.contribution
+            self._contribution = _readonly((c() if callable(c) else c).reshape(-1, 2))
+        return self._contribution
 
     @property
     def error_norm(self) -> float:
         return float(np.linalg.norm(self.sigma_tilde))
+
+    def __repr__(self) -> str:
+        return f"LevelReport(name={self.name!r}, rank={self.rank}, error_norm={self.error_norm:.4g})"
 
 
 @dataclass(frozen=True)
@@ -159,17 +183,26 @@ def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
         return w, [], ()
     levels.reverse()
     rows: list[Row] = []
-    projections: list[Callable[[FloatArray], FloatArray]] = []
+    higher: list[Callable[[FloatArray], FloatArray]] = []
     active: list[ActiveObstacle] = []
     for lvl in levels:
         d = lvl.details
-        c = d.velocity
-        for proj in reversed(projections):
-            c = proj(c)
-        rows.append(Row(lvl.task, d.velocity, c, d.sigma_tilde, d.rank, d.active))
-        projections.append(d.project)
+        rows.append(Row(lvl.task, d.velocity, _contribution(d.velocity, tuple(higher)), d.sigma_tilde,
+                        d.rank, d.active))
+        higher.append(d.project)
         active.extend(d.active)
     return w, rows, tuple(active)
+
+
+def _contribution(velocity: FloatArray, higher: tuple[Callable[[FloatArray], FloatArray], ...]
+                  ) -> Callable[[], FloatArray]:
+    """``N_1 ⋯ N_{i−1} v_i``, when asked: the higher levels' projectors applied lowest first."""
+    def make() -> FloatArray:
+        c = velocity
+        for proj in reversed(higher):
+            c = proj(c)
+        return c
+    return make
 
 
 # -- dense generic paths -----------------------------------------------------------------------
@@ -341,9 +374,6 @@ def compose(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
     """Like :func:`nsb_velocity`, returning an inspectable :class:`CompositionResult`."""
     p, out, damp = _run(stack, positions, t, composition, damping, path, report=True)
     n = len(p)
-    levels = tuple(
-        LevelReport(r.task.name, r.task.kind, _readonly(r.velocity.reshape(n, 2)),
-                    _readonly(r.contribution.reshape(n, 2)), _readonly(r.sigma_tilde), int(r.rank), r.active)
-        for r in out.rows)
+    levels = tuple(LevelReport(r) for r in out.rows)
     return CompositionResult(_readonly(np.asarray(out.velocity).reshape(n, 2)), levels, out.active,
                              composition, out.path, float(t), damp)

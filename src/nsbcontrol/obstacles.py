@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import warnings
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 
+from . import _kernels
 from . import _validate as v
 from .errors import PerformanceWarning, TaskDefinitionError
 from .registry import register_obstacle
@@ -336,3 +338,40 @@ def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
     return Packed(np.array(shapes, dtype=np.intp).reshape(-1, 3),
                   np.array(params, dtype=np.float64).reshape(-1, 7),
                   np.ascontiguousarray(np.concatenate(edges) if edges else np.zeros((1, 6))))
+
+
+class ObstacleField:
+    """A fixed set of obstacles queried together, on the compiled kernel when every one is a
+    built-in shape (else on each obstacle's numpy :meth:`~Obstacle.distance`, with a
+    :class:`~nsbcontrol.errors.PerformanceWarning` from :func:`pack`)."""
+
+    def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.obstacles = tuple(obstacles)
+        self.packed = pack(self.obstacles) if self.obstacles else None
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def distances(self, points: FloatArray) -> FloatArray:
+        """Signed distance (P, m) of every point (P, 2) to every obstacle, m."""
+        q = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        if not self.obstacles:
+            return np.zeros((len(q), 0))
+        pk = self.packed
+        if pk is not None:
+            out: FloatArray = _kernels.distances(q, pk.shapes, pk.params, pk.edges)
+            return out
+        return np.stack([ob.distance(q).distance for ob in self.obstacles], axis=1)
+
+    def distances_normals(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Signed distance (P, m) and outward unit normal (P, m, 2) of every point to every obstacle."""
+        q = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        if not self.obstacles:
+            return np.zeros((len(q), 0)), np.zeros((len(q), 0, 2))
+        pk = self.packed
+        if pk is not None:
+            dist, nrm = _kernels.distances_normals(q, pk.shapes, pk.params, pk.edges)
+            return dist, nrm
+        found = [ob.distance(q) for ob in self.obstacles]
+        return (np.stack([f.distance for f in found], axis=1),
+                np.stack([f.normal for f in found], axis=1))

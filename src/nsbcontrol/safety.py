@@ -23,13 +23,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .obstacles import Obstacle
+from . import _kernels
+from .obstacles import Obstacle, ObstacleField
 from .robots import Command, RobotModel
 
 FloatArray = NDArray[np.float64]
 
 #: Linear-speed factors the command check tries, in order, before turning in place.
 SLOWDOWN = (0.5, 0.25, 0.0)
+#: From this many robots on, the robot pairs to check come from a cell grid instead of all pairs.
+GRID_MIN_ROBOTS = 64
 #: Inside the margin a robot may only move away, by at least this much per period, m.
 RETREAT = 0.001
 
@@ -50,20 +53,30 @@ class SafetyLayer:
         return float(self.model.body_radius)
 
     # -- the command check ---------------------------------------------------------------------
-    def _clearances(self, paths: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Each pair's centre distance (K, n, n) and each robot's obstacle distance (K, n) at every
-        sample of ``paths`` (K, n, 2), sample 0 the present (inf where nothing is checked)."""
+    def __post_init__(self) -> None:
+        self._field = ObstacleField(self.obstacles)
+
+    def _clearances(self, paths: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+        """The robot pairs (P, 2) that can come close, their centre distance (K, P) and each
+        robot's obstacle distance (K, n) at every sample of ``paths`` (K, n, 2), sample 0 the
+        present (inf where nothing is checked)."""
         K, n = paths.shape[:2]
-        pair = np.full((K, n, n), np.inf)
+        pairs = np.zeros((0, 2), dtype=np.intp)
         if self.avoid_robots and n > 1:
-            d = paths[:, :, None, :] - paths[:, None, :, :]
-            pair = np.hypot(d[..., 0], d[..., 1])
-            pair[:, np.arange(n), np.arange(n)] = np.inf
+            if n < GRID_MIN_ROBOTS:
+                pairs = np.stack(np.triu_indices(n, 1), axis=1)
+            else:
+                # only pairs that the paths' travel can bring within contact + margin
+                travel = float(np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max())
+                reach = 2 * self.radius + self.margin + 2 * travel + RETREAT
+                ptr, idx = _kernels.neighbours(np.ascontiguousarray(paths[0]), reach)
+                pairs = _kernels.pairs_from_lists(ptr, idx)
+        d = paths[:, pairs[:, 0]] - paths[:, pairs[:, 1]]
+        pair = np.hypot(d[..., 0], d[..., 1])
         obst = np.full((K, n), np.inf)
-        flat = paths.reshape(-1, 2)
-        for ob in self.obstacles:
-            obst = np.minimum(obst, ob.distance(flat).distance.reshape(K, n))
-        return pair, obst
+        if len(self._field):
+            obst = self._field.distances(paths.reshape(-1, 2)).min(axis=1).reshape(K, n)
+        return pairs, pair, obst
 
     def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:
         K = self.samples
@@ -79,8 +92,8 @@ class SafetyLayer:
         there) may not approach at all, and in the inner half of the margin only retreat by more
         than the margin by the end of the period, so the noise cannot walk it in."""
         # one pass over the samples: the present (0), the lowest over the period, the end (−1)
-        pairs, obsts = self._clearances(self._paths(poses, cmd, wheels))
-        now_pair, pair, end_pair = pairs[0], pairs.min(axis=0), pairs[-1]
+        pairs, dists, obsts = self._clearances(self._paths(poses, cmd, wheels))
+        now_pair, pair, end_pair = dists[0], dists.min(axis=0), dists[-1]
         now_obst, obst, end_obst = obsts[0], obsts.min(axis=0), obsts[-1]
         r, m = self.radius, self.margin
         # inside the margin: no approach; in its inner half, where the noise could walk a robot
@@ -96,7 +109,9 @@ class SafetyLayer:
 
         bad_pair = bad(now_pair, pair, end_pair, 2 * r)
         bad_obst = bad(now_obst, obst, end_obst, r)
-        out: NDArray[np.bool_] = bad_pair.any(axis=1) | bad_obst
+        out: NDArray[np.bool_] = bad_obst.copy()
+        out[pairs[bad_pair, 0]] = True
+        out[pairs[bad_pair, 1]] = True
         return out
 
     def check(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None = None) -> Command:

@@ -9,11 +9,12 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from .. import _kernels
-from ..obstacles import Obstacle, pack
+from ..obstacles import Obstacle, ObstacleField
 
 FloatArray = NDArray[np.float64]
 
-#: Up to this many robots, pair distances are computed densely; beyond, with a KD-tree per step.
+_NO_CODES = np.zeros(0, dtype=np.intp)
+#: Up to this many robots, pair distances are computed densely; beyond, from a cell grid at every step.
 DENSE_PAIRS_MAX = 64
 
 
@@ -21,12 +22,13 @@ class _Episodes:
     """Intervals during which a condition holds for a key (a robot pair, a robot and an obstacle).
 
     Fed whole blocks of physics steps at once: ``hold`` (S, K) for a fixed list of K keys, or one
-    step's keys at a time (:meth:`step`) when the keys vary (large teams with a KD-tree).
+    step's keys at a time (:meth:`step`) when the keys vary (large teams: the pairs a cell grid finds).
     """
 
-    def __init__(self, label: str) -> None:
+    def __init__(self, label: str, span: int = 1) -> None:
         self.label = label
-        self.prev: dict[tuple[int, ...], bool] = {}
+        self._span = max(1, span)        # keys are < span: one integer code per key
+        self.prev_codes = _NO_CODES
         self.prev_block: NDArray[np.bool_] | None = None
         self.count = 0
         self.total_time = 0.0
@@ -51,16 +53,19 @@ class _Episodes:
             self.first.append({self.label: [int(x) for x in keys[k]],
                                "t": round(float(t0 + (s + 1) * dt), 6)})
 
-    def step(self, t: float, dt: float, keys: list[tuple[int, ...]], depths: list[float]) -> None:
-        now = dict.fromkeys(keys, True)
-        for k, depth in zip(keys, depths, strict=True):
-            if k not in self.prev:
-                self.count += 1
-                if len(self.first) < 20:
-                    self.first.append({self.label: list(k), "t": round(float(t), 6)})
-            self.deepest = max(self.deepest, depth)
+    def step(self, t: float, dt: float, keys: NDArray[np.intp], depths: FloatArray) -> None:
+        """The keys (K, q) that hold at time t and their depths (K,); an episode starts for each
+        key that did not hold at the previous call."""
+        codes: NDArray[np.intp] = (np.ravel_multi_index(tuple(keys.T), (self._span,) * keys.shape[1])
+                                   if len(keys) else _NO_CODES)
+        new = ~np.isin(codes, self.prev_codes, assume_unique=True)
+        self.count += int(new.sum())
+        for k in np.flatnonzero(new)[: max(0, 20 - len(self.first))]:
+            self.first.append({self.label: [int(x) for x in keys[k]], "t": round(float(t), 6)})
+        if len(depths):
+            self.deepest = max(self.deepest, float(np.max(depths)))
         self.total_time += dt * len(keys)
-        self.prev = now
+        self.prev_codes = codes
 
     def report(self) -> dict[str, Any]:
         return {"count": self.count, "total_time": self.total_time, "deepest": self.deepest,
@@ -86,12 +91,12 @@ class SafetyMonitor:
         self.avoid_robots = avoid_robots and safety_distance is not None
         self.min_robot: tuple[float, tuple[int, int], float] = (np.inf, (-1, -1), 0.0)
         self.min_clear: tuple[float, int, int, float] = (np.inf, -1, -1, 0.0)
-        self.robot_contacts = _Episodes("robots")
+        self.robot_contacts = _Episodes("robots", n)
         self.obstacle_contacts = _Episodes("robot_obstacle")
-        self.robot_intrusions = _Episodes("robots")
+        self.robot_intrusions = _Episodes("robots", n)
         self.obstacle_intrusions = _Episodes("robot_obstacle")
         self._pairs = np.stack(np.triu_indices(n, 1), axis=1) if n <= DENSE_PAIRS_MAX else None
-        self._packed = pack(tuple(obstacles))
+        self._field = ObstacleField(obstacles)
         ri, oi = np.meshgrid(np.arange(n), np.arange(len(obstacles)), indexing="ij")
         self._robot_obstacle = np.stack([ri.ravel(), oi.ravel()], axis=1)
 
@@ -111,13 +116,7 @@ class SafetyMonitor:
         elif n > 1:
             self._observe_large(t0, dt, xy)
         if self.obstacles:
-            flat = np.ascontiguousarray(xy.reshape(-1, 2))
-            if self._packed is not None:
-                dist = _kernels.distances(flat, self._packed.shapes, self._packed.params,
-                                          self._packed.edges).reshape(S, -1)           # (S, n·m)
-            else:
-                dist = np.stack([ob.distance(flat).distance.reshape(S, n) for ob in self.obstacles],
-                                axis=2).reshape(S, -1)
+            dist = self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)       # (S, n·m)
             clear = dist - self.r
             s, k = np.unravel_index(int(np.argmin(clear)), clear.shape)
             if clear[s, k] < self.min_clear[0]:
@@ -132,24 +131,25 @@ class SafetyMonitor:
         reach = max(2 * self.r, self.d or 0.0)
         for s in range(xy.shape[0]):
             t = t0 + (s + 1) * dt
-            p = xy[s]
-            tree = cKDTree(p)
-            dd, nn = (np.asarray(a) for a in tree.query(p, k=2))
-            k = int(np.argmin(dd[:, 1]))
-            if dd[k, 1] < self.min_robot[0]:
-                a, b = sorted((k, int(nn[k, 1])))
-                self.min_robot = (float(dd[k, 1]), (a, b), t)
-            pairs = tree.query_pairs(reach, output_type="ndarray")
+            p = np.ascontiguousarray(xy[s])
+            pairs = _kernels.pairs_from_lists(*_kernels.neighbours(p, reach))
             dist = np.hypot(*(p[pairs[:, 0]] - p[pairs[:, 1]]).T)
-            keys = [(int(a), int(b)) for a, b in pairs]
+            if len(dist):      # the closest pair is within reach, so among these
+                k = int(np.argmin(dist))
+                closest, pair = float(dist[k]), (int(pairs[k, 0]), int(pairs[k, 1]))
+            else:
+                dd, nn = (np.asarray(a) for a in cKDTree(p).query(p, k=2))
+                k = int(np.argmin(dd[:, 1]))
+                a, b = sorted((k, int(nn[k, 1])))
+                closest, pair = float(dd[k, 1]), (a, b)
+            if closest < self.min_robot[0]:
+                self.min_robot = (closest, pair, t)
             contact = dist < 2 * self.r
-            self.robot_contacts.step(t, dt, [k for k, c in zip(keys, contact, strict=True) if c],
-                                     list(2 * self.r - dist[contact]))
+            self.robot_contacts.step(t, dt, pairs[contact], 2 * self.r - dist[contact])
             if self.avoid_robots:
                 assert self.d is not None
                 into = dist < self.d - self.tol
-                self.robot_intrusions.step(t, dt, [k for k, c in zip(keys, into, strict=True) if c],
-                                           list(self.d - dist[into]))
+                self.robot_intrusions.step(t, dt, pairs[into], self.d - dist[into])
 
     def report(self) -> dict[str, Any]:
         rc, oc = self.robot_contacts.report(), self.obstacle_contacts.report()

@@ -36,9 +36,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _kernels
 from ..errors import TaskDefinitionError
 from ..linalg import Damping, pinv
-from ..obstacles import Circle, Obstacle, Segment
+from ..obstacles import Circle, Obstacle, ObstacleField, Segment
 from .base import DenseLevel, Level, LevelDetails
 from .set_based import SetBasedTask
 
@@ -76,7 +77,7 @@ class BodyBarrier(SetBasedTask):
         if not max_speed > 0.0:
             raise TaskDefinitionError("BodyBarrier.max_speed", "a number > 0", repr(max_speed))
         self.radius, self.margin, self.period = float(radius), float(margin), float(period)
-        self.obstacles = tuple(obstacles)
+        self.obstacles = obstacles
         self.avoid_robots = avoid_robots
         self.max_speed = float(max_speed)
         self.offsets: FloatArray | None = None
@@ -91,6 +92,15 @@ class BodyBarrier(SetBasedTask):
         p = rng.uniform(0.0, 0.6, (n, 2))
         task.observe(rng.uniform(-0.04, 0.04, (n, 2)))
         return task, p
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """The environment (failed robots as circles of the body radius)."""
+        return self._field.obstacles
+
+    @obstacles.setter
+    def obstacles(self, obstacles: tuple[Obstacle, ...]) -> None:
+        self._field = ObstacleField(obstacles)
 
     # -- the bodies ------------------------------------------------------------------------------
     def observe(self, offsets: FloatArray | None, moving: BoolArray | None = None) -> None:
@@ -114,14 +124,10 @@ class BodyBarrier(SetBasedTask):
         lower: list[FloatArray] = []
         share: list[FloatArray] = []
         if self.avoid_robots and n > 1:
-            diff = c[:, None, :] - others[None, :, :]
-            dist = np.hypot(diff[..., 0], diff[..., 1])
-            np.fill_diagonal(dist, np.inf)
-            i_idx, j_idx = np.nonzero(dist - 2 * r - m < reach)
-            s = dist[i_idx, j_idx]
+            i_idx, j_idx, diff, s = _robot_pairs(c, others, 2 * r + m + reach)
             coincident = s <= 1e-12      # a direction all the same: by index, as the obstacle task does
             safe_s = np.where(coincident, 1.0, s)
-            normal = diff[i_idx, j_idx] / safe_s[:, None]
+            normal = diff / safe_s[:, None]
             normal[coincident] = np.column_stack([np.where(i_idx[coincident] < j_idx[coincident], -1.0, 1.0),
                                                   np.zeros(int(coincident.sum()))])
             vehicle.append(i_idx)
@@ -129,14 +135,14 @@ class BodyBarrier(SetBasedTask):
             sigma.append(s)
             lower.append(np.full(len(s), 2 * r + m))
             share.append(np.full(len(s), 2.0))
-        for ob in self.obstacles:
-            od = ob.distance(c)
-            near = np.flatnonzero(od.distance - r - m < reach)
-            vehicle.append(near)
-            a.append(od.normal[near])
-            sigma.append(od.distance[near])
-            lower.append(np.full(len(near), r + m))
-            share.append(np.ones(len(near)))
+        if len(self._field):
+            dist, nrm = self._field.distances_normals(c)        # (n, m), (n, m, 2)
+            near_v, near_k = np.nonzero(dist - r - m < reach)   # by vehicle, then listing order
+            vehicle.append(near_v)
+            a.append(nrm[near_v, near_k])
+            sigma.append(dist[near_v, near_k])
+            lower.append(np.full(len(near_v), r + m))
+            share.append(np.ones(len(near_v)))
         if not vehicle:
             return Rows(np.zeros(0, dtype=np.intp), np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0))
         veh = np.concatenate(vehicle).astype(np.intp)
@@ -262,6 +268,32 @@ class BodyBarrier(SetBasedTask):
         rows = self.rows(p)
         err = rows.lower - rows.sigma
         return err[err > 0.0]
+
+
+#: From this many robots on, robot pairs come from a cell grid instead of the full distance matrix.
+GRID_MIN_ROBOTS = 64
+
+
+def _robot_pairs(c: FloatArray, others: FloatArray, reach: float) -> tuple[
+        NDArray[np.intp], NDArray[np.intp], FloatArray, FloatArray]:
+    """Ordered pairs (i, j ≠ i) of centres ``c`` (n, 2) with ``others[j]`` closer than ``reach``
+    (m), by i then j: indices, ``c[i] − others[j]`` and its norm."""
+    n = len(c)
+    if n >= GRID_MIN_ROBOTS and others is c and np.isfinite(reach):
+        ptr, idx = _kernels.neighbours(np.ascontiguousarray(c), reach)
+        i_idx = np.repeat(np.arange(n, dtype=np.intp), np.diff(ptr))
+        j_idx = idx.astype(np.intp)
+        order = np.lexsort((j_idx, i_idx))
+        i_idx, j_idx = i_idx[order], j_idx[order]
+        diff = c[i_idx] - c[j_idx]
+        dist = np.hypot(diff[:, 0], diff[:, 1])
+        keep = dist < reach
+        return i_idx[keep], j_idx[keep], diff[keep], dist[keep]
+    diff = c[:, None, :] - others[None, :, :]
+    dist = np.hypot(diff[..., 0], diff[..., 1])
+    np.fill_diagonal(dist, np.inf)
+    i_idx, j_idx = np.nonzero(dist < reach)
+    return i_idx, j_idx, diff[i_idx, j_idx], dist[i_idx, j_idx]
 
 
 def meet_rows(A: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:

@@ -27,8 +27,11 @@ IntArray = NDArray[np.intp]
 
 __all__ = ["ACTIVATIONS", "Activation", "Candidates", "ObstacleAvoidance", "ObstacleAvoidanceSpec"]
 
-#: From this many robots on, robot–robot neighbours come from a KD-tree instead of all pairs.
+#: The numpy reference finds robot pairs with a KD-tree from this many robots on.
 KDTREE_MIN_ROBOTS = 128
+#: From this many robots on, the compiled path finds robot neighbours on a cell grid instead of
+#: checking all pairs (measured in ``bench/bench_nsb_velocity.py --neighbours``).
+GRID_MIN_ROBOTS = 32
 
 _SOURCE_NAMES = ("obstacle", "robot")
 
@@ -222,22 +225,19 @@ class ObstacleAvoidance(SetBasedTask):
         pk = self._packed
         if pk is None:
             return self.reference_candidates(p)
-        ints, flts = _kernels.candidates(np.ascontiguousarray(p), self.d, pk.shapes, pk.params,
-                                         pk.edges, *self._neighbours(p))
+        ints, flts, _ = _kernels.candidates(np.ascontiguousarray(p), self.d, pk.shapes, pk.params,
+                                            pk.edges, *self._neighbours(p))
         return Candidates(ints, flts)
 
     def _neighbours(self, p: FloatArray) -> tuple[bool, IntArray, IntArray, bool]:
         """Kernel arguments for robot neighbours: (avoid_robots, CSR pointers, indices, all_pairs).
 
-        Below KDTREE_MIN_ROBOTS the kernel checks all pairs (cheaper than building a tree);
-        above, a KD-tree gives the pairs closer than d in O(n log n).
+        Below GRID_MIN_ROBOTS the kernel checks all pairs (cheaper than building a grid); above,
+        a hashed cell grid gives the pairs within d in O(n + pairs).
         """
-        n = len(p)
-        if not self.avoid_robots or n < KDTREE_MIN_ROBOTS:
+        if not self.avoid_robots or len(p) < GRID_MIN_ROBOTS:
             return self.avoid_robots, _NO_NEIGHBOURS, _NO_NEIGHBOURS, True
-        # an unbalanced tree builds ~25% faster and answers these fixed-radius queries as fast
-        pairs = cKDTree(p, balanced_tree=False).query_pairs(self.d, output_type="ndarray")
-        ptr, idx = _kernels.neighbour_lists(n, pairs.astype(np.intp, copy=False))
+        ptr, idx = _kernels.neighbours(p, self.d)
         return True, ptr, idx, False
 
     # -- the task function (the contract) -------------------------------------------------------
@@ -408,15 +408,8 @@ def vehicle_rank(vehicle: IntArray, normal: FloatArray, tol: float = 1e-9) -> in
     2 if two of them are not (the rows of different vehicles are independent)."""
     if len(vehicle) == 0:
         return 0
-    order = np.argsort(vehicle, kind="stable")
-    v, nrm = vehicle[order], normal[order]
-    first = np.r_[True, v[1:] != v[:-1]]
-    ref = nrm[np.maximum.accumulate(np.where(first, np.arange(len(v)), 0))]   # each vehicle's first normal
-    cross = np.abs(ref[:, 0] * nrm[:, 1] - ref[:, 1] * nrm[:, 0]) > tol
-    vehicles = np.unique(v)
-    second = np.zeros(len(vehicles), dtype=bool)
-    second[np.searchsorted(vehicles, v[cross])] = True
-    return int(len(vehicles) + np.count_nonzero(second))
+    return int(_kernels.vehicle_rank(np.ascontiguousarray(vehicle, dtype=np.intp),
+                                     np.ascontiguousarray(normal, dtype=np.float64), float(tol)))
 
 
 def _identity(w: FloatArray) -> FloatArray:
