@@ -310,3 +310,43 @@ def test_vehicle_rank_equals_matrix_rank() -> None:
         J[np.arange(c), 2 * vehicle + 1] = normal[:, 1]
         expected = int(np.linalg.matrix_rank(J)) if c else 0
         assert vehicle_rank(vehicle, normal) == expected
+
+
+@pytest.mark.parametrize("threads", [False, True])
+def test_fused_fold_equals_level_by_level(threads: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """nsb_velocity folds the lowest levels that have a fold op in one compiled pass; compose()
+    (which reports every level) applies them one by one: the two agree for any order of the
+    paper's tasks, vector gains, a moving target, damping, and on threads."""
+    import nsbcontrol._kernels as kernels
+
+    if threads:
+        monkeypatch.setattr(kernels, "PARALLEL_MIN", 0)
+    rng = np.random.default_rng(21)
+    for k in range(80):
+        stack, p = random_case(rng, n=int(rng.integers(1, 40)))
+        if rng.random() < 0.3:       # a moving target with its feed-forward
+            stack[1] = Barycenter(lambda t: np.array([np.cos(t), 0.5 * t]),
+                                  gain=rng.uniform(0.2, 2.0, 2),
+                                  target_rate=lambda t: np.array([-np.sin(t), 0.5]))
+        order = rng.permutation(3)
+        stack = [stack[i] for i in order] + ([Barycenter((0.1, 0.2))] if k % 7 == 0 else [])
+        damping = DAMPINGS[k % 3]
+        t = float(rng.uniform(0, 5))
+        fused = nsb_velocity(stack, p, t, damping=damping)
+        np.testing.assert_allclose(fused, compose(stack, p, t, damping=damping).velocity,
+                                   atol=1e-12, rtol=0)
+
+
+def test_a_subclass_that_changes_its_level_is_not_fused() -> None:
+    """The fold op of a class describes that class's level: a subclass overriding ``level`` alone
+    is composed with its own level."""
+    from nsbcontrol.tasks.base import Level
+
+    class Slowed(Barycenter):
+        def level(self, p, t, w_below, damping=None):  # type: ignore[no-untyped-def]
+            lvl = super().level(p, t, w_below, damping)
+            return Level(self, 0.5 * lvl.output, lambda: lvl.details)
+
+    p = np.array([[0.0, 0.0], [1.0, 0.0]])
+    plain = nsb_velocity([Barycenter((1.0, 1.0))], p)
+    np.testing.assert_allclose(nsb_velocity([Slowed((1.0, 1.0))], p), 0.5 * plain)

@@ -428,3 +428,79 @@ def vehicle_rank(vehicle, normal, tol):
                 rank += 1
             k += 1
     return rank
+
+
+# -- the fused fold of eq. (6) ---------------------------------------------------------------------
+#: Levels the fused fold knows (``Task.fold_op``): the paper's three tasks in closed form.
+FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
+
+
+@njit(inline="always")
+def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
+          nbr_ptr, nbr_idx, all_pairs):
+    """Eq. (6) over levels ``codes`` (highest first), lowest first from w = 0, in one pass each:
+
+    * barycenter, ``scal[L] = [σd_x, σd_y, σ̇d_x, σ̇d_y, λ_x, λ_y, damping factor]``:
+      ``w ← (w − mean w) + f (σ̇d + Λ (σd − mean p))``;
+    * rigid formation, ``scal[L, 0]`` = λ × damping factor, ``offsets`` (n, 2) of zero mean:
+      ``w_i ← g (offset_i − (p_i − mean p)) + mean w``;
+    * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
+    """
+    n = p.shape[0]
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        mx += p[i, 0]
+        my += p[i, 1]
+    mx /= n
+    my /= n
+    w = np.zeros((n, 2))
+    for L in range(codes.shape[0] - 1, -1, -1):
+        code = codes[L]
+        if code == FOLD_AVOID:
+            ints, flts, vptr = _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
+                                           nbr_idx, all_pairs)
+            _nest_into(w, ints, flts, vptr, d, lam, speed, advancing, False, True)
+            continue
+        wx, wy = 0.0, 0.0
+        for i in range(n):
+            wx += w[i, 0]
+            wy += w[i, 1]
+        wx /= n
+        wy /= n
+        if code == FOLD_BARYCENTER:
+            f = scal[L, 6]
+            ex = f * (scal[L, 2] + scal[L, 4] * (scal[L, 0] - mx)) - wx
+            ey = f * (scal[L, 3] + scal[L, 5] * (scal[L, 1] - my)) - wy
+            for i in prange(n):
+                w[i, 0] += ex
+                w[i, 1] += ey
+        else:
+            g = scal[L, 0]
+            for i in prange(n):
+                w[i, 0] = g * (offsets[i, 0] - (p[i, 0] - mx)) + wx
+                w[i, 1] = g * (offsets[i, 1] - (p[i, 1] - my)) + wy
+    return w
+
+
+@njit(cache=True, nogil=True)
+def _fold_serial(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                 avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+    return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                 avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                  avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+    return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                 avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+
+
+def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
+         advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool,
+         nbr_ptr: Array, nbr_idx: Array, all_pairs: bool) -> Array:
+    """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2)."""
+    kernel = _fold_threads if p.shape[0] >= PARALLEL_MIN else _fold_serial
+    out: Array = kernel(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                        avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+    return out

@@ -15,11 +15,12 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels
 from . import _validate as v
 from .errors import ArgumentError, CompositionError
 from .linalg import Damping, as_damping, pinv, stacked_rank
 from .registry import COMPOSERS, RegistryError
-from .tasks.base import ActiveObstacle, DenseLevel, Task
+from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, Task
 
 FloatArray = NDArray[np.float64]
 
@@ -172,10 +173,13 @@ def _check_options(composition: str, path: str) -> Composer:
 # -- eq. (6), fast ------------------------------------------------------------------------------
 def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None,
               report: bool) -> tuple[FloatArray, list[Row], tuple[ActiveObstacle, ...]]:
-    """Eq. (6) through each task's :meth:`~nsbcontrol.tasks.Task.level` (closed forms)."""
-    w = np.zeros(2 * len(p))
+    """Eq. (6) through each task's :meth:`~nsbcontrol.tasks.Task.level` (closed forms); without a
+    report, the lowest levels that have a fold op in one compiled pass."""
+    top, w = (len(tasks), np.zeros(2 * len(p))) if report else _fold(tasks, p, t, damping)
+    if top == 0:
+        return w, [], ()
     levels = []
-    for task in reversed(tasks):
+    for task in reversed(tasks[:top]):
         lvl = task.level(p, t, w, damping)
         w = lvl.output
         levels.append(lvl)
@@ -203,6 +207,59 @@ def _contribution(velocity: FloatArray, higher: tuple[Callable[[FloatArray], Flo
             c = proj(c)
         return c
     return make
+
+
+_NO_INT = np.zeros(1, dtype=np.intp)
+_NO_AVOID: tuple[object, ...] = (1.0, 0.0, 0.0, False, np.zeros((0, 3), dtype=np.intp), np.zeros((0, 7)),
+                                 np.zeros((1, 6)), False, _NO_INT, _NO_INT, True)
+_NO_OFFSETS = np.zeros((0, 2))
+_PAD = (0.0,) * 7
+
+
+_TRUSTED: dict[type, bool] = {}
+
+
+def _trusts_fold_op(cls: type[Task]) -> bool:
+    """A class's fold op describes its level only when the class defining ``level`` defines it."""
+    trusted = _TRUSTED.get(cls)
+    if trusted is None:
+        trusted = False
+        for base in cls.__mro__:
+            has_level, has_op = "level" in base.__dict__, "fold_op" in base.__dict__
+            if has_level or has_op:
+                trusted = has_level and has_op
+                break
+        _TRUSTED[cls] = trusted
+    return trusted
+
+
+def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[int, FloatArray]:
+    """Fold the lowest levels that have a fold op (at most one formation and one obstacle task)
+    in one compiled pass; returns how many levels are left above them and their output w (2n,)."""
+    ops: list[FoldOp] = []
+    kinds: set[int] = set()
+    top = len(tasks)
+    while top > 0:
+        task = tasks[top - 1]
+        op = task.fold_op(p, t, damping) if _trusts_fold_op(type(task)) else None
+        if op is None or (op.code != _kernels.FOLD_BARYCENTER and op.code in kinds):
+            break
+        ops.append(op)
+        kinds.add(op.code)
+        top -= 1
+    if not ops:
+        return top, np.zeros(2 * len(p))
+    ops.reverse()
+    codes = np.array([op.code for op in ops], dtype=np.intp)
+    scal = np.array([op.scalars + _PAD[len(op.scalars):] for op in ops])
+    offsets, avoid = _NO_OFFSETS, _NO_AVOID
+    for op in ops:
+        if op.offsets is not None:
+            offsets = op.offsets
+        if op.avoid is not None:
+            avoid = op.avoid
+    w = _kernels.fold(p, codes, scal, offsets, *avoid)  # type: ignore[arg-type]
+    return top, w.reshape(-1)
 
 
 # -- dense generic paths -----------------------------------------------------------------------

@@ -9,10 +9,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, model_validator
 
+from .. import _kernels
 from ..linalg import Damping, mean_rows
 from ..registry import register_task
 from ..spec import XY, FieldIssue, Finite, Gain, NonNegative, TaskSpecBase
-from .base import Level, Target, Task, TaskContext
+from .base import FoldOp, Level, Target, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 Waypoints = list[tuple[float, float, float]]
@@ -125,6 +126,14 @@ class Barycenter(Task):
 
     def rank(self, p: FloatArray) -> int:
         return 2
+
+    def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp:
+        sd, sd_dot = self.desired(t)
+        lam = self.Lambda
+        lx, ly = (float(lam[0]), float(lam[1])) if isinstance(lam, np.ndarray) else (lam, lam)
+        f = 1.0 if damping is None else float(damping.factor(1.0 / np.sqrt(len(p))))
+        return FoldOp(_kernels.FOLD_BARYCENTER, (float(sd[0]), float(sd[1]), float(sd_dot[0]),
+                                                 float(sd_dot[1]), lx, ly, f))
 
     def log_values(self, t: float) -> dict[str, float]:
         """The target σ_b,d (m): Fig. 7 of the paper draws it."""

@@ -147,6 +147,17 @@ class LevelDetails(NamedTuple):
     active: tuple[ActiveObstacle, ...]
 
 
+class FoldOp(NamedTuple):
+    """A level the compiled fold of eq. (6) computes itself (``nsbcontrol._kernels._fold``):
+    ``code`` (a ``_kernels.FOLD_*``), its scalars, and per kind what else it needs — the
+    formation's ``offsets`` (n, 2), the obstacle task's kernel arguments ``avoid``."""
+
+    code: int
+    scalars: tuple[float, ...] = ()
+    offsets: FloatArray | None = None
+    avoid: tuple[Any, ...] | None = None
+
+
 class Level:
     """One task evaluated at (p, t) inside eq. (6): the affine map ``w ↦ v + N w``.
 
@@ -297,6 +308,13 @@ class Task(ABC):
         """This task's step of eq. (6) on top of the lower levels' velocity ``w_below`` (2n,)."""
         vel = self.velocity(p, t, damping)
         return Level(self, vel + self.project(p, w_below), lambda: self.details(p, t, damping))
+
+    def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
+        """This task's :meth:`level` as an operation of the compiled fold, or None (default) when
+        it has none; a composer fuses the lowest levels that have one into one compiled pass. It
+        must compute exactly what :meth:`level` does (a subclass that overrides ``level`` loses
+        the fold: the composer only trusts an op defined by the class that defines ``level``)."""
+        return None
 
     def details(self, p: FloatArray, t: float, damping: Damping | None = None) -> LevelDetails:
         """The report parts of :meth:`level` (velocity, projector, error, rank)."""

@@ -18,7 +18,7 @@ from ..linalg import Damping
 from ..obstacles import Obstacle, pack
 from ..registry import register_task
 from ..spec import Positive, TaskSpecBase
-from .base import ActiveObstacle, DenseLevel, Desired, Level, LevelDetails, TaskContext
+from .base import ActiveObstacle, DenseLevel, Desired, FoldOp, Level, LevelDetails, TaskContext
 from .escape import Escape
 from .set_based import ACTIVATIONS, Activation, SetBasedTask
 
@@ -359,6 +359,14 @@ class ObstacleAvoidance(SetBasedTask):
                                 vehicle_rank(c.vehicle[active], c.normal[active]), self.report_active(c))
 
         return Level(self, out.reshape(-1), details)
+
+    def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
+        pk = self._packed
+        if pk is None or self.escape is not None:    # the escape reshapes the demand in Python
+            return None
+        return FoldOp(_kernels.FOLD_AVOID, avoid=(
+            self.d, self.lambda_o, self._speed(damping), self.activation == "advancing", pk.shapes,
+            pk.params, pk.edges, *self._neighbours(p)))
 
     def velocity(self, p: FloatArray, t: float = 0.0, damping: Damping | None = None) -> FloatArray:
         """Eq. (9) for every candidate, nested closest first (all candidates active)."""

@@ -8,13 +8,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, model_validator
 
+from .. import _kernels, formations
 from .. import _validate as v
-from .. import formations
 from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, mean_rows
 from ..registry import register_task
 from ..spec import XY, FieldIssue, Finite, Gain, Positive, Strict, TaskSpecBase, exactly_one
-from .base import ActiveObstacle, Desired, Level, Task, TaskContext
+from .base import ActiveObstacle, Desired, FoldOp, Level, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
 
@@ -140,6 +140,7 @@ class RigidFormation(Task):
         self.offsets.setflags(write=False)
         self._sigma_d = self.offsets.reshape(-1)
         self._sigma_d2 = self.offsets
+        self._fold_offsets = np.array(self.offsets)     # writable: one kernel signature for all
         self._desired = Desired(self._sigma_d, np.zeros_like(self._sigma_d))
         self._scalar_gain = not isinstance(self.Lambda, np.ndarray)
         self._lambda2 = self.Lambda if self._scalar_gain else np.asarray(self.Lambda).reshape(-1, 2)
@@ -193,6 +194,12 @@ class RigidFormation(Task):
 
     def rank(self, p: FloatArray) -> int:
         return 2 * len(p) - 2
+
+    def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
+        if not self._scalar_gain:      # one gain per component: the numpy level
+            return None
+        f = 1.0 if damping is None else float(damping.factor(1.0))
+        return FoldOp(_kernels.FOLD_FORMATION, (float(self._lambda2) * f,), self._fold_offsets)
 
     def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],
                      n: int) -> FloatArray:
