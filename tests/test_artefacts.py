@@ -101,22 +101,27 @@ def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:
     assert r["intrusions"]["robot_obstacle"]["total_time"] == pytest.approx((gap < 0.15).sum() * dt)
 
 
-def test_safety_monitor_large_team_path_equals_dense() -> None:
+@pytest.mark.parametrize("spread", [1.2, 400.0])
+def test_safety_monitor_large_team_path_equals_dense(spread: float) -> None:
+    """The large-team path (pairs from a cell grid once per block) reports what the all-pairs path
+    does, with episodes running on across blocks; far apart, its closest pair still exact."""
     rng = np.random.default_rng(4)
     n = DENSE_PAIRS_MAX + 6
-    xy = rng.uniform(0, 1.2, (30, n, 2)) + np.linspace(0, 0.05, 30)[:, None, None]
+    xy = rng.uniform(0, spread, (30, n, 2)) + np.linspace(0, 0.05, 30)[:, None, None]
     dense = SafetyMonitor([], n, 0.04, 0.16, 0.01, True)
     dense._pairs = np.stack(np.triu_indices(n, 1), axis=1)      # force the all-pairs path
     large = SafetyMonitor([], n, 0.04, 0.16, 0.01, True)
     assert large._pairs is None
-    dense.observe(0.0, 0.01, xy)
-    large.observe(0.0, 0.01, xy)
+    for start in (0, 10, 20):       # three blocks of 10 physics steps
+        dense.observe(start * 0.01, 0.01, xy[start:start + 10])
+        large.observe(start * 0.01, 0.01, xy[start:start + 10])
     a, b = dense.report(), large.report()
-    assert a["min_robot_distance"]["value"] == pytest.approx(b["min_robot_distance"]["value"])
+    assert a["min_robot_distance"] == b["min_robot_distance"]
     for kind in ("contacts", "intrusions"):
         for key in ("count", "total_time", "deepest"):
             assert a[kind]["robot_robot"][key] == pytest.approx(b[kind]["robot_robot"][key]), (kind, key)
-    assert a["contacts"]["robot_robot"]["count"] > 0
+        assert a[kind]["robot_robot"]["first"] == b[kind]["robot_robot"]["first"]
+    assert (a["contacts"]["robot_robot"]["count"] > 0) == (spread < 10)
 
 
 def test_result_in_a_notebook(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

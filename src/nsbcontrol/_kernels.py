@@ -185,28 +185,25 @@ def _before(d1, k1, d2, k2):
     return d1 < d2 or (d1 == d2 and k1 < k2)
 
 
-@njit(inline="always")
-def _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-           nbr_idx, all_pairs):
-    ints, flts, vptr = _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
-                                   all_pairs)
+@njit(cache=True, nogil=True)
+def _avoid_serial(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                  nbr_idx, all_pairs):
+    # a call, not an inlined copy: the candidates kernel is compiled once for every caller
+    ints, flts, vptr = _candidates_serial(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
+                                          nbr_idx, all_pairs)
     out = w.copy()
     _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, False, True)
     return ints, flts, out
 
 
-@njit(cache=True, nogil=True)
-def _avoid_serial(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                  nbr_idx, all_pairs):
-    return _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                  nbr_idx, all_pairs)
-
-
 @njit(cache=True, nogil=True, parallel=True)
 def _avoid_threads(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
                    nbr_idx, all_pairs):
-    return _avoid(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                  nbr_idx, all_pairs)
+    ints, flts, vptr = _candidates_threads(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
+                                           nbr_idx, all_pairs)
+    out = w.copy()
+    _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, False, True)
+    return ints, flts, out
 
 
 def avoid(p: Array, w: Array, d: float, lam: float, speed: float, advancing: bool, shapes: Array,
@@ -287,12 +284,18 @@ def _near(fill, sp, keys, head, dense, ncx, r2, order, ptr, idx):
                     c += 1
         if not fill:
             ptr[i + 1] = c
+            continue
+        for a in range(ptr[i] + 1, c):      # each list ascending: the same whatever the grid
+            b = a
+            while b > ptr[i] and idx[b - 1] > idx[b]:
+                idx[b - 1], idx[b] = idx[b], idx[b - 1]
+                b -= 1
 
 
 @njit(inline="always")
 def _neighbours(p, r):
     """CSR lists (``ptr`` (n + 1,), ``idx``) of every robot's neighbours within ``r`` (m)
-    (distance ≤ r, both directions of a pair), from a grid of cells of side r: a robot's
+    (distance ≤ r, both directions of a pair, each list ascending), from a grid of cells of side r: a robot's
     neighbours lie in its own cell or the 8 around it. O(n + pairs).
 
     The robots are sorted by cell, row by row (a counting sort over a dense grid; a sort of the
@@ -381,31 +384,44 @@ def pairs_from_lists(ptr, idx):
     return out
 
 
-@njit(cache=True, nogil=True)
-def distances(points, shapes, params, edges):
-    """Signed distance of every point (P, 2) to every packed obstacle: (P, m)."""
+@njit(inline="always")
+def _distances(points, shapes, params, edges, normals):
     P, m = points.shape[0], shapes.shape[0]
     out = np.empty((P, m))
-    for i in range(P):
+    nrm = np.empty((P if normals else 0, m, 2))
+    for i in prange(P):
         for k in range(m):
-            out[i, k] = _obstacle_distance(points[i, 0], points[i, 1], shapes[k, 0], params[k, 0],
+            s, nx, ny = _obstacle_distance(points[i, 0], points[i, 1], shapes[k, 0], params[k, 0],
                                            params[k, 1], params[k, 2], shapes[k, 1], shapes[k, 2],
-                                           edges)[0]
+                                           edges)
+            out[i, k] = s
+            if normals:
+                nrm[i, k, 0], nrm[i, k, 1] = nx, ny
+    return out, nrm
+
+
+@njit(cache=True, nogil=True)
+def _distances_serial(points, shapes, params, edges, normals):
+    return _distances(points, shapes, params, edges, normals)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _distances_threads(points, shapes, params, edges, normals):
+    return _distances(points, shapes, params, edges, normals)
+
+
+def distances(points: Array, shapes: Array, params: Array, edges: Array) -> Array:
+    """Signed distance of every point (P, 2) to every packed obstacle: (P, m)."""
+    kernel = _distances_threads if points.shape[0] >= PARALLEL_MIN else _distances_serial
+    out: Array = kernel(points, shapes, params, edges, False)[0]
     return out
 
 
-@njit(cache=True, nogil=True)
-def distances_normals(points, shapes, params, edges):
+def distances_normals(points: Array, shapes: Array, params: Array, edges: Array) -> tuple[Array, Array]:
     """Signed distance (P, m) and outward normal (P, m, 2) of every point to every packed obstacle."""
-    P, m = points.shape[0], shapes.shape[0]
-    out = np.empty((P, m))
-    nrm = np.empty((P, m, 2))
-    for i in range(P):
-        for k in range(m):
-            out[i, k], nrm[i, k, 0], nrm[i, k, 1] = _obstacle_distance(
-                points[i, 0], points[i, 1], shapes[k, 0], params[k, 0], params[k, 1], params[k, 2],
-                shapes[k, 1], shapes[k, 2], edges)
-    return out, nrm
+    kernel = _distances_threads if points.shape[0] >= PARALLEL_MIN else _distances_serial
+    out: tuple[Array, Array] = kernel(points, shapes, params, edges, True)
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -437,7 +453,7 @@ FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
 
 @njit(inline="always")
 def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
-          nbr_ptr, nbr_idx, all_pairs):
+          nbr_ptr, nbr_idx, all_pairs, threads):
     """Eq. (6) over levels ``codes`` (highest first), lowest first from w = 0, in one pass each:
 
     * barycenter, ``scal[L] = [σd_x, σd_y, σ̇d_x, σ̇d_y, λ_x, λ_y, damping factor]``:
@@ -457,8 +473,12 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
     for L in range(codes.shape[0] - 1, -1, -1):
         code = codes[L]
         if code == FOLD_AVOID:
-            ints, flts, vptr = _candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
-                                           nbr_idx, all_pairs)
+            if threads:
+                ints, flts, vptr = _candidates_threads(p, d, shapes, params, edges, avoid_robots,
+                                                       nbr_ptr, nbr_idx, all_pairs)
+            else:
+                ints, flts, vptr = _candidates_serial(p, d, shapes, params, edges, avoid_robots,
+                                                      nbr_ptr, nbr_idx, all_pairs)
             _nest_into(w, ints, flts, vptr, d, lam, speed, advancing, False, True)
             continue
         wx, wy = 0.0, 0.0
@@ -486,14 +506,14 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
 def _fold_serial(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
                  avoid_robots, nbr_ptr, nbr_idx, all_pairs):
     return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+                 avoid_robots, nbr_ptr, nbr_idx, all_pairs, False)
 
 
 @njit(cache=True, nogil=True, parallel=True)
 def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
                   avoid_robots, nbr_ptr, nbr_idx, all_pairs):
     return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+                 avoid_robots, nbr_ptr, nbr_idx, all_pairs, True)
 
 
 def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
@@ -504,3 +524,30 @@ def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: flo
     out: Array = kernel(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
                         avoid_robots, nbr_ptr, nbr_idx, all_pairs)
     return out
+
+
+def warm_up(threads: bool = False) -> None:
+    """Compile every kernel for the argument types the library passes (or load them from numba's
+    cache, which ``cache=True`` keeps beside this file): the compiling happens here, once per
+    install, not inside the first control step. ``threads`` also the threaded variants."""
+    p = np.array([[0.0, 0.0], [0.05, 0.0]])
+    w = np.zeros((2, 2))
+    shapes = np.array([[CIRCLE, 0, 0]], dtype=np.intp)
+    params = np.array([[0.1, 0.0, 0.02, 0.08, -0.02, 0.12, 0.02]])
+    edges = np.zeros((1, 6))
+    none = np.zeros(1, dtype=np.intp)
+    codes = np.array([FOLD_AVOID, FOLD_BARYCENTER, FOLD_FORMATION], dtype=np.intp)
+    scal = np.zeros((3, 7))
+    variants = [(_candidates_serial, _avoid_serial, _neighbours_serial, _distances_serial, _fold_serial)]
+    if threads:
+        variants.append((_candidates_threads, _avoid_threads, _neighbours_threads, _distances_threads,
+                         _fold_threads))
+    for cand, avo, near, dist, fld in variants:
+        ptr, idx = near(p, 0.1)
+        ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
+        avo(p, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
+        dist(p, shapes, params, edges, False)
+        fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
+    nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
+    pairs_from_lists(ptr, idx)
+    vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

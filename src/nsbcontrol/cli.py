@@ -61,6 +61,22 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     return load_mission(path)
 
 
+def _compiled(robots: int) -> None:
+    """Load the compiled kernels before a run, saying so when they must be compiled first (once
+    per install; numba caches them), so that the wait is not mistaken for a hang."""
+    import threading
+
+    from . import _kernels
+
+    note = threading.Timer(1.0, lambda: err_console.print(
+        "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
+    note.start()
+    try:
+        _kernels.warm_up(threads=robots >= _kernels.PARALLEL_MIN)
+    finally:
+        note.cancel()
+
+
 @app.command()
 def version() -> None:
     """Print the package version."""
@@ -95,6 +111,7 @@ def run(
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
+    _compiled(m.robots.count)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                   TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
         task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
@@ -189,6 +206,7 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
+    _compiled(m.robots.count)      # here, before the workers would compile them side by side
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:
@@ -375,6 +393,7 @@ def live(
         raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
                        "after `-- --ros-args`")
     folder = out if out is not None else default_run_dir(f"{m.name}-live")
+    _compiled(m.robots.count)      # before any robot is connected: no compile inside the loop
     io: RobotIO
     if cfg.ros2:
         from .io.ros2 import Ros2Robots

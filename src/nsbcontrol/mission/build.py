@@ -42,12 +42,19 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
     (x0, y0), (x1, y1) = init.random.region
     pts = np.empty((n, 2))
     placed = 0
+    spacing = init.random.min_spacing
+    cells: dict[tuple[int, int], list[int]] = {}     # placed points by cell of side spacing
     for _ in range(200 * n + 1000):     # rejection sampling: uniform among valid placements
         if placed == n:
             break
         q = rng.uniform((x0, y0), (x1, y1))
-        if placed == 0 or np.min(np.hypot(*(pts[:placed] - q).T)) >= init.random.min_spacing:
+        cx, cy = int((q[0] - x0) // spacing), int((q[1] - y0) // spacing)
+        near = [k for gx in (cx - 1, cx, cx + 1) for gy in (cy - 1, cy, cy + 1)
+                for k in cells.get((gx, gy), ())]
+        # a point closer than spacing lies in the 3 x 3 cells around q
+        if not near or np.min(np.hypot(*(pts[near] - q).T)) >= spacing:
             pts[placed] = q
+            cells.setdefault((cx, cy), []).append(placed)
             placed += 1
     if placed < n:
         raise MissionError(f"could place only {placed} of {n} robots {init.random.min_spacing:g} m "

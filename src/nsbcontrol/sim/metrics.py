@@ -21,51 +21,46 @@ DENSE_PAIRS_MAX = 64
 class _Episodes:
     """Intervals during which a condition holds for a key (a robot pair, a robot and an obstacle).
 
-    Fed whole blocks of physics steps at once: ``hold`` (S, K) for a fixed list of K keys, or one
-    step's keys at a time (:meth:`step`) when the keys vary (large teams: the pairs a cell grid finds).
+    Fed whole blocks of physics steps at once: ``hold`` (S, K) for K keys, which may differ from
+    block to block (large teams: the pairs a cell grid finds); a key that held at the end of the
+    previous block and holds at the start of this one continues its episode.
     """
 
     def __init__(self, label: str, span: int = 1) -> None:
         self.label = label
-        self._span = max(1, span)        # keys are < span: one integer code per key
-        self.prev_codes = _NO_CODES
-        self.prev_block: NDArray[np.bool_] | None = None
+        self._span = max(1, span)        # every key entry is < span: one integer code per key
+        self.prev_codes = _NO_CODES      # the keys holding at the last step seen
+        self._keys: NDArray[np.intp] | None = None
+        self._codes = _NO_CODES
         self.count = 0
         self.total_time = 0.0
         self.deepest = 0.0
         self.first: list[dict[str, Any]] = []
 
+    def _codes_of(self, keys: NDArray[np.intp]) -> NDArray[np.intp]:
+        if keys is not self._keys:      # a fixed key list is encoded once
+            self._keys = keys
+            self._codes = (np.ravel_multi_index(tuple(keys.T), (self._span,) * keys.shape[1])
+                           if len(keys) else _NO_CODES)
+        return self._codes
+
     def block(self, t0: float, dt: float, keys: NDArray[np.intp], hold: NDArray[np.bool_],
               depth: FloatArray) -> None:
         """``keys`` (K, q), ``hold`` and ``depth`` (S, K) for steps at t0 + (s+1)·dt."""
-        if hold.size == 0:
-            return
         if not hold.any():          # the usual case: nothing holds, nothing to count
-            self.prev_block = None
+            self.prev_codes = _NO_CODES
             return
-        before = self.prev_block if self.prev_block is not None else np.zeros(hold.shape[1], bool)
+        codes = self._codes_of(keys)
+        before = (np.isin(codes, self.prev_codes, assume_unique=True) if len(self.prev_codes)
+                  else np.zeros(len(codes), dtype=bool))
         starts = hold & ~np.vstack([before[None, :], hold[:-1]])
-        self.prev_block = hold[-1].copy()
+        self.prev_codes = codes[hold[-1]]
         self.count += int(starts.sum())
         self.total_time += float(hold.sum()) * dt
         self.deepest = max(self.deepest, float(depth[hold].max()))
         for s, k in np.argwhere(starts)[: max(0, 20 - len(self.first))]:
             self.first.append({self.label: [int(x) for x in keys[k]],
                                "t": round(float(t0 + (s + 1) * dt), 6)})
-
-    def step(self, t: float, dt: float, keys: NDArray[np.intp], depths: FloatArray) -> None:
-        """The keys (K, q) that hold at time t and their depths (K,); an episode starts for each
-        key that did not hold at the previous call."""
-        codes: NDArray[np.intp] = (np.ravel_multi_index(tuple(keys.T), (self._span,) * keys.shape[1])
-                                   if len(keys) else _NO_CODES)
-        new = ~np.isin(codes, self.prev_codes, assume_unique=True)
-        self.count += int(new.sum())
-        for k in np.flatnonzero(new)[: max(0, 20 - len(self.first))]:
-            self.first.append({self.label: [int(x) for x in keys[k]], "t": round(float(t), 6)})
-        if len(depths):
-            self.deepest = max(self.deepest, float(np.max(depths)))
-        self.total_time += dt * len(keys)
-        self.prev_codes = codes
 
     def report(self) -> dict[str, Any]:
         return {"count": self.count, "total_time": self.total_time, "deepest": self.deepest,
@@ -92,9 +87,9 @@ class SafetyMonitor:
         self.min_robot: tuple[float, tuple[int, int], float] = (np.inf, (-1, -1), 0.0)
         self.min_clear: tuple[float, int, int, float] = (np.inf, -1, -1, 0.0)
         self.robot_contacts = _Episodes("robots", n)
-        self.obstacle_contacts = _Episodes("robot_obstacle")
+        self.obstacle_contacts = _Episodes("robot_obstacle", max(n, len(obstacles)))
         self.robot_intrusions = _Episodes("robots", n)
-        self.obstacle_intrusions = _Episodes("robot_obstacle")
+        self.obstacle_intrusions = _Episodes("robot_obstacle", max(n, len(obstacles)))
         self._pairs = np.stack(np.triu_indices(n, 1), axis=1) if n <= DENSE_PAIRS_MAX else None
         self._field = ObstacleField(obstacles)
         ri, oi = np.meshgrid(np.arange(n), np.arange(len(obstacles)), indexing="ij")
@@ -128,28 +123,31 @@ class SafetyMonitor:
                                                self.d - dist)
 
     def _observe_large(self, t0: float, dt: float, xy: FloatArray) -> None:
+        """A block of a large team: the pairs that can come within reach during the block, from one
+        cell grid at its first sample grown by twice the farthest travel in it."""
         reach = max(2 * self.r, self.d or 0.0)
-        for s in range(xy.shape[0]):
-            t = t0 + (s + 1) * dt
-            p = np.ascontiguousarray(xy[s])
-            pairs = _kernels.pairs_from_lists(*_kernels.neighbours(p, reach))
-            dist = np.hypot(*(p[pairs[:, 0]] - p[pairs[:, 1]]).T)
-            if len(dist):      # the closest pair is within reach, so among these
-                k = int(np.argmin(dist))
-                closest, pair = float(dist[k]), (int(pairs[k, 0]), int(pairs[k, 1]))
-            else:
-                dd, nn = (np.asarray(a) for a in cKDTree(p).query(p, k=2))
+        travel = float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
+        pairs = _kernels.pairs_from_lists(*_kernels.neighbours(np.ascontiguousarray(xy[0]),
+                                                                reach + 2 * travel))
+        gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
+        dist = np.hypot(gap[..., 0], gap[..., 1])                              # (S, P)
+        closest, pair, t = np.inf, (-1, -1), t0
+        if pairs.size and dist.min() <= reach:      # then the closest pair is among these
+            at, k = (int(x) for x in np.unravel_index(int(np.argmin(dist)), dist.shape))
+            closest, pair, t = float(dist[at, k]), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
+        else:                                        # everybody far apart: ask a tree per sample
+            for at in range(xy.shape[0]):
+                dd, nn = (np.asarray(a) for a in cKDTree(xy[at]).query(xy[at], k=2))
                 k = int(np.argmin(dd[:, 1]))
-                a, b = sorted((k, int(nn[k, 1])))
-                closest, pair = float(dd[k, 1]), (a, b)
-            if closest < self.min_robot[0]:
-                self.min_robot = (closest, pair, t)
-            contact = dist < 2 * self.r
-            self.robot_contacts.step(t, dt, pairs[contact], 2 * self.r - dist[contact])
-            if self.avoid_robots:
-                assert self.d is not None
-                into = dist < self.d - self.tol
-                self.robot_intrusions.step(t, dt, pairs[into], self.d - dist[into])
+                if dd[k, 1] < closest:
+                    a, b = min(k, int(nn[k, 1])), max(k, int(nn[k, 1]))
+                    closest, pair, t = float(dd[k, 1]), (a, b), t0 + (at + 1) * dt
+        if closest < self.min_robot[0]:
+            self.min_robot = (closest, pair, t)
+        self.robot_contacts.block(t0, dt, pairs, dist < 2 * self.r, 2 * self.r - dist)
+        if self.avoid_robots:
+            assert self.d is not None
+            self.robot_intrusions.block(t0, dt, pairs, dist < self.d - self.tol, self.d - dist)
 
     def report(self) -> dict[str, Any]:
         rc, oc = self.robot_contacts.report(), self.obstacle_contacts.report()

@@ -281,10 +281,8 @@ def _robot_pairs(c: FloatArray, others: FloatArray, reach: float) -> tuple[
     n = len(c)
     if n >= GRID_MIN_ROBOTS and others is c and np.isfinite(reach):
         ptr, idx = _kernels.neighbours(np.ascontiguousarray(c), reach)
-        i_idx = np.repeat(np.arange(n, dtype=np.intp), np.diff(ptr))
+        i_idx = np.repeat(np.arange(n, dtype=np.intp), np.diff(ptr))    # lists ascending: by i, j
         j_idx = idx.astype(np.intp)
-        order = np.lexsort((j_idx, i_idx))
-        i_idx, j_idx = i_idx[order], j_idx[order]
         diff = c[i_idx] - c[j_idx]
         dist = np.hypot(diff[:, 0], diff[:, 1])
         keep = dist < reach
