@@ -20,7 +20,7 @@ from . import _validate as v
 from .errors import ArgumentError, CompositionError
 from .linalg import Damping, as_damping, pinv, stacked_rank
 from .registry import COMPOSERS, RegistryError
-from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, Task
+from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, LevelDetails, Task
 
 FloatArray = NDArray[np.float64]
 
@@ -33,11 +33,11 @@ class Row(NamedTuple):
     """One task's outcome inside a composer; vectors stacked (2n,)."""
 
     task: Task
-    velocity: FloatArray
+    velocity: FloatArray | Callable[[], FloatArray]
     contribution: FloatArray | Callable[[], FloatArray]
-    """The contribution, or a function computing it when a report reads it."""
+    """The velocity and the contribution, or functions computing them when a report reads them."""
     sigma_tilde: FloatArray
-    rank: int
+    rank: int | Callable[[], int]
     active: tuple[ActiveObstacle, ...] = ()
 
 
@@ -85,22 +85,30 @@ class LevelReport:
     logs only the errors does not pay for it.
     """
 
-    __slots__ = ("_contribution", "_row", "_velocity", "active", "kind", "name", "rank", "sigma_tilde")
+    __slots__ = ("_contribution", "_rank", "_row", "_velocity", "active", "kind", "name", "sigma_tilde")
 
     def __init__(self, row: Row) -> None:
         self._row = row
         self.name: str = row.task.name
         self.kind: str = row.task.kind
         self.sigma_tilde: FloatArray = _readonly(row.sigma_tilde)
-        self.rank = int(row.rank)
         self.active: tuple[ActiveObstacle, ...] = row.active
         self._velocity: FloatArray | None = None
         self._contribution: FloatArray | None = None
+        self._rank: int | None = None
+
+    @property
+    def rank(self) -> int:
+        if self._rank is None:
+            r = self._row.rank
+            self._rank = int(r() if callable(r) else r)
+        return self._rank
 
     @property
     def velocity(self) -> FloatArray:
         if self._velocity is None:
-            self._velocity = _readonly(self._row.velocity.reshape(-1, 2))
+            v = self._row.velocity
+            self._velocity = _readonly((v() if callable(v) else v).reshape(-1, 2))
         return self._velocity
 
     @property
@@ -191,18 +199,26 @@ def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
     active: list[ActiveObstacle] = []
     for lvl in levels:
         d = lvl.details
-        rows.append(Row(lvl.task, d.velocity, _contribution(d.velocity, tuple(higher)), d.sigma_tilde,
-                        d.rank, d.active))
+        rows.append(Row(lvl.task, _velocity(d), _contribution(d, tuple(higher)), d.sigma_tilde,
+                        _rank(d), d.active))
         higher.append(d.project)
         active.extend(d.active)
     return w, rows, tuple(active)
 
 
-def _contribution(velocity: FloatArray, higher: tuple[Callable[[FloatArray], FloatArray], ...]
+def _velocity(d: LevelDetails) -> Callable[[], FloatArray]:
+    return lambda: d.velocity
+
+
+def _rank(d: LevelDetails) -> Callable[[], int]:
+    return lambda: d.rank
+
+
+def _contribution(d: LevelDetails, higher: tuple[Callable[[FloatArray], FloatArray], ...]
                   ) -> Callable[[], FloatArray]:
     """``N_1 ⋯ N_{i−1} v_i``, when asked: the higher levels' projectors applied lowest first."""
     def make() -> FloatArray:
-        c = velocity
+        c = d.velocity
         for proj in reversed(higher):
             c = proj(c)
         return c

@@ -132,19 +132,37 @@ class ActiveObstacle:
     order: int
 
 
-class LevelDetails(NamedTuple):
+class LevelDetails:
     """What a :class:`Level` knows beyond its output, computed only when a report asks.
 
     ``velocity`` (2n,) is the task's own eq.-5 velocity ``v`` (with the active set used for the
     output), ``project`` applies ``N``, ``sigma_tilde`` (m,) is the task error, ``rank`` the rank of
-    ``J``, ``active`` the active obstacle tasks.
+    ``J``, ``active`` the active obstacle tasks. ``velocity`` and ``rank`` may be given as functions
+    of nothing, called when first read: a control loop that logs only the errors skips them.
     """
 
-    velocity: FloatArray
-    project: Callable[[FloatArray], FloatArray]
-    sigma_tilde: FloatArray
-    rank: int
-    active: tuple[ActiveObstacle, ...]
+    __slots__ = ("_rank", "_velocity", "active", "project", "sigma_tilde")
+
+    def __init__(self, velocity: FloatArray | Callable[[], FloatArray],
+                 project: Callable[[FloatArray], FloatArray], sigma_tilde: FloatArray,
+                 rank: int | Callable[[], int], active: tuple[ActiveObstacle, ...]) -> None:
+        self._velocity = velocity
+        self.project = project
+        self.sigma_tilde = sigma_tilde
+        self._rank = rank
+        self.active = active
+
+    @property
+    def velocity(self) -> FloatArray:
+        if callable(self._velocity):
+            self._velocity = self._velocity()
+        return self._velocity
+
+    @property
+    def rank(self) -> int:
+        if callable(self._rank):
+            self._rank = self._rank()
+        return self._rank
 
 
 class FoldOp(NamedTuple):
@@ -318,8 +336,8 @@ class Task(ABC):
 
     def details(self, p: FloatArray, t: float, damping: Damping | None = None) -> LevelDetails:
         """The report parts of :meth:`level` (velocity, projector, error, rank)."""
-        return LevelDetails(self.velocity(p, t, damping), lambda w: self.project(p, w),
-                            self.sigma_tilde(p, t), self.rank(p), ())
+        return LevelDetails(lambda: self.velocity(p, t, damping), lambda w: self.project(p, w),
+                            self.sigma_tilde(p, t), lambda: self.rank(p), ())
 
     # -- what a run's log records of the task ------------------------------------------------
     def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],

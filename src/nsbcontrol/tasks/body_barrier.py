@@ -212,19 +212,21 @@ class BodyBarrier(SetBasedTask):
         change = (w - w_below.reshape(n, 2)).reshape(-1)
 
         def details() -> LevelDetails:
-            vel = np.zeros((n, 2))
-            for i, S in enumerate(sets):
-                if len(S):
-                    vel[i] = meet_rows(rows.a[S], rows.b[S], np.zeros(2))
-            own = vel.reshape(-1) + _project_sets(rows, sets, change.reshape(n, 2)).reshape(-1)
+            def velocity() -> FloatArray:
+                vel = np.zeros((n, 2))
+                for i, S in enumerate(sets):
+                    if len(S):
+                        vel[i] = meet_rows(rows.a[S], rows.b[S], np.zeros(2))
+                return vel.reshape(-1) + _project_sets(rows, sets, change.reshape(n, 2)).reshape(-1)
 
             def project(x: FloatArray) -> FloatArray:
                 return _project_sets(rows, sets, x.reshape(n, 2)).reshape(-1)
 
             kept = np.concatenate(sets) if sets else np.zeros(0, dtype=np.intp)
-            rank = sum(int(np.linalg.matrix_rank(rows.a[S])) for S in sets if len(S))
             # the violation of the rows applied (zero while a body is outside its margin)
-            return LevelDetails(own, project, np.maximum(0.0, rows.lower[kept] - rows.sigma[kept]), rank, ())
+            return LevelDetails(velocity, project, np.maximum(0.0, rows.lower[kept] - rows.sigma[kept]),
+                                lambda: sum(int(np.linalg.matrix_rank(rows.a[S])) for S in sets if len(S)),
+                                ())
 
         return Level(self, out.reshape(-1), details)
 

@@ -345,18 +345,20 @@ class ObstacleAvoidance(SetBasedTask):
             return Level(self, w.reshape(-1), lambda: LevelDetails(own, _identity, np.zeros(0), 0, ()))
 
         def details() -> LevelDetails:
-            vel = self._nest(c, np.zeros((n, 2)), speed, use_active=True).reshape(-1)
-            if escaped:      # the escape's change of the demand counts as this level's own velocity
-                vel = out.reshape(-1) - self._nest(c, w_below.reshape(n, 2), speed, use_active=True,
-                                                   with_task=False).reshape(-1)
+            def velocity() -> FloatArray:
+                if escaped:  # the escape's change of the demand counts as this level's own velocity
+                    return out.reshape(-1) - self._nest(c, w_below.reshape(n, 2), speed, use_active=True,
+                                                        with_task=False).reshape(-1)
+                return self._nest(c, np.zeros((n, 2)), speed, use_active=True).reshape(-1)
 
             def project(w: FloatArray) -> FloatArray:
                 return self._nest(c, w.reshape(n, 2), speed, use_active=True,
                                   with_task=False).reshape(-1)
 
             active = c.active
-            return LevelDetails(vel, project, self.d - c.distance[active],
-                                vehicle_rank(c.vehicle[active], c.normal[active]), self.report_active(c))
+            return LevelDetails(velocity, project, self.d - c.distance[active],
+                                lambda: vehicle_rank(c.vehicle[active], c.normal[active]),
+                                self.report_active(c))
 
         return Level(self, out.reshape(-1), details)
 

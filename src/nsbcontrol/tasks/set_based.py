@@ -113,10 +113,11 @@ class SetBasedTask(Task):
         out, kept = self._nest_rows(levels, w_below.copy(), damping=damping)
 
         def details() -> LevelDetails:
-            vel = self._nest_rows(kept, np.zeros_like(w_below), rule=False, damping=damping)[0]
             err = np.concatenate([lv.sigma_tilde for lv in kept]) if kept else np.zeros(0)
-            return LevelDetails(vel, lambda w: self._nest_rows(kept, w, with_task=False, rule=False)[0], err,
-                                stacked_rank([lv.J for lv in kept]), self.active_records(kept))
+            return LevelDetails(
+                lambda: self._nest_rows(kept, np.zeros_like(w_below), rule=False, damping=damping)[0],
+                lambda w: self._nest_rows(kept, w, with_task=False, rule=False)[0], err,
+                lambda: stacked_rank([lv.J for lv in kept]), self.active_records(kept))
 
         return Level(self, out, details)
 
