@@ -13,15 +13,16 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
-# the tests also drive the ROS 2 transport over a real middleware (loopback only)
-$(VENV)/.installed-ros2: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[dev,ros2]'
+# the tests also drive the ROS 2 transport over a real middleware (loopback only) and the
+# orca baseline through RVO2
+$(VENV)/.installed-extras: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[dev,ros2,orca]'
 	touch $@
 
 demo: $(VENV)/.installed
 	MPLBACKEND=Agg $(BIN)/nsb run
 
-test: $(VENV)/.installed-ros2
+test: $(VENV)/.installed-extras
 	$(BIN)/ruff check src tests bench examples
 	$(BIN)/mypy
 	MPLBACKEND=Agg $(BIN)/python -m pytest

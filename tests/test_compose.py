@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -93,7 +95,7 @@ def test_grid_neighbours_equal_brute_force(spread: float) -> None:
         rows = np.repeat(np.arange(len(p)), np.diff(ptr))
         got[rows, idx] = True
         assert len(idx) == expected.sum()       # no pair listed twice
-        assert all(np.all(np.diff(idx[a:b]) > 0) for a, b in zip(ptr[:-1], ptr[1:], strict=True))
+        assert all(np.all(np.diff(idx[a:b]) > 0) for a, b in itertools.pairwise(ptr))
         np.testing.assert_array_equal(got, expected)
         pairs = kernels.pairs_from_lists(ptr, idx)
         assert len(pairs) == expected.sum() // 2 and np.all(pairs[:, 0] < pairs[:, 1])

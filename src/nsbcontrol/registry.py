@@ -1,7 +1,7 @@
 """Registries from the names in mission files to the classes that implement them; plug-ins by entry point.
 
-There is one registry per extensible part: tasks, obstacle shapes, robot models and composition
-schemes. A class (or function) registers itself with its name, the pydantic spec of its
+There is one registry per extensible part: tasks, obstacle shapes, robot models, composition
+schemes and controller schemes. A class (or function) registers itself with its name, the pydantic spec of its
 mission-file entry and how it is built from that spec, so adding a kind is one file::
 
     from nsbcontrol.registry import TASKS
@@ -15,7 +15,8 @@ mission-file entry and how it is built from that spec, so adding a kind is one f
         def from_spec(cls, spec, ctx): ...
 
 Third-party packages register without being imported by the user: an entry point in the group
-``nsbcontrol.tasks`` (``nsbcontrol.obstacles``, ``nsbcontrol.robots``, ``nsbcontrol.composers``) names
+``nsbcontrol.tasks`` (``nsbcontrol.obstacles``, ``nsbcontrol.robots``, ``nsbcontrol.composers``,
+``nsbcontrol.schemes``) names
 a module (imported, so its ``register`` calls run) or an object (registered under the entry
 point's name).
 """
@@ -165,8 +166,10 @@ TASKS: Registry[Any] = Registry("task", "nsbcontrol.tasks", ("nsbcontrol.tasks",
 OBSTACLES: Registry[Any] = Registry("obstacle shape", "nsbcontrol.obstacles", ("nsbcontrol.obstacles",))
 #: Robot models (``robots.model``).
 ROBOTS: Registry[Any] = Registry("robot model", "nsbcontrol.robots", ("nsbcontrol.robots",))
-#: Composition schemes (``controller.composition``).
+#: Composition schemes of the NSB law (``controller.composition``).
 COMPOSERS: Registry[Any] = Registry("composition", "nsbcontrol.composers", ("nsbcontrol.compose",))
+#: Controller schemes: NSB and the baselines it is compared with (``controller.scheme``).
+SCHEMES: Registry[Any] = Registry("controller scheme", "nsbcontrol.schemes", ("nsbcontrol.schemes",))
 
 
 def register_task(cls: Any) -> Any:

@@ -12,9 +12,9 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from ..registry import ROBOTS, Registry
+from ..registry import ROBOTS, SCHEMES, Registry
 from ..spec import OneOf
-from .schema import Mission, Robots
+from .schema import ControllerSpec, Mission, Robots
 
 
 def _builtin(registry: Registry[Any]) -> list[Any]:
@@ -28,6 +28,8 @@ def _registry_of(model: type[BaseModel]) -> Registry[Any] | None:
         return model.registry
     if model is Robots:
         return ROBOTS
+    if model is ControllerSpec:
+        return SCHEMES
     return None
 
 
@@ -43,10 +45,12 @@ def _type_name(tp: Any) -> str:
     if origin in (list, tuple):
         inner = ", ".join(_type_name(a) for a in args if a is not Ellipsis)
         return f"[{inner}{', …' if origin is list else ''}]"
+    if origin is dict:
+        return f"{{{_type_name(args[0])}: {_type_name(args[1])}}}"
     if isinstance(tp, type) and issubclass(tp, BaseModel):
         return f"[{tp.__name__}](#{tp.__name__.lower()})"
     if tp is Any:
-        return "the model's overrides (below)"
+        return "see below"
     return {float: "number", int: "integer", str: "text", bool: "true/false"}.get(tp, str(tp))
 
 
@@ -108,9 +112,12 @@ def reference() -> str:
         for name, f in model.model_fields.items():
             lines.append(f"| `{name}` | {_type_name(f.annotation)} | {_default(f)} | "
                          f"{(f.description or '').replace('|', '/')} |")
-        if registry is not None:
+        if registry is ROBOTS:
             lines += ["", "`model` takes: " + ", ".join(
                 f"`{e.name}` (overrides: {_type_name(e.spec)})" for e in _builtin(registry)) + "."]
+        elif registry is SCHEMES:
+            lines += ["", "`scheme` takes: " + ", ".join(
+                f"`{e.name}` (params: {_type_name(e.spec)})" for e in _builtin(registry)) + "."]
         lines.append("")
     return "\n".join(lines)
 

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from ..registry import COMPOSERS, OBSTACLES, ROBOTS, TASKS
+from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
 from ..spec import (
     XY,
     FieldIssue,
@@ -157,7 +157,13 @@ class SafetySpec(Strict):
 
 
 class ControllerSpec(Strict):
-    """How the stack is composed into velocities (see nsb_velocity)."""
+    """How the stack is composed into velocities (see nsb_velocity), or which other scheme drives it."""
+
+    scheme: str = Field("nsb", description="Controller scheme, a registered name: nsb (this law), "
+                                           "weighted, competitive, cbf_qp, orca (baselines; "
+                                           "nsbcontrol.schemes).")
+    params: Any = Field(None, description="The scheme's parameters: the keys of its spec (WeightedSpec, "
+                                          "CompetitiveSpec, CbfQpSpec, OrcaSpec).")
 
     law: Literal["safe", "paper"] = Field(
         "safe", description="safe: the paper's stack with the safety layers below (default); paper: "
@@ -170,6 +176,17 @@ class ControllerSpec(Strict):
         None, description="Damped least squares: a fixed μ, or {mu, epsilon}; none by default.")
     path: Literal["fast", "dense"] = Field("fast", description="Closed forms (fast) or the generic SVD path (dense).")
     compiled: bool = Field(True, description="Compiled kernels for the obstacle tasks (false: the numpy reference).")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _scheme_params(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        scheme = data.get("scheme", "nsb")
+        if not isinstance(scheme, str) or scheme not in SCHEMES:
+            raise FieldIssue(("scheme",), SCHEMES.unknown(str(scheme)))
+        return {**data, "params": validate_spec(SCHEMES.get(scheme).spec, data.get("params") or {},
+                                                ("params",))}
 
     @model_validator(mode="after")
     def _known(self) -> ControllerSpec:
@@ -281,7 +298,7 @@ class Mission(Strict):
     obstacles: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] = Field(description="The task stack, highest priority first.")
     controller: ControllerSpec = Field(default_factory=ControllerSpec,  # type: ignore[arg-type]
-                                       description="Composition scheme and numerics.")
+                                       description="Controller scheme (NSB or a baseline), composition and numerics.")
     events: list[EventSpec] = Field(default_factory=list, description="Timed changes, in any order.")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="Thresholds of the run's metrics.")  # type: ignore[arg-type]
 

@@ -15,6 +15,7 @@ from ..mission.schema import EventSpec, Mission, ShapeSpec, TaskSpec
 from ..obstacles import Circle, Obstacle, Point
 from ..robots import RobotModel
 from ..safety import SafetyLayer, noise_margin
+from ..schemes import Scheme, SchemeContext, build_scheme
 from ..tasks import Task, TaskContext
 from ..tasks.body_barrier import BodyBarrier
 from ..tasks.escape import Escape
@@ -52,17 +53,22 @@ class MissionController:
         self._stack: list[Task] | None = None
         c = mission.controller
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
+        T = mission.timing.control_period
+        #: Another scheme than NSB (a baseline), or None for the NSB law.
+        self.scheme: Scheme | None = build_scheme(c.scheme, c.params, SchemeContext(
+            T, float(model.body_radius) if model is not None else 0.0,
+            float(getattr(model, "max_speed", np.inf))))
+        safe = c.law == "safe" and self.scheme is None     # the safe law's layers are NSB's
         #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
-        self.escape = Escape() if c.law == "safe" and c.safety.escape else None
+        self.escape = Escape() if safe and c.safety.escape else None
         # The safe law's layers on the bodies of ``model``, each None when switched off, without
         # a model or an obstacle task, or under the paper's law: the top level of the stack and
         # the check of the commands below it.
         self.barrier: BodyBarrier | None = None
         self.command_check: SafetyLayer | None = None
         avoidance = self._of_kind("obstacle_avoidance")
-        if model is not None and avoidance is not None and c.law == "safe":
+        if model is not None and avoidance is not None and safe:
             avoid_robots = bool(getattr(avoidance.spec, "avoid_robots", True))
-            T = mission.timing.control_period
             if c.safety.barrier:
                 self.barrier = BodyBarrier(model.body_radius, self.margin, T, (), avoid_robots,
                                            float(getattr(model, "max_speed", np.inf)))
@@ -207,6 +213,9 @@ class MissionController:
         act = self.active
         if len(act) == 0:
             return u, None
-        result = compose(self.stack(), points[act], t, self.composition, self.damping, self.path)
+        if self.scheme is not None:
+            result = self.scheme.compose(self.stack(), points[act], t, self.damping)
+        else:
+            result = compose(self.stack(), points[act], t, self.composition, self.damping, self.path)
         u[act] = result.velocity
         return u, result
