@@ -32,7 +32,7 @@ SEEDS = list(range(6))
 
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
-    return df.drop(columns=["wall_time"])
+    return df.drop(columns=["wall_time", "wall_per_step"])
 
 
 @pytest.fixture(scope="module")

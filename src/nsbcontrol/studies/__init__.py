@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 __all__ = ["Setting", "StudyResult", "Variant", "make_variants", "parse_seeds", "parse_set", "study",
            "wilson"]
 
-#: Columns that lead results.parquet, in this order (then the settings, the metrics, wall_time).
+#: Columns that lead results.parquet, in this order (then the settings, the metrics, the wall times).
 LEAD = ("variant", "seed", "success", "reason", "error")
 Progress = Callable[[int, int, int], None]
 
@@ -187,7 +187,8 @@ def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str
                         rows = fut.result()
                     except Exception as exc:   # e.g. the chunk's workers kept dying (KilledWorker)
                         rows = [{"variant": v.index, "seed": s, "success": False, "reason": "error",
-                                 "error": f"{type(exc).__name__}: {exc}", "wall_time": None} for s in sc]
+                                 "error": f"{type(exc).__name__}: {exc}", "wall_time": None,
+                                 "wall_per_step": None} for s in sc]
                     finished(v, rows)
     table = _table([done[(v.index, s)] for v in vs for s in seeds], vs, settings)
     stats = [_variant_stats(v, table[table["variant"] == v.index]) for v in vs]
@@ -216,8 +217,9 @@ def _table(rows: list[dict[str, Any]], vs: list[Variant], settings: list[Setting
         df[f"set.{s.path}"] = [values[int(k)] for k in df["variant"]]
     df = df.sort_values(["variant", "seed"], kind="stable").reset_index(drop=True)
     lead = [c for c in LEAD if c in df.columns] + [f"set.{s.path}" for s in settings]
-    rest = sorted(c for c in df.columns if c not in lead and c != "wall_time")
-    df = df[[*lead, *rest, "wall_time"]]
+    timing = [c for c in ("wall_time", "wall_per_step") if c in df.columns]
+    rest = sorted(c for c in df.columns if c not in lead and c not in timing)
+    df = df[[*lead, *rest, *timing]]
     df["success"] = df["success"].astype(bool)
     return df
 

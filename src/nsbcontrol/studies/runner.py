@@ -39,8 +39,10 @@ def metrics_row(result: SimulationResult) -> dict[str, Any]:
         "min_obstacle_clearance": None if mc is None else mc.value,
         "saturated_v": s.saturations.v / max(s.saturations.samples, 1),
         "saturated_omega": s.saturations.omega / max(s.saturations.samples, 1),
+        "saturated_v_count": s.saturations.v, "saturated_omega_count": s.saturations.omega,
         "failed_robots": len(s.failed),
     }
+    row["path_length"], row["control_effort"] = _path_and_effort(result)
     for k, ph in enumerate(s.phases):
         row[f"phase{k}_reached_at"] = ph.reached_at
         row[f"phase{k}_settling_time"] = ph.settling_time
@@ -48,6 +50,18 @@ def metrics_row(result: SimulationResult) -> dict[str, Any]:
         row[f"final_error.{name}"] = err
     row["fail_x"], row["fail_y"] = _failure_positions(result, ok)
     return row
+
+
+def _path_and_effort(result: SimulationResult) -> tuple[float, float]:
+    """The robots' mean path length (m, from the poses at the control rate) and the control effort
+    ``Σ_j Σ_i ‖u_ij‖ T`` (m: the distance the commanded point velocities ask for)."""
+    log = result.log
+    pose = log.pose if log.truth else log.measured
+    steps = np.diff(pose[:, :, :2], axis=0)
+    path = float(np.nansum(np.hypot(steps[..., 0], steps[..., 1]), axis=0).mean()) if len(steps) else 0.0
+    T = result.mission.timing.control_period
+    effort = float(np.nansum(np.hypot(log.u[..., 0], log.u[..., 1])) * T)
+    return path, effort
 
 
 def _failure_positions(result: SimulationResult, ok: bool) -> tuple[list[float], list[float]]:
@@ -76,8 +90,8 @@ def _failure_positions(result: SimulationResult, ok: bool) -> tuple[list[float],
 
 def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[dict[str, Any]]:
     """Simulate ``mission`` (plain data, as validated by the schema) at each seed; one row per run:
-    ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised) and
-    ``wall_time`` (s)."""
+    ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised),
+    ``wall_time`` (s) and ``wall_per_step`` (s per control step, the whole loop)."""
     base = parse_mission(mission, "study")
     rows = []
     for seed in seeds:
@@ -91,5 +105,7 @@ def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[d
             where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
             row.update({"success": False, "reason": "error", "error": f"{type(exc).__name__}: {exc}{where}"})
         row["wall_time"] = time.perf_counter() - t0
+        steps = round(base.duration / base.timing.control_period)
+        row["wall_per_step"] = row["wall_time"] / max(steps, 1)
         rows.append(row)
     return rows

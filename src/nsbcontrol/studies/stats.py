@@ -26,8 +26,10 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 #: The metrics summarised per variant by their median and 5th/95th percentiles.
-MAIN_METRICS = ("phase0_settling_time", "phase1_settling_time", "min_robot_distance",
-                "min_obstacle_clearance", "contact_depth", "intrusion_depth", "wall_time")
+MAIN_METRICS = ("phase0_reached_at", "phase1_reached_at", "phase0_settling_time", "phase1_settling_time",
+                "min_robot_distance", "min_obstacle_clearance", "contact_depth", "intrusion_depth",
+                "path_length", "control_effort", "saturated_v", "saturated_omega", "wall_time",
+                "wall_per_step")
 
 
 def describe(values: np.ndarray) -> dict[str, Any]:
