@@ -67,6 +67,17 @@ class Sensing(Strict):
     tracking_gain: Positive = Field(1.0, description="Gain pulling the robots to p_d in reference mode, 1/s.")
 
 
+def _by_registered_spec(data: Any, registry: Any, key: str, default: str, field: str) -> Any:
+    """``data[field]`` validated by the spec of the kind named by ``data[key]`` in ``registry``
+    (a robot model's overrides, a controller scheme's parameters)."""
+    if not isinstance(data, dict):
+        return data
+    name = data.get(key, default)
+    if not isinstance(name, str) or name not in registry:
+        raise FieldIssue((key,), registry.unknown(str(name)))
+    return {**data, field: validate_spec(registry.get(name).spec, data.get(field) or {}, (field,))}
+
+
 # -- robots -------------------------------------------------------------------------------------
 class RandomInitial(Strict):
     """Initial positions drawn uniformly in a box, at least min_spacing apart."""
@@ -105,13 +116,7 @@ class Robots(Strict):
     @model_validator(mode="before")
     @classmethod
     def _model_overrides(cls, data: Any) -> Any:
-        if not isinstance(data, dict):
-            return data
-        model = data.get("model", "khepera2")
-        if not isinstance(model, str) or model not in ROBOTS:
-            raise FieldIssue(("model",), ROBOTS.unknown(str(model)))
-        spec = ROBOTS.get(model).spec
-        return {**data, "overrides": validate_spec(spec, data.get("overrides") or {}, ("overrides",))}
+        return _by_registered_spec(data, ROBOTS, "model", "khepera2", "overrides")
 
     def build_model(self) -> Any:
         """The robot model: the registered preset with the overrides applied."""
@@ -180,13 +185,7 @@ class ControllerSpec(Strict):
     @model_validator(mode="before")
     @classmethod
     def _scheme_params(cls, data: Any) -> Any:
-        if not isinstance(data, dict):
-            return data
-        scheme = data.get("scheme", "nsb")
-        if not isinstance(scheme, str) or scheme not in SCHEMES:
-            raise FieldIssue(("scheme",), SCHEMES.unknown(str(scheme)))
-        return {**data, "params": validate_spec(SCHEMES.get(scheme).spec, data.get("params") or {},
-                                                ("params",))}
+        return _by_registered_spec(data, SCHEMES, "scheme", "nsb", "params")
 
     @model_validator(mode="after")
     def _known(self) -> ControllerSpec:
