@@ -26,18 +26,19 @@ import pandas as pd
 SCHEME = "set.controller.scheme"
 
 
-def _q(values: pd.Series, q: float) -> float:
+def _q(values: pd.Series, q: float) -> str:
+    """The q-th percentile of the finite values, s; — when none (no run got there)."""
     v = values.to_numpy(dtype=float, na_value=np.nan)
     v = v[np.isfinite(v)]
-    return float(np.percentile(v, q)) if v.size else float("nan")
+    return f"{np.percentile(v, q):.1f}" if v.size else "—"
 
 
 def table(study: Path) -> tuple[str, pd.DataFrame, list[dict]]:
     df = pd.read_parquet(study / "results.parquet")
     stats = {s["settings"].get("controller.scheme", s["label"]): s
              for s in json.loads((study / "study.json").read_text())["variants"]}
-    head = ("| scheme | success (95 % interval) | contact runs (deepest) | first formation, median / p95 "
-            "| second formation, median / p95 | path per robot | effort ∑‖u‖T | saturated v | "
+    head = ("| scheme | success (95 % interval) | contact runs (deepest) | first formation (from t = 0), median / p95 "
+            "| second formation (from its event), median / p95 | path per robot | effort ∑‖u‖T | saturated v | "
             "wall per step |")
     lines = [head, "|" + "---|" * 9]
     for scheme, rows in df.groupby(SCHEME, sort=False):
@@ -48,9 +49,9 @@ def table(study: Path) -> tuple[str, pd.DataFrame, list[dict]]:
         lines.append(
             f"| `{scheme}` | {s['successes']}/{s['runs']} = {100 * s['success_rate']:.1f} % "
             f"({100 * lo:.1f}–{100 * hi:.1f} %) | {int(contact.sum())} ({100 * depth:.1f} cm) | "
-            f"{_q(rows['phase0_reached_at'], 50):.1f} / {_q(rows['phase0_reached_at'], 95):.1f} s "
+            f"{_q(rows['phase0_reached_at'], 50)} / {_q(rows['phase0_reached_at'], 95)} s "
             f"({int(rows['phase0_reached_at'].notna().sum())} reached) | "
-            f"{_q(rows['phase1_settling_time'], 50):.1f} / {_q(rows['phase1_settling_time'], 95):.1f} s | "
+            f"{_q(rows['phase1_settling_time'], 50)} / {_q(rows['phase1_settling_time'], 95)} s | "
             f"{rows['path_length'].mean():.2f} m | {rows['control_effort'].mean():.1f} m | "
             f"{100 * rows['saturated_v'].mean():.1f} % | {1e3 * rows['wall_per_step'].median():.2f} ms |")
     return "\n".join(lines), df, list(stats.values())
@@ -67,14 +68,14 @@ def figure(df: pd.DataFrame, stats: list[dict], out: Path, title: str) -> None:
     a.errorbar(rate, y, xerr=np.maximum(0, [rate - lo, hi - rate]), fmt="o", color="k", capsize=4)
     a.set_xlim(0, 104)
     a.set_xlabel("success (%), 95 % Wilson interval")
-    a.set_yticks(y, [f"{k}" for k in schemes])
-    a.invert_yaxis()
     a.grid(alpha=0.3, axis="x")
     data = [df.loc[df[SCHEME] == k, "phase0_reached_at"].dropna().to_numpy() for k in schemes]
-    b.boxplot([d if d.size else [np.nan] for d in data], positions=y, vert=False, widths=0.5,
+    b.boxplot([d if d.size else [np.nan] for d in data], positions=y, orientation="horizontal", widths=0.5,
               whis=(5, 95), showfliers=False)
-    b.set_xlabel("time to the first formation (s), 5–95 % whiskers, runs that reached it")
+    b.set_xlabel("time to the first formation (s): runs that reached it, 5–95 %")
     b.grid(alpha=0.3, axis="x")
+    a.set_yticks(y, schemes)          # after the box plot, which sets its own ticks
+    a.set_ylim(len(schemes) - 0.5, -0.5)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -90,7 +91,7 @@ def main() -> None:
     print(text)
     if args.figure is not None:
         spec = json.loads((args.study / "study.json").read_text())
-        figure(df, stats, args.figure, f"{spec['mission']}: {spec['seeds']} seeds per scheme")
+        figure(df, stats, args.figure, f"{spec['mission']}: seeds {spec['seeds']}, {spec['runs']} runs")
 
 
 if __name__ == "__main__":

@@ -260,32 +260,32 @@ class CbfQp(Scheme):
         if avoid is None:
             return np.zeros((0, 2 * n)), np.zeros(0)
         D = self.D if self.D is not None else avoid.d
-        rows: list[FloatArray] = []
-        rhs: list[float] = []
-        if avoid.avoid_robots:
-            for i in range(n - 1):
-                e = p[i] - p[i + 1:]
-                close = np.flatnonzero(np.hypot(e[:, 0], e[:, 1]) < self.reach)
-                for k in close:
-                    j = i + 1 + int(k)
-                    g = np.zeros(2 * n)
-                    g[2 * i:2 * i + 2] = -2.0 * e[k]
-                    g[2 * j:2 * j + 2] = 2.0 * e[k]
-                    rows.append(g)
-                    rhs.append(self.gamma * float(e[k] @ e[k] - D * D) ** 3)
+        blocks: list[tuple[FloatArray, FloatArray]] = []
+        if avoid.avoid_robots and n > 1:
+            i, j = np.triu_indices(n, 1)
+            e = p[i] - p[j]
+            close = np.hypot(e[:, 0], e[:, 1]) < self.reach
+            i, j, e = i[close], j[close], e[close]
+            G = np.zeros((len(i), 2 * n))
+            k = np.arange(len(i))
+            for c in range(2):
+                G[k, 2 * i + c] = -2.0 * e[:, c]
+                G[k, 2 * j + c] = 2.0 * e[:, c]
+            blocks.append((G, self.gamma * ((e * e).sum(axis=1) - D * D) ** 3))
         if avoid.obstacles:
             if self._field is None or self._field[0] is not avoid.obstacles:
                 self._field = (avoid.obstacles, ObstacleField(avoid.obstacles))
             dist, nrm = self._field[1].distances_normals(p)
-            for i, k in zip(*np.nonzero(dist < self.reach), strict=True):
-                s = float(dist[i, k])
-                g = np.zeros(2 * n)
-                g[2 * i:2 * i + 2] = -2.0 * abs(s) * nrm[i, k]
-                rows.append(g)
-                rhs.append(self.gamma * (s * abs(s) - D * D) ** 3)
-        if not rows:
+            i, ob = np.nonzero(dist < self.reach)
+            s = dist[i, ob]
+            G = np.zeros((len(i), 2 * n))
+            k = np.arange(len(i))
+            for c in range(2):
+                G[k, 2 * i + c] = -2.0 * np.abs(s) * nrm[i, ob, c]
+            blocks.append((G, self.gamma * (s * np.abs(s) - D * D) ** 3))
+        if not blocks:
             return np.zeros((0, 2 * n)), np.zeros(0)
-        return np.array(rows), np.array(rhs)
+        return np.vstack([g for g, _ in blocks]), np.concatenate([h for _, h in blocks])
 
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
                    damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
