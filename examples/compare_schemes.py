@@ -26,8 +26,11 @@ import pandas as pd
 SCHEME = "set.controller.scheme"
 
 
-def _q(values: pd.Series, q: float) -> str:
-    """The q-th percentile of the finite values, s; — when none (no run got there)."""
+def _q(values: pd.Series | None, q: float) -> str:
+    """The q-th percentile of the finite values, s; — when none (no run got there, or the
+    mission has no such phase)."""
+    if values is None:
+        return "—"
     v = values.to_numpy(dtype=float, na_value=np.nan)
     v = v[np.isfinite(v)]
     return f"{np.percentile(v, q):.1f}" if v.size else "—"
@@ -37,9 +40,9 @@ def table(study: Path) -> tuple[str, pd.DataFrame, list[dict]]:
     df = pd.read_parquet(study / "results.parquet")
     stats = {s["settings"].get("controller.scheme", s["label"]): s
              for s in json.loads((study / "study.json").read_text())["variants"]}
-    head = ("| scheme | success (95 % interval) | contact runs (deepest) | first formation (from t = 0), median / p95 "
-            "| second formation (from its event), median / p95 | path per robot | effort ∑‖u‖T | saturated v | "
-            "wall per step |")
+    head = ("| scheme | success (95 % interval) | contact runs (deepest) "
+            "| first formation (from t = 0), median / p95 | second formation (from its event), median / p95 "
+            "| path per robot | effort ∑‖u‖T | saturated v | wall per step |")
     lines = [head, "|" + "---|" * 9]
     for scheme, rows in df.groupby(SCHEME, sort=False):
         s = stats[scheme]
@@ -51,7 +54,7 @@ def table(study: Path) -> tuple[str, pd.DataFrame, list[dict]]:
             f"({100 * lo:.1f}–{100 * hi:.1f} %) | {int(contact.sum())} ({100 * depth:.1f} cm) | "
             f"{_q(rows['phase0_reached_at'], 50)} / {_q(rows['phase0_reached_at'], 95)} s "
             f"({int(rows['phase0_reached_at'].notna().sum())} reached) | "
-            f"{_q(rows['phase1_settling_time'], 50)} / {_q(rows['phase1_settling_time'], 95)} s | "
+            f"{_q(rows.get('phase1_settling_time'), 50)} / {_q(rows.get('phase1_settling_time'), 95)} s | "
             f"{rows['path_length'].mean():.2f} m | {rows['control_effort'].mean():.1f} m | "
             f"{100 * rows['saturated_v'].mean():.1f} % | {1e3 * rows['wall_per_step'].median():.2f} ms |")
     return "\n".join(lines), df, list(stats.values())
