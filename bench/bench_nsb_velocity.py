@@ -7,7 +7,9 @@ avoidance tasks are active. Three columns are measured side by side in one run:
 * fast      — closed forms + the compiled obstacle kernel (the default);
 * numpy     — the same closed forms with the numpy reference obstacle path (compiled=False),
               the baseline that shows whether the compiled kernel pays;
-* dense     — the generic path: SVD pseudo-inverses of every level (where it fits).
+* dense     — the generic path: SVD pseudo-inverses of every level (where it fits);
+* orca      — one step of RVO2 (pyrvo, the ORCA that IR-SIM ships; with the ``orca`` extra) for the
+              same robots: the cost of a peer's collision-avoidance step, as a yardstick.
 
 With ``--neighbours``: the robot-neighbour search alone, side by side — all pairs, scipy's KD-tree
 (the baseline), the compiled cell grid on one thread and on threads — which sets the thresholds
@@ -32,6 +34,31 @@ from nsbcontrol.obstacles import Segment
 from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
 
 DENSE_MAX_N = 500
+ORCA_MAX_N = 10_000
+
+
+def orca_step(p: np.ndarray, preferred: np.ndarray, budget: float) -> float | None:
+    """Median time of one RVO2 step (set every agent's position and preferred velocity, step),
+    agents of radius d/2 = 0.08 m and the segment; None without pyrvo."""
+    try:
+        import pyrvo
+    except ImportError:
+        return None
+    sim = pyrvo.RVOSimulator(0.2, 1.0, 10, 2.0, 2.0, 0.08, 0.3)
+    for q in p:
+        sim.add_agent((float(q[0]), float(q[1])))
+    sim.add_obstacle([(0.45, 1.0), (0.75, 1.0)])
+    sim.process_obstacles()
+    rows = [(i, (float(q[0]), float(q[1])), (float(v[0]), float(v[1])))
+            for i, (q, v) in enumerate(zip(p, preferred, strict=True))]
+
+    def step() -> None:
+        for i, q, v in rows:
+            sim.set_agent_position(i, q)
+            sim.set_agent_pref_velocity(i, v)
+        sim.do_step()
+
+    return median_time(step, budget)
 
 
 def paper_stack(n: int, compiled: bool = True) -> list[Task]:
@@ -85,7 +112,8 @@ def neighbours(sizes: list[int], budget: float, rng: np.random.Generator) -> Non
         t_all = (median_time(partial(cands, none, none, True), budget) if n <= 20_000 else None)
 
         def on_grid(p: np.ndarray = p) -> object:
-            return cands(*_kernels._neighbours_serial(p, d), False)
+            ptr, idx = _kernels._neighbours_serial(p, d)
+            return cands(ptr, idx, False)
 
         t_on_grid = median_time(on_grid, budget)
 
@@ -110,8 +138,8 @@ def main() -> None:
     if args.neighbours:
         neighbours(args.sizes, args.budget, rng)
         return
-    head = ("n", "active", "fast", "numpy", "dense", "numpy/fast", "dense/fast")
-    widths = (8, 7, 12, 12, 12, 11, 11)
+    head = ("n", "active", "fast", "numpy", "dense", "orca", "numpy/fast", "dense/fast", "orca/fast")
+    widths = (8, 7, 12, 12, 12, 12, 11, 11, 10)
     print(" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True)))
     for n in args.sizes:
         p = positions(n, rng)
@@ -121,10 +149,12 @@ def main() -> None:
         t_numpy = median_time(partial(nsb_velocity, numpy_stack, p), args.budget)
         t_dense = (median_time(partial(nsb_velocity, fast_stack, p, path="dense"), args.budget)
                    if n <= DENSE_MAX_N else None)
+        t_orca = orca_step(p, nsb_velocity(fast_stack, p), args.budget) if n <= ORCA_MAX_N else None
         np.testing.assert_allclose(nsb_velocity(numpy_stack, p), nsb_velocity(fast_stack, p), atol=1e-9)
         ratio = f"{t_dense / t_fast:,.0f}×" if t_dense else "—"
+        orca = f"{t_orca / t_fast:,.0f}×" if t_orca else "—"
         print(f"{n:>8} {active:>7} {fmt(t_fast):>12} {fmt(t_numpy):>12} {fmt(t_dense):>12} "
-              f"{t_numpy / t_fast:>10.1f}× {ratio:>11}", flush=True)
+              f"{fmt(t_orca):>12} {t_numpy / t_fast:>10.1f}× {ratio:>11} {orca:>10}", flush=True)
 
 
 if __name__ == "__main__":
