@@ -152,7 +152,7 @@ def main() -> None:
         t_orca = orca_step(p, nsb_velocity(fast_stack, p), args.budget) if n <= ORCA_MAX_N else None
         np.testing.assert_allclose(nsb_velocity(numpy_stack, p), nsb_velocity(fast_stack, p), atol=1e-9)
         ratio = f"{t_dense / t_fast:,.0f}×" if t_dense else "—"
-        orca = f"{t_orca / t_fast:,.0f}×" if t_orca else "—"
+        orca = f"{t_orca / t_fast:,.1f}×" if t_orca else "—"
         print(f"{n:>8} {active:>7} {fmt(t_fast):>12} {fmt(t_numpy):>12} {fmt(t_dense):>12} "
               f"{fmt(t_orca):>12} {t_numpy / t_fast:>10.1f}× {ratio:>11} {orca:>10}", flush=True)
 
