@@ -353,3 +353,18 @@ def test_a_subclass_that_changes_its_level_is_not_fused() -> None:
     p = np.array([[0.0, 0.0], [1.0, 0.0]])
     plain = nsb_velocity([Barycenter((1.0, 1.0))], p)
     np.testing.assert_allclose(nsb_velocity([Slowed((1.0, 1.0))], p), 0.5 * plain)
+
+
+def test_a_report_read_later_is_of_the_positions_it_was_composed_at() -> None:
+    """compose() defers the report's velocities and contributions; moving the caller's array on
+    in place must not change them."""
+    rng = np.random.default_rng(9)
+    stack, p = random_case(rng, n=6)
+    eager = compose(stack, p.copy())
+    expected = [(lv.velocity.copy(), lv.contribution.copy(), lv.rank) for lv in eager.levels]
+    lazy = compose(stack, p)
+    p += 0.3                          # the caller moves on before reading the report
+    for lv, (vel, con, rank) in zip(lazy.levels, expected, strict=True):
+        np.testing.assert_array_equal(lv.velocity, vel)
+        np.testing.assert_array_equal(lv.contribution, con)
+        assert lv.rank == rank

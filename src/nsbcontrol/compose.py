@@ -80,9 +80,10 @@ class LevelReport:
     (eq. 6) or of the projected ``J_i N^A_{i−1}`` (strict). ``active`` are the active obstacle tasks
     of this level (an obstacle-avoidance task), by vehicle, closest first.
 
-    Built from a composer's :class:`Row`; the contribution (a product of the higher levels'
-    projectors, the costly part of a report) is computed when first read, so a control loop that
-    logs only the errors does not pay for it.
+    Built from a composer's :class:`Row`; the velocity, the contribution (a product of the higher
+    levels' projectors) and the rank are computed when first read, so a control loop that logs
+    only the errors does not pay for them (:func:`compose` works on its own copy of the
+    positions, so a caller that moves its array on still reads the report of where it was).
     """
 
     __slots__ = ("_contribution", "_rank", "_row", "_velocity", "active", "kind", "name", "sigma_tilde")
@@ -445,6 +446,8 @@ def compose(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
             composition: Composition = "nsb", damping: Damping | float | None = None,
             path: Path = "fast") -> CompositionResult:
     """Like :func:`nsb_velocity`, returning an inspectable :class:`CompositionResult`."""
+    if isinstance(positions, np.ndarray):
+        positions = positions.copy()      # the report's parts are computed later, from these
     p, out, damp = _run(stack, positions, t, composition, damping, path, report=True)
     n = len(p)
     levels = tuple(LevelReport(r) for r in out.rows)
