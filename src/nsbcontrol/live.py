@@ -299,9 +299,6 @@ class LiveRunner:
         duration = self.mission.duration if duration is None else min(duration, self.mission.duration)
         m = self.mission.model_copy(update={"duration": duration})
         steps = round(duration / self.T)
-        make_run_dir(self.out)
-        write_mission(self.mission, self.out / "mission.yaml",    # as given, not cut short
-                      f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n")
         log_path = self.out / "log.parquet"
         wall = time.perf_counter()
         done = 0
@@ -322,6 +319,11 @@ class LiveRunner:
         # the runner's handlers from the first word to a robot on: a signal during the start
         # checks ends the run as cleanly as one while the robots move
         with stop_on_signals() as stop:
+            # the folder once the handlers are in place: a signal from whoever saw it appear is
+            # the runner's to handle
+            make_run_dir(self.out)
+            write_mission(self.mission, self.out / "mission.yaml",    # as given, not cut short
+                          f"# Live run with nsbcontrol {__version__}: robots driven by ROBOTS.yaml.\n")
             if clock is None:
                 clock = WallClock(self.T, stop, source=self.io.time_source())
             try:
