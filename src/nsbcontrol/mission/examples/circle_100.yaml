@@ -1,7 +1,7 @@
 # A hundred point robots gather from a random scatter into a circle of 3 m radius: the scale case,
-# where robot–robot neighbours come from a KD-tree.
+# where robot–robot neighbours come from the compiled cell grid.
 name: circle_100
-description: 100 robots form a circle (KD-tree neighbours, O(n) closed forms).
+description: 100 robots form a circle (cell-grid neighbours, O(n) closed forms).
 duration: 60.0
 seed: 1
 robots:
