@@ -101,7 +101,7 @@ def test_one_robot_past_a_disc(scheme: str) -> None:
 
 
 def _built(name: str) -> Any:
-    return build_scheme(name, {}, SchemeContext(T, 0.04, np.inf))
+    return build_scheme(name, {}, SchemeContext(T, np.inf))
 
 
 @pytest.mark.parametrize("scheme", ["weighted", "competitive", "cbf_qp", "orca"])

@@ -8,6 +8,7 @@ robots costs a few microseconds here against ~250 µs of numpy call overhead (se
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -362,6 +363,32 @@ def neighbours(p: Array, r: float) -> tuple[Array, Array]:
     """:func:`_neighbours` for positions ``p`` (n, 2), on threads from :data:`PARALLEL_MIN` robots on."""
     kernel = _neighbours_threads if p.shape[0] >= PARALLEL_MIN else _neighbours_serial
     out: tuple[Array, Array] = kernel(p, float(r))
+    return out
+
+
+#: Teams of at least this many robots take their close pairs (:func:`close_pairs`) from the cell
+#: grid; smaller ones from every pair, which numpy checks faster than a grid is built.
+GRID_MIN_PAIRS = 64
+
+
+@functools.cache
+def all_pairs(n: int) -> Array:
+    """Every pair i < j of n robots (P, 2), ascending (read-only, made once per n)."""
+    out: Array = np.stack(np.triu_indices(n, 1), axis=1).astype(np.intp)
+    out.setflags(write=False)
+    return out
+
+
+def close_pairs(p: Array, r: float) -> Array:
+    """The pairs i < j (P, 2) of positions ``p`` (n, 2) at most ``r`` (m) apart, ascending."""
+    n = p.shape[0]
+    if n < GRID_MIN_PAIRS:
+        pairs = all_pairs(n)
+        gap = p[pairs[:, 0]] - p[pairs[:, 1]]
+        close: Array = pairs[np.hypot(gap[:, 0], gap[:, 1]) <= r]
+        return close
+    ptr, idx = neighbours(np.ascontiguousarray(p, dtype=np.float64), r)
+    out: Array = pairs_from_lists(ptr, idx)
     return out
 
 

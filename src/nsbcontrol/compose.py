@@ -20,7 +20,7 @@ from . import _validate as v
 from .errors import ArgumentError, CompositionError
 from .linalg import Damping, as_damping, pinv, stacked_rank
 from .registry import COMPOSERS, RegistryError
-from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, LevelDetails, Task
+from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, LevelDetails, Task, resolved
 
 FloatArray = NDArray[np.float64]
 
@@ -101,22 +101,19 @@ class LevelReport:
     @property
     def rank(self) -> int:
         if self._rank is None:
-            r = self._row.rank
-            self._rank = int(r() if callable(r) else r)
+            self._rank = int(resolved(self._row.rank))
         return self._rank
 
     @property
     def velocity(self) -> FloatArray:
         if self._velocity is None:
-            v = self._row.velocity
-            self._velocity = _readonly((v() if callable(v) else v).reshape(-1, 2))
+            self._velocity = _readonly(resolved(self._row.velocity).reshape(-1, 2))
         return self._velocity
 
     @property
     def contribution(self) -> FloatArray:
         if self._contribution is None:
-            c = self._row.contribution
-            self._contribution = _readonly((c() if callable(c) else c).reshape(-1, 2))
+            self._contribution = _readonly(resolved(self._row.contribution).reshape(-1, 2))
         return self._contribution
 
     @property

@@ -31,8 +31,6 @@ FloatArray = NDArray[np.float64]
 
 #: Linear-speed factors the command check tries, in order, before turning in place.
 SLOWDOWN = (0.5, 0.25, 0.0)
-#: From this many robots on, the robot pairs to check come from a cell grid instead of all pairs.
-GRID_MIN_ROBOTS = 64
 #: Inside the margin a robot may only move away, by at least this much per period, m.
 RETREAT = 0.001
 
@@ -63,14 +61,9 @@ class SafetyLayer:
         K, n = paths.shape[:2]
         pairs = np.zeros((0, 2), dtype=np.intp)
         if self.avoid_robots and n > 1:
-            if n < GRID_MIN_ROBOTS:
-                pairs = np.stack(np.triu_indices(n, 1), axis=1)
-            else:
-                # only pairs that the paths' travel can bring within contact + margin
-                travel = float(np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max())
-                reach = 2 * self.radius + self.margin + 2 * travel + RETREAT
-                ptr, idx = _kernels.neighbours(np.ascontiguousarray(paths[0]), reach)
-                pairs = _kernels.pairs_from_lists(ptr, idx)
+            # only pairs that the paths' travel can bring within contact + margin
+            travel = float(np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max())
+            pairs = _kernels.close_pairs(paths[0], 2 * self.radius + self.margin + 2 * travel + RETREAT)
         d = paths[:, pairs[:, 0]] - paths[:, pairs[:, 1]]
         pair = np.hypot(d[..., 0], d[..., 1])
         obst = np.full((K, n), np.inf)

@@ -27,8 +27,9 @@ distance ``d`` and ``avoid_robots`` say what must be avoided.
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -36,7 +37,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
-from .compose import CompositionResult, LevelReport, Row, nsb_velocity
+from . import _kernels
+from .compose import CompositionResult, LevelReport, Row, compose, nsb_velocity
 from .errors import MissionError, NSBError
 from .linalg import Damping
 from .obstacles import Circle, Obstacle, ObstacleField, Point, Polygon, Polyline, Segment
@@ -45,17 +47,18 @@ from .spec import NonNegative, Positive, Strict, validate_spec
 from .tasks import ObstacleAvoidance, Task
 
 FloatArray = NDArray[np.float64]
+#: What a scheme gives as the tasks' contributions: the arrays, or a function computing them.
+Parts = list[FloatArray] | Callable[[], list[FloatArray]]
 
 __all__ = ["CbfQp", "Competitive", "Orca", "Scheme", "SchemeContext", "Weighted"]
 
 
 @dataclass(frozen=True)
 class SchemeContext:
-    """What a scheme is built with besides its parameters: the control period T (s), the robots'
-    body radius (m) and top speed (m/s)."""
+    """What a scheme is built with besides its parameters: the control period T (s) and the
+    robots' top speed (m/s)."""
 
     period: float
-    body_radius: float
     max_speed: float = np.inf
 
 
@@ -73,28 +76,36 @@ class Scheme(ABC):
 
     @abstractmethod
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
-                   damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
-        """Point velocities (n, 2) and each task's contribution to them (n, 2), stack order."""
+                   damping: Damping | None) -> tuple[FloatArray, Parts]:
+        """Point velocities (n, 2) and each task's contribution to them (n, 2), stack order — or
+        a function giving those, when they cost more than the velocities (read by reports only)."""
 
     def compose(self, stack: Sequence[Task], p: FloatArray, t: float,
                 damping: Damping | None = None) -> CompositionResult:
         """The velocities and a report of the tasks (their own velocities, errors and active
         obstacles) in the form the log and the summary read for NSB."""
         tasks = list(stack)
-        u, contributions = self.velocities(tasks, p, t, damping)
-        rows = [_row(task, p, t, damping, c) for task, c in zip(tasks, contributions, strict=True)]
+        u, parts = self.velocities(tasks, p, t, damping)
+        every = functools.cache(parts) if callable(parts) else (lambda: parts)
+        rows = [_row(task, p, t, damping, _part(every, k)) for k, task in enumerate(tasks)]
         active = tuple(a for r in rows for a in r.active)
         return CompositionResult(u, tuple(LevelReport(r) for r in rows), active, self.kind, "scheme", t,
                                  damping)
 
 
-def _row(task: Task, p: FloatArray, t: float, damping: Damping | None, contribution: FloatArray) -> Row:
-    """A task's report row: its own velocity (computed when read), error and active obstacles."""
+def _part(every: Callable[[], list[FloatArray]], k: int) -> Callable[[], FloatArray]:
+    return lambda: every()[k].reshape(-1)
+
+
+def _row(task: Task, p: FloatArray, t: float, damping: Damping | None,
+         contribution: Callable[[], FloatArray]) -> Row:
+    """A task's report row: its error and active obstacles; its own velocity, contribution and
+    rank computed when read."""
     if isinstance(task, ObstacleAvoidance):
         c = task.candidates(p)      # every obstacle within d
-        return Row(task, lambda: task.velocity(p, t, damping), contribution.reshape(-1),
+        return Row(task, lambda: task.velocity(p, t, damping), contribution,
                    task.d - c.distance, lambda: task.rank(p), task.report_active(c))
-    return Row(task, lambda: task.velocity(p, t, damping), contribution.reshape(-1),
+    return Row(task, lambda: task.velocity(p, t, damping), contribution,
                np.asarray(task.sigma_tilde(p, t)), lambda: task.rank(p), ())
 
 
@@ -126,18 +137,12 @@ class NsbSpec(Strict):
     """No parameters here: NSB's options are the controller's own keys (law, safety, composition, …)."""
 
 
-class Nsb:
-    """The project's law; the mission controller composes it itself (with its safety layers)."""
-
-    kind = "nsb"
-    Spec = NsbSpec
-
-    @classmethod
-    def from_spec(cls, spec: NsbSpec, ctx: SchemeContext) -> None:
-        return None
+def _nsb(spec: NsbSpec, ctx: SchemeContext) -> None:
+    """The null-space-based law: the mission controller composes it itself, with its safety layers."""
+    return None
 
 
-SCHEMES.add("nsb", NsbSpec, Nsb.from_spec, Nsb,
+SCHEMES.add("nsb", NsbSpec, _nsb, _nsb,
             "The null-space-based law (the paper's eq. 6, with the safe law's layers by default).")
 
 
@@ -163,7 +168,7 @@ class Weighted(Scheme):
         return cls(spec.weights)
 
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
-                   damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
+                   damping: Damping | None) -> tuple[FloatArray, Parts]:
         unknown = sorted(set(self.weights) - {task.name for task in stack})
         if unknown:
             raise MissionError(f"weights for {unknown}, which are not tasks of the stack "
@@ -196,7 +201,7 @@ class Competitive(Scheme):
         return cls(spec.threshold)
 
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
-                   damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
+                   damping: Damping | None) -> tuple[FloatArray, Parts]:
         n = len(p)
         free = np.ones(n, dtype=bool)        # robots whose behaviour is not chosen yet
         u = np.zeros((n, 2))
@@ -233,7 +238,7 @@ class CbfQp(Scheme):
     """``min ‖u − û‖²`` s.t. ``−2 (p_i − p_j)ᵀ (u_i − u_j) ≤ γ h_ij³`` for every pair within
     ``reach`` and ``−2 |σ_o| r̂ᵀ u_i ≤ γ h_io³`` for every obstacle within ``reach``, where û is
     eq. (6) over the goal tasks limited to the robots' top speed. An infeasible or failed QP stops
-    every robot (the conservative answer; counted in :attr:`failures`)."""
+    every robot (the conservative answer)."""
 
     kind = "cbf_qp"
     Spec = CbfQpSpec
@@ -247,7 +252,6 @@ class CbfQp(Scheme):
                                f"{', '.join(qpsolvers.available_solvers)}", field="controller.params.solver")
         self.gamma, self.D, self.reach = float(barrier_gain), safety_distance, float(reach)
         self.solver, self.max_speed = solver, float(max_speed)
-        self.failures = 0
         self._field: tuple[tuple[Obstacle, ...], ObstacleField] | None = None
 
     @classmethod
@@ -262,10 +266,10 @@ class CbfQp(Scheme):
         D = self.D if self.D is not None else avoid.d
         blocks: list[tuple[FloatArray, FloatArray]] = []
         if avoid.avoid_robots and n > 1:
-            i, j = np.triu_indices(n, 1)
-            e = p[i] - p[j]
-            close = np.hypot(e[:, 0], e[:, 1]) < self.reach
-            i, j, e = i[close], j[close], e[close]
+            pairs = _kernels.close_pairs(p, self.reach)
+            e = p[pairs[:, 0]] - p[pairs[:, 1]]
+            close = np.hypot(e[:, 0], e[:, 1]) < self.reach      # strictly closer than reach
+            i, j, e = pairs[close, 0], pairs[close, 1], e[close]
             G = np.zeros((len(i), 2 * n))
             k = np.arange(len(i))
             for c in range(2):
@@ -288,7 +292,7 @@ class CbfQp(Scheme):
         return np.vstack([g for g, _ in blocks]), np.concatenate([h for _, h in blocks])
 
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
-                   damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
+                   damping: Damping | None) -> tuple[FloatArray, Parts]:
         import qpsolvers
 
         goals, avoid = _split(stack)
@@ -299,18 +303,16 @@ class CbfQp(Scheme):
             n2 = 2 * len(p)
             x = qpsolvers.solve_qp(2.0 * np.eye(n2), -2.0 * nominal.reshape(-1), G, h, solver=self.solver)
             if x is None or not np.all(np.isfinite(x)):
-                self.failures += 1
                 x = np.zeros(n2)
             u = np.asarray(x, dtype=np.float64).reshape(-1, 2)
-        return u, _goal_parts(stack, goals, p, t, damping, nominal, u)
+        return u, lambda: _goal_parts(stack, goals, p, t, damping, nominal, u)
 
 
 def _goal_parts(stack: list[Task], goals: list[Task], p: FloatArray, t: float, damping: Damping | None,
                 nominal: FloatArray, u: FloatArray) -> list[FloatArray]:
     """Contributions of a filtered scheme: the goal tasks' eq.-6 contributions to the nominal
-    velocity (scaled as the speed limit scaled it), and the filter's change on the obstacle task."""
-    from .compose import compose
-
+    velocity (scaled as the speed limit scaled it), and the filter's change on the obstacle task.
+    It composes the goal tasks once more, level by level: a report's price, not a step's."""
     parts = {id(task): np.zeros_like(p) for task in stack}
     if goals:
         raw = compose(goals, p, t, damping=damping)
@@ -389,7 +391,7 @@ class Orca(Scheme):
         return sim
 
     def velocities(self, stack: list[Task], p: FloatArray, t: float,
-                   damping: Damping | None) -> tuple[FloatArray, list[FloatArray]]:
+                   damping: Damping | None) -> tuple[FloatArray, Parts]:
         goals, avoid = _split(stack)
         nominal = _nominal(goals, p, t, damping, self.max_speed)
         sim = self._simulator(len(p), avoid)
@@ -400,7 +402,7 @@ class Orca(Scheme):
         sim.do_step()
         u = np.array([sim.get_agent_velocity(i).to_tuple() for i in range(len(p))], dtype=np.float64)
         self._last = u
-        return u, _goal_parts(stack, goals, p, t, damping, nominal, u)
+        return u, lambda: _goal_parts(stack, goals, p, t, damping, nominal, u)
 
 
 def orca_polygons(ob: Obstacle, margin: float) -> list[FloatArray]:

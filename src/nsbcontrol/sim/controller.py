@@ -56,8 +56,7 @@ class MissionController:
         T = mission.timing.control_period
         #: Another scheme than NSB (a baseline), or None for the NSB law.
         self.scheme: Scheme | None = build_scheme(c.scheme, c.params, SchemeContext(
-            T, float(model.body_radius) if model is not None else 0.0,
-            float(getattr(model, "max_speed", np.inf))))
+            T, float(getattr(model, "max_speed", np.inf))))
         safe = c.law == "safe" and self.scheme is None     # the safe law's layers are NSB's
         #: The trap escapes of the safe law (their latches outlive a rebuilt stack).
         self.escape = Escape() if safe and c.safety.escape else None

@@ -14,8 +14,8 @@ from ..obstacles import Obstacle, ObstacleField
 FloatArray = NDArray[np.float64]
 
 _NO_CODES = np.zeros(0, dtype=np.intp)
-#: Up to this many robots, pair distances are computed densely; beyond, from a cell grid at every step.
-DENSE_PAIRS_MAX = 64
+#: Up to this many robots, every pair is watched; beyond, the pairs a cell grid finds for each block.
+DENSE_PAIRS_MAX = _kernels.GRID_MIN_PAIRS
 
 
 class _Episodes:
@@ -90,7 +90,7 @@ class SafetyMonitor:
         self.obstacle_contacts = _Episodes("robot_obstacle", max(n, len(obstacles)))
         self.robot_intrusions = _Episodes("robots", n)
         self.obstacle_intrusions = _Episodes("robot_obstacle", max(n, len(obstacles)))
-        self._pairs = np.stack(np.triu_indices(n, 1), axis=1) if n <= DENSE_PAIRS_MAX else None
+        self._pairs = _kernels.all_pairs(n) if n <= DENSE_PAIRS_MAX else None
         self._field = ObstacleField(obstacles)
         ri, oi = np.meshgrid(np.arange(n), np.arange(len(obstacles)), indexing="ij")
         self._robot_obstacle = np.stack([ri.ravel(), oi.ravel()], axis=1)
@@ -127,8 +127,7 @@ class SafetyMonitor:
         cell grid at its first sample grown by twice the farthest travel in it."""
         reach = max(2 * self.r, self.d or 0.0)
         travel = float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
-        pairs = _kernels.pairs_from_lists(*_kernels.neighbours(np.ascontiguousarray(xy[0]),
-                                                                reach + 2 * travel))
+        pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
         gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
         dist = np.hypot(gap[..., 0], gap[..., 1])                              # (S, P)
         closest, pair, t = np.inf, (-1, -1), t0

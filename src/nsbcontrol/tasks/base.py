@@ -17,7 +17,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,11 @@ class ActiveObstacle:
     order: int
 
 
+def resolved(value: T | Callable[[], T]) -> T:
+    """A value given as itself or as a function of nothing that computes it (a lazy report part)."""
+    return value() if callable(value) else value
+
+
 class LevelDetails:
     """What a :class:`Level` knows beyond its output, computed only when a report asks.
 
@@ -154,14 +160,12 @@ class LevelDetails:
 
     @property
     def velocity(self) -> FloatArray:
-        if callable(self._velocity):
-            self._velocity = self._velocity()
+        self._velocity = resolved(self._velocity)
         return self._velocity
 
     @property
     def rank(self) -> int:
-        if callable(self._rank):
-            self._rank = self._rank()
+        self._rank = resolved(self._rank)
         return self._rank
 
 

@@ -272,16 +272,12 @@ class BodyBarrier(SetBasedTask):
         return err[err > 0.0]
 
 
-#: From this many robots on, robot pairs come from a cell grid instead of the full distance matrix.
-GRID_MIN_ROBOTS = 64
-
-
 def _robot_pairs(c: FloatArray, others: FloatArray, reach: float) -> tuple[
         NDArray[np.intp], NDArray[np.intp], FloatArray, FloatArray]:
     """Ordered pairs (i, j ≠ i) of centres ``c`` (n, 2) with ``others[j]`` closer than ``reach``
     (m), by i then j: indices, ``c[i] − others[j]`` and its norm."""
     n = len(c)
-    if n >= GRID_MIN_ROBOTS and others is c and np.isfinite(reach):
+    if n >= _kernels.GRID_MIN_PAIRS and others is c and np.isfinite(reach):
         ptr, idx = _kernels.neighbours(np.ascontiguousarray(c), reach)
         i_idx = np.repeat(np.arange(n, dtype=np.intp), np.diff(ptr))    # lists ascending: by i, j
         j_idx = idx.astype(np.intp)
