@@ -73,6 +73,17 @@ def test_position_counters_follow_the_wheels(emu: KheperaEmulator) -> None:
     k.set_speed(5, 5)
     assert wait_until(lambda: emu.pose[0] - x0 > 0.02)
     k.stop()
+    # the wheels' lag lets the robot coast after the stop: compare once it stands still (on a busy
+    # machine the pose is read long enough after the counters for the coasting to show)
+    last = [emu.pose]
+
+    def standing() -> bool:
+        now = emu.pose
+        still = bool(np.hypot(*(now[:2] - last[0][:2])) < 1e-7)
+        last[0] = now
+        return still
+
+    assert wait_until(standing)
     left, right = k.read_position()
     travelled = np.hypot(*(emu.pose[:2] - [0.1, 0.2]))
     assert left == right
