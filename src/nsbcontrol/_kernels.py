@@ -186,38 +186,16 @@ def _before(d1, k1, d2, k2):
     return d1 < d2 or (d1 == d2 and k1 < k2)
 
 
-@njit(cache=True, nogil=True)
-def _avoid_serial(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                  nbr_idx, all_pairs):
-    # a call, not an inlined copy: the candidates kernel is compiled once for every caller
-    ints, flts, vptr = _candidates_serial(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
-                                          nbr_idx, all_pairs)
-    out = w.copy()
-    _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, False, True)
-    return ints, flts, out
-
-
-@njit(cache=True, nogil=True, parallel=True)
-def _avoid_threads(p, w, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                   nbr_idx, all_pairs):
-    ints, flts, vptr = _candidates_threads(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
-                                           nbr_idx, all_pairs)
-    out = w.copy()
-    _nest_into(out, ints, flts, vptr, d, lam, speed, advancing, False, True)
-    return ints, flts, out
-
-
 def avoid(p: Array, w: Array, d: float, lam: float, speed: float, advancing: bool, shapes: Array,
           params: Array, edges: Array, avoid_robots: bool, nbr_ptr: Array, nbr_idx: Array,
           all_pairs: bool) -> tuple[Array, Array, Array]:
-    """:func:`candidates` then :func:`nest` in one call (the control loop's path).
+    """:func:`candidates` then :func:`nest` of ``w`` (n, 2) (the control loop's path).
 
     Returns (ints, floats, w_out); ``ints[:, 4]`` is the active flag.
     """
-    kernel = _avoid_threads if p.shape[0] >= PARALLEL_MIN else _avoid_serial
-    out: tuple[Array, Array, Array] = kernel(p, w, d, lam, speed, advancing, shapes, params, edges,
-                                             avoid_robots, nbr_ptr, nbr_idx, all_pairs)
-    return out
+    ints, flts, _ = candidates(p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+    out: Array = nest(w, ints, flts, d, lam, speed, advancing, False, True)
+    return ints, flts, out
 
 
 @njit(cache=True, nogil=True)
@@ -478,6 +456,16 @@ def vehicle_rank(vehicle, normal, tol):
 FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
 
 
+@njit(nogil=True, inline="always")
+def _mean(a):
+    """The mean row (x, y) of ``a`` (n, 2), summed in order (one call per level, not per robot)."""
+    sx, sy = 0.0, 0.0
+    for i in range(a.shape[0]):
+        sx += a[i, 0]
+        sy += a[i, 1]
+    return sx / a.shape[0], sy / a.shape[0]
+
+
 @njit(inline="always")
 def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
           nbr_ptr, nbr_idx, all_pairs, threads):
@@ -490,12 +478,7 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
     * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
     """
     n = p.shape[0]
-    mx, my = 0.0, 0.0
-    for i in range(n):
-        mx += p[i, 0]
-        my += p[i, 1]
-    mx /= n
-    my /= n
+    mx, my = _mean(p)
     w = np.zeros((n, 2))
     for L in range(codes.shape[0] - 1, -1, -1):
         code = codes[L]
@@ -508,12 +491,7 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
                                                       nbr_ptr, nbr_idx, all_pairs)
             _nest_into(w, ints, flts, vptr, d, lam, speed, advancing, False, True)
             continue
-        wx, wy = 0.0, 0.0
-        for i in range(n):
-            wx += w[i, 0]
-            wy += w[i, 1]
-        wx /= n
-        wy /= n
+        wx, wy = _mean(w)
         if code == FOLD_BARYCENTER:
             f = scal[L, 6]
             ex = f * (scal[L, 2] + scal[L, 4] * (scal[L, 0] - mx)) - wx
@@ -565,14 +543,12 @@ def warm_up(threads: bool = False) -> None:
     none = np.zeros(1, dtype=np.intp)
     codes = np.array([FOLD_AVOID, FOLD_BARYCENTER, FOLD_FORMATION], dtype=np.intp)
     scal = np.zeros((3, 7))
-    variants = [(_candidates_serial, _avoid_serial, _neighbours_serial, _distances_serial, _fold_serial)]
+    variants = [(_candidates_serial, _neighbours_serial, _distances_serial, _fold_serial)]
     if threads:
-        variants.append((_candidates_threads, _avoid_threads, _neighbours_threads, _distances_threads,
-                         _fold_threads))
-    for cand, avo, near, dist, fld in variants:
+        variants.append((_candidates_threads, _neighbours_threads, _distances_threads, _fold_threads))
+    for cand, near, dist, fld in variants:
         ptr, idx = near(p, 0.1)
         ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
-        avo(p, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
         dist(p, shapes, params, edges, False)
         fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
     nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
