@@ -108,6 +108,148 @@ def test_spinning_formation_is_held_without_lag() -> None:
     np.testing.assert_allclose(p - p.mean(axis=0), expected, atol=5e-3)
 
 
+@pytest.mark.parametrize("spec", TRAJECTORIES, ids=lambda s: next(iter(s)))
+def test_trajectory_heading_is_the_direction_of_its_rate(spec: dict) -> None:  # type: ignore[type-arg]
+    """φ(t) is the direction of ṙ(t) wherever the reference moves, φ̇ the derivative of φ (finite
+    differences of the unwrapped angle, away from the waypoints' corners); where the reference
+    stands still it keeps the direction it last moved in (before any motion: the first)."""
+    traj = TrajectorySpec.model_validate(spec)
+    _, rate = traj.reference()
+    heading = traj.heading()
+    kinks = {0.0, 1.0, 4.0, 9.0}
+    for t in np.linspace(0.3, 15.0, 41):
+        phi, phi_dot = heading(t)
+        v = rate(t)
+        if np.hypot(*v) > 1e-9:
+            assert np.cos(phi - np.arctan2(v[1], v[0])) == pytest.approx(1.0, abs=1e-12)
+        if any(abs(t - k) < 1e-3 for k in kinks):
+            continue
+        h = 1e-6
+        step = np.angle(np.exp(1j * (heading(t + h)[0] - heading(t - h)[0])))
+        assert phi_dot == pytest.approx(step / (2 * h), abs=1e-6)
+    if "waypoints" in spec:        # held after the last row: the last segment's direction
+        assert heading(20.0)[0] == pytest.approx(np.pi)
+    if "line" in spec:             # before t0 it stands still, heading where it will go
+        assert heading(0.0)[0] == pytest.approx(np.arctan2(-0.2, 0.3))
+    held = TrajectorySpec.model_validate({"waypoints": [[0, 1, 1], [5, 1, 1], [9, 1, 3], [12, 1, 3]]}).heading()
+    assert [held(t)[0] for t in (2.0, 7.0, 10.0, 30.0)] == pytest.approx([np.pi / 2] * 4)
+
+
+def test_formation_aligned_with_its_path_faces_where_it_goes() -> None:
+    """align_with_path: σ_f,d(t) = R(φ(t)) o with φ the path's direction. The desired rate equals
+    the finite difference of σ_f,d; in the shipped convoy the column, once formed, lies along the
+    direction the target moves (computed here from finite differences of the lemniscate)."""
+    from nsbcontrol.tasks import RigidFormation, Task
+
+    m = load_example("convoy")
+    path = m.tasks[1].spec.path()
+    assert path is not None
+    r, _ = path.reference()
+    task = RigidFormation(formations.line(5, 0.2), gain=0.6, orientation=path.heading())
+    rng = np.random.default_rng(4)
+    for t in (12.0, 47.5, 90.0, 131.0):
+        h = 1e-6
+        fd = (task.desired(t + h).sigma_d - task.desired(t - h).sigma_d) / (2 * h)
+        np.testing.assert_allclose(task.desired(t).sigma_d_dot, fd, atol=1e-6)
+        p = rng.uniform(-1, 1, (5, 2))
+        np.testing.assert_allclose(task.velocity(p, t), Task.velocity(task, p, t), atol=1e-12)
+    res = simulate(m)
+    formed = res.summary.phases[0].reached_at
+    assert formed is not None
+    worst = 0.0
+    for j in np.flatnonzero(res.log.t > formed + 5.0):
+        t = float(res.log.t[j])
+        v = (r(t + 1e-4) - r(t - 1e-4)) / 2e-4
+        a = np.arctan2(v[1], v[0])
+        expected = formations.line(5, 0.2) @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+        p = model_points(m, res.log.pose[j])
+        worst = max(worst, float(np.abs(p - p.mean(axis=0) - expected).max()))
+    assert worst < 0.03
+
+
+def model_points(m, poses):  # type: ignore[no-untyped-def]
+    return m.robots.build_model().control_points(poses)
+
+
+# -- heading sector -----------------------------------------------------------------------------
+def test_heading_row_is_the_unicycles_turn_rate() -> None:
+    """For the point ℓ ahead of the axle, J_i u equals the ω the unicycle's point_ahead controller
+    turns at for that u (its own closed form), and σ is the heading off the sector's centre."""
+    from nsbcontrol.robots.unicycle import Unicycle
+    from nsbcontrol.tasks import HeadingSector
+
+    rng = np.random.default_rng(8)
+    model = Unicycle(heading_controller="point_ahead", look_ahead=0.03)
+    poses = np.c_[rng.uniform(-1, 1, (6, 2)), rng.uniform(-3, 3, 6)]
+    task = HeadingSector(0.4, 0.6)
+    task.observe_poses(poses)
+    p = model.control_points(poses)
+    u = rng.uniform(-0.1, 0.1, (6, 2))
+    _, omega = model.body_velocity(poses, u)
+    np.testing.assert_allclose(task.jacobian(p) @ u.reshape(-1), omega, atol=1e-12)
+    np.testing.assert_allclose(task.sigma(p), np.angle(np.exp(1j * (poses[:, 2] - 0.4))), atol=1e-12)
+
+
+def _turning_robot(sector: bool, anticipates: bool = True):  # type: ignore[no-untyped-def]
+    from nsbcontrol.tasks import HeadingSector
+
+    tasks = [{"barycenter": {"target": [-0.5, 0.8], "gain": 0.5}}]
+    if sector:
+        tasks.insert(0, {"heading_sector": {"half_width_deg": 35.0, "gain": 2.0}})
+    m = _mission(duration=20.0, tasks=tasks,
+                 timing={"physics_step": 0.005, "measurement_period": 0.05, "control_period": 0.2},
+                 robots={"model": "khepera2", "count": 1, "overrides": {"heading_controller": "point_ahead"},
+                         "initial": {"poses": [[0.0, 0.0, 0.0]]}})
+    old = HeadingSector.anticipates
+    HeadingSector.anticipates = anticipates
+    try:
+        return simulate(m).log.pose[:, 0]
+    finally:
+        HeadingSector.anticipates = old
+
+
+def test_heading_sector_holds_a_turning_robot_without_overshoot() -> None:
+    """A goal at 120° makes the robot turn at its top rate (π rad/s: 36° per 0.2 s period). Free, it
+    turns past 90°. Held, a command turns it towards the side at most λ times its angle to the side
+    as measured, and the measurement is up to a = 50 ms old, so it can pass the side by at most
+    λ a × (the sector's width, 70°) = 7°; rows that only act at the side (no anticipation) let a
+    whole period of turning through first. The goal lies outside the sector's double cone, so the
+    held robot cannot reach it (docs/behaviours.md, Headings)."""
+    assert np.rad2deg(_turning_robot(False)[:, 2]).max() > 90.0
+    poses = _turning_robot(True)
+    held = np.rad2deg(poses[:, 2])
+    assert 34.0 < held.max() <= 35.0 + 2.0 * 0.05 * 70.0
+    assert np.rad2deg(_turning_robot(True, anticipates=False)[:, 2]).max() > 35.0 + 15.0
+    # at the side the point ahead can only move along the heading: the robot stops where the goal
+    # is square to its heading, far from it (a goal outside the sector's double cone)
+    x, y, th = poses[-1]
+    h = np.array([np.cos(th), np.sin(th)])
+    to_goal = np.array([-0.5, 0.8]) - (np.array([x, y]) + 0.02 * h)
+    assert abs(to_goal @ h) / np.linalg.norm(to_goal) < 0.01
+    assert np.linalg.norm(to_goal) > 0.5
+
+
+def test_sweep_inverts_its_line_with_headings_in_the_sector() -> None:
+    """The shipped sweep: free, the robots turn far off +x to cross each other; with the sector
+    (and no barrier above it: the paper's law) they stay within 45° plus the bound of the test above
+    (λ a × 90° with a = 60 ms), and the line still inverts. Under the safe law the barrier on top
+    may turn a robot further while it keeps two apart; the paper's law has none, and robots may
+    touch (docs/behaviours.md, Headings)."""
+    base = load_example("sweep").model_dump(mode="json", exclude_none=True)
+    runs = {}
+    for label, keep in (("held", True), ("free", False)):
+        d = {**base, "controller": {"law": "paper"},
+             "tasks": [t for t in base["tasks"] if keep or "heading_sector" not in t]}
+        m = parse_mission(d)
+        runs[label] = (m, simulate(m))
+    free = np.abs(np.rad2deg(runs["free"][1].log.pose[:, :, 2])).max()
+    m, res = runs["held"]
+    held = np.abs(np.rad2deg(res.log.pose[:, :, 2])).max()
+    assert free > 70.0
+    assert held <= 45.0 + 2.0 * 0.06 * 90.0
+    assert all(ph.reached_at is not None for ph in res.summary.phases)
+
+
 # -- variance -----------------------------------------------------------------------------------
 def test_variance_of_a_line_is_the_discrete_uniform_closed_form() -> None:
     """n robots s apart on a line at angle α: V = s²(n² − 1)/12 along it, split by cos² and sin²."""
@@ -312,7 +454,7 @@ def test_change_event_sets_any_field_of_a_task() -> None:
     # wrong changes and conditions: tests/missions/bad/change_*.yaml, when_*.yaml
 
 
-@pytest.mark.parametrize("name", ["platoon_variance", "escort", "patrol", "flocking_50"])
+@pytest.mark.parametrize("name", ["platoon_variance", "escort", "patrol", "flocking_50", "convoy", "sweep"])
 def test_new_shipped_missions_succeed_at_their_seed(name: str) -> None:
     m = load_example(name)
     res = simulate(m)

@@ -148,6 +148,7 @@ class DistributedObserver:
             views[i] = view
             seen = _outside_sensing(view, points[i], ~sensed[i], R)     # for control only
             stack = self._stack(int(i))
+            ctrl.feed(stack, act)
             r = compose(stack, seen[act], t, c.composition, ctrl.damping, ctrl.path)
             u_hat = np.zeros((n, 2))
             u_hat[act] = r.velocity

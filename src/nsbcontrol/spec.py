@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 import types
 import typing
-from typing import Annotated, Any, ClassVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 from pydantic import (
     BaseModel,
@@ -25,6 +25,9 @@ from pydantic import (
 )
 
 from .registry import Registry, RegistryError
+
+if TYPE_CHECKING:
+    from .trajectories import TrajectorySpec
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -71,6 +74,15 @@ class TaskSpecBase(Strict):
         """Closed outlines ([[x, y], …], m) of the regions the task keeps the robots in, which the
         figures draw (keep_in, arena); none by default."""
         return []
+
+    def path(self) -> TrajectorySpec | None:
+        """The moving reference this task tracks (the barycenter's trajectory or waypoints), which
+        a formation may face along; None for a fixed target or a task without one."""
+        return None
+
+    def check_mission(self, mission: Any, loc: Loc) -> None:
+        """Raise :class:`FieldIssue` (path from the mission's root; ``loc`` is this task's) if the
+        spec does not fit the rest of ``mission`` — its robots, sensing, other tasks or events."""
 
 
 # -- one-key entries ------------------------------------------------------------------------------

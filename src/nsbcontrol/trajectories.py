@@ -8,6 +8,11 @@ Times are absolute mission time (s), positions m, angles in files ``*_deg`` (con
 * ``circle``: ``r = c + R [cos φ, sin φ]``, ``φ = φ0 ± 2π (t − t0)/T`` (CCW unless ``clockwise``).
 * ``lemniscate`` (of Gerono, a figure eight): ``r = c + a [sin φ, sin φ cos φ]``, ``φ = 2π (t − t0)/T``.
 * ``waypoints``: piecewise linear through ``[t, x, y]`` rows, held outside their times.
+
+Each also gives its *heading* ``φ(t) = atan2(ṙ_y, ṙ_x)`` (rad) and turn rate ``φ̇ = (ṙ × r̈)/‖ṙ‖²``
+(rad/s) in closed form (:meth:`TrajectorySpec.heading`), which a formation that faces along its
+path uses as its orientation and feed-forward. Where the reference stands still (before a line's
+``t0``, a held waypoint) the heading is the one it last moved with (before any motion: the first).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ from .spec import XY, FieldIssue, Finite, NonNegative, Positive, Strict, exactly
 
 FloatArray = NDArray[np.float64]
 Reference = tuple[Callable[[float], FloatArray], Callable[[float], FloatArray]]
+#: ``t ↦ (φ, φ̇)``: the direction a reference moves in (rad, CCW from x) and its turn rate (rad/s).
+Heading = Callable[[float], tuple[float, float]]
 Waypoints = list[tuple[float, float, float]]
 
 
@@ -78,6 +85,58 @@ class TrajectorySpec(Strict):
         if self.waypoints is None:     # the exactly-one rule guarantees a key
             raise FieldIssue((), "no trajectory given")
         return waypoints(self.waypoints)
+
+    def heading(self) -> Heading:
+        """``t ↦ (φ, φ̇)`` of this reference (module docstring), in closed form."""
+        if self.line is not None:
+            phi = float(np.arctan2(self.line.velocity[1], self.line.velocity[0]))
+            return lambda t: (phi, 0.0)
+        if self.circle is not None:
+            c = self.circle
+            w = (-1.0 if c.clockwise else 1.0) * 2.0 * np.pi / c.period
+            side = np.copysign(np.pi / 2, w)           # the tangent leads the radius by ±90°
+            phase = float(np.deg2rad(c.phase_deg))
+            return lambda t: (phase + w * (t - c.t0) + side, w)
+        if self.lemniscate is not None:
+            return lemniscate_heading(self.lemniscate.period, self.lemniscate.t0)
+        if self.waypoints is None:
+            raise FieldIssue((), "no trajectory given")
+        return waypoints_heading(self.waypoints)
+
+
+def lemniscate_heading(period: float, t0: float = 0.0) -> Heading:
+    """``ṙ ∝ [cos α, cos 2α]``, ``r̈ ∝ w [−sin α, −2 sin 2α]`` (α = w (t − t0)): ``φ̇ = w (sin α cos 2α −
+    2 cos α sin 2α)/(cos² α + cos² 2α)``; the speed never vanishes (cos α = 0 gives cos 2α = −1)."""
+    w = 2.0 * np.pi / period
+
+    def heading(t: float) -> tuple[float, float]:
+        a = w * (t - t0)
+        c1, c2 = np.cos(a), np.cos(2.0 * a)
+        rate = w * (np.sin(a) * c2 - 2.0 * c1 * np.sin(2.0 * a)) / (c1 * c1 + c2 * c2)
+        return float(np.arctan2(c2, c1)), float(rate)
+
+    return heading
+
+
+def waypoints_heading(rows: Waypoints) -> Heading:
+    """The direction of the segment the reference is on (turn rate 0: it turns at the corners);
+    on a held segment or outside the times, the last segment it moved along (before: the first)."""
+    w = np.asarray(rows, dtype=np.float64)
+    step = np.diff(w[:, 1:], axis=0)
+    moving = np.hypot(step[:, 0], step[:, 1]) > 0.0
+    if not moving.any():
+        return lambda t: (0.0, 0.0)
+    angles = np.arctan2(step[:, 1], step[:, 0])
+    first = int(np.argmax(moving))
+    # the segment whose direction holds on each segment: itself if it moves, else the last one that did
+    last = np.maximum.accumulate(np.where(moving, np.arange(len(moving)), -1))
+    held = angles[np.where(last >= 0, last, first)]
+
+    def heading(t: float) -> tuple[float, float]:
+        k = int(np.clip(np.searchsorted(w[:, 0], t, side="right") - 1, 0, len(held) - 1))
+        return float(held[k]), 0.0
+
+    return heading
 
 
 def check_waypoints(rows: Waypoints, loc: tuple[str, ...]) -> None:

@@ -63,6 +63,8 @@ class MissionController:
         self._phase_start = -1.0        # before the first step: the start is a phase like any other
         self._reached_since: float | None = None
         self._stack: list[Task] | None = None
+        #: The team's measured poses (n, 3) of the current step (None until the loop gives them).
+        self.poses: FloatArray | None = None
         c = mission.controller
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
         T = mission.timing.control_period
@@ -270,8 +272,23 @@ class MissionController:
         """What the tasks are built from besides their specs, for the robots still working."""
         act = self.active
         extra = tuple(Point(p) for p in self.failed.values())     # a failed robot stays an obstacle
+        bary = self._of_kind("barycenter")
+        path = bary.spec.path() if bary is not None else None
         return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
-                           self.mission.controller.compiled, self.escape)
+                           self.mission.controller.compiled, self.escape,
+                           path.heading() if path is not None else None)
+
+    def observe_poses(self, poses: FloatArray) -> None:
+        """This step's measured poses (n, 3) of the whole team, for the tasks that read them."""
+        self.poses = poses
+
+    def feed(self, stack: list[Task], active: IntArray | None = None) -> None:
+        """Give every task of ``stack`` the poses of this step of the working robots (``active``,
+        default :attr:`active`), through ``Task.observe_poses``."""
+        if self.poses is not None:
+            mine = self.poses[self.active if active is None else active]
+            for task in stack:
+                task.observe_poses(mine)
 
     def stack(self) -> list[Task]:
         """The task stack for the active robots, highest priority first (each task built by its
@@ -299,6 +316,7 @@ class MissionController:
         act = self.active
         if len(act) == 0:
             return u, None
+        self.feed(self.stack(), act)
         if self.scheme is not None:
             result = self.scheme.compose(self.stack(), points[act], t, self.damping)
         else:

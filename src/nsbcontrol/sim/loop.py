@@ -75,6 +75,7 @@ class ControlLoop:
         beside them; without them the log's true columns stay empty (NaN)."""
         ctrl, model = self.ctrl, self.model
         points = model.control_points(measured)
+        ctrl.observe_poses(measured)
         due = ctrl.due_events(t)
         for ev in due:
             ctrl.apply(ev, points)

@@ -1,9 +1,10 @@
-"""NSB tasks: the paper's three (section III), the platoon, escort and flocking tasks of its sequels."""
+"""NSB tasks: the paper's three (section III), and the platoon, escort, flocking and region tasks after it."""
 
 from .barycenter import Barycenter
 from .base import ActiveObstacle, DenseLevel, Desired, FoldOp, Level, LevelDetails, Target, Task, TaskContext
 from .escort import Escort
 from .flocking import Cohesion, Migration
+from .heading import HeadingSector
 from .keep_in import KeepIn
 from .obstacle_avoidance import ObstacleAvoidance
 from .rigid_formation import RigidFormation
@@ -19,6 +20,7 @@ __all__ = [
                    "Desired",
                    "Escort",
                    "FoldOp",
+                   "HeadingSector",
                    "KeepIn",
                    "Level",
                    "LevelDetails",

@@ -51,6 +51,11 @@ class BarycenterSpec(TaskSpecBase):
             return self.trajectory.reference()
         return self.target, None     # type: ignore[return-value]   # exactly one is given
 
+    def path(self) -> TrajectorySpec | None:
+        if self.waypoints is not None:
+            return TrajectorySpec.model_validate({"waypoints": self.waypoints})
+        return self.trajectory
+
 
 @register_task
 class Barycenter(Task):

@@ -28,6 +28,7 @@ from ..linalg import Damping, pinv
 
 if TYPE_CHECKING:
     from ..obstacles import Obstacle
+    from ..trajectories import Heading
     from .escape import Escape
 
 FloatArray = NDArray[np.float64]
@@ -43,7 +44,9 @@ class TaskContext:
     static obstacles (and failed robots, which stay where they stopped); ``formation_offsets``
     (n, 2) is the current formation slot of each working robot (None without a formation);
     ``compiled`` selects the compiled kernels (the mission's ``controller.compiled``); ``escape``
-    holds the trap escapes of the obstacle task (the default law), which outlive a rebuilt stack.
+    holds the trap escapes of the obstacle task (the default law), which outlive a rebuilt stack;
+    ``path_heading`` is the direction and turn rate of the barycenter's moving target (None for a
+    fixed one), which a formation may face along.
     """
 
     n: int
@@ -52,6 +55,7 @@ class TaskContext:
     formation_offsets: FloatArray | None = None
     compiled: bool = True
     escape: Escape | None = None
+    path_heading: Heading | None = None
 
 
 class Desired(NamedTuple):
@@ -279,6 +283,11 @@ class Task(ABC):
 
     def check(self, p: FloatArray) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Raise ArgumentError if the task cannot be evaluated for ``p`` (n, 2) (e.g. wrong n)."""
+
+    def observe_poses(self, poses: FloatArray) -> None:  # noqa: B027 - optional hook, a no-op by default
+        """Take this step's measured poses (n, 3) ``[x, y, θ]`` of the working robots, for a task
+        whose rows use more than the steered points (a heading); the control loop calls it before
+        every composition. Default: nothing."""
 
     # -- eq. (5) and the projector: dense generic defaults -----------------------------------
     def _scaled_error(self, p: FloatArray, t: float, m: int) -> tuple[FloatArray, FloatArray]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -13,7 +13,8 @@ from .. import _validate as v
 from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, mean_rows
 from ..registry import register_task
-from ..spec import XY, FieldIssue, Finite, Gain, Positive, Strict, TaskSpecBase, exactly_one
+from ..spec import XY, FieldIssue, Finite, Gain, Loc, Positive, Strict, TaskSpecBase, exactly_one
+from ..trajectories import Heading
 from .base import ActiveObstacle, Desired, FoldOp, Level, Task, TaskContext
 
 FloatArray = NDArray[np.float64]
@@ -84,6 +85,33 @@ class RigidFormationSpec(TaskSpecBase):
     rotation_rate_deg: Finite = Field(
         0.0, description="Spin of the shape about the barycenter, deg/s (CCW; its rate is the "
                          "feed-forward σ̇_f,d).")
+    align_with_path: bool = Field(
+        False, description="Turn the shape with the barycenter's moving target: the offsets' x axis "
+                           "points where the target goes, its turn rate the feed-forward σ̇_f,d "
+                           "(needs a barycenter trajectory or waypoints).")
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> RigidFormationSpec:
+        if self.align_with_path and self.rotation_rate_deg:
+            raise FieldIssue(("align_with_path",), "give align_with_path or rotation_rate_deg, not both")
+        return self
+
+    def check_mission(self, mission: Any, loc: Loc) -> None:
+        """A formation aligned with the path needs a moving barycenter target, from the start and
+        after every event that changes it."""
+        if not self.align_with_path:
+            return
+        bary = next((t for t in mission.tasks if t.kind == "barycenter"), None)
+        why = ("the formation faces along the barycenter's path: give the barycenter a trajectory "
+               "or waypoints")
+        if bary is None or bary.spec.path() is None:
+            raise FieldIssue((*loc, "align_with_path"), why)
+        for k, ev in enumerate(mission.events):
+            if ev.barycenter is not None and ev.barycenter.target is not None:
+                raise FieldIssue(("events", k, "barycenter", "target"), f"a fixed target; {why}")
+            if ev.change is not None and ev.change.task == bary.name and \
+                    mission.changed_spec(k, ev.change).path() is None:
+                raise FieldIssue(("events", k, "change", "set"), f"a fixed target; {why}")
 
     def check_team(self, n: int) -> None:
         try:
@@ -115,6 +143,9 @@ class RigidFormation(Task):
         rotation_rate: ω (rad/s): the shape spins about the barycenter, ``σ_f,d(t) = R(ω t) o``,
             with its rate ``ω S R(ω t) o`` as feed-forward (S the 90° rotation), so a spinning
             formation is held without lag.
+        orientation: instead of a constant spin, ``t ↦ (φ, φ̇)``: ``σ_f,d(t) = R(φ(t)) o`` with
+            rate ``φ̇ S R(φ) o`` — e.g. the heading of the barycenter's path
+            (:meth:`~nsbcontrol.trajectories.TrajectorySpec.heading`), so the shape faces where it goes.
     """
 
     kind = "rigid_formation"
@@ -128,12 +159,25 @@ class RigidFormation(Task):
             gain = list(np.asarray(gain).reshape(-1, 2)[ctx.active].reshape(-1))
         offsets = (ctx.formation_offsets if ctx.formation_offsets is not None
                    else spec.shape.offsets_for(ctx.n))
-        return cls(offsets, gain, name=spec.name, rotation_rate=float(np.deg2rad(spec.rotation_rate_deg)))
+        orientation = None
+        if spec.align_with_path:
+            if ctx.path_heading is None:    # the mission's check_mission rules this out
+                raise TaskDefinitionError("rigid_formation.align_with_path",
+                                          "a barycenter task with a moving target", "a fixed target")
+            orientation = ctx.path_heading
+        return cls(offsets, gain, name=spec.name, rotation_rate=float(np.deg2rad(spec.rotation_rate_deg)),
+                   orientation=orientation)
 
     def __init__(self, offsets: ArrayLike, gain: ArrayLike = 1.0, name: str | None = None,
-                 rotation_rate: float = 0.0) -> None:
+                 rotation_rate: float = 0.0, orientation: Heading | None = None) -> None:
         super().__init__(gain=gain, name=name)
         self.rotation_rate = float(rotation_rate)
+        if orientation is not None and self.rotation_rate:
+            raise TaskDefinitionError("RigidFormation.orientation", "an orientation or a rotation rate, "
+                                      "not both", f"rotation_rate={rotation_rate!r}")
+        w = self.rotation_rate
+        self.orientation: Heading | None = orientation if orientation is not None else (
+            (lambda t: (w * t, w)) if w else None)
         off = v.as_float_array(offsets, "RigidFormation.offsets", TaskDefinitionError)
         if off.ndim != 2 or off.shape[1] != 2 or off.shape[0] < 1:
             raise TaskDefinitionError("RigidFormation.offsets",
@@ -165,17 +209,18 @@ class RigidFormation(Task):
                                 f"{len(p)} robots")
 
     def desired(self, t: float) -> Desired:
-        if not self.rotation_rate:
+        if self.orientation is None:
             return self._desired
         sd2, rate2 = self._rotated(t)
         return Desired(sd2.reshape(-1), rate2.reshape(-1))
 
     def _rotated(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """``σ_f,d(t) = R(ω t) o`` (n, 2) and its rate ``ω S R(ω t) o``, S the 90° rotation."""
-        w = self.rotation_rate
-        c, s = np.cos(w * t), np.sin(w * t)
+        """``σ_f,d(t) = R(φ) o`` (n, 2) and its rate ``φ̇ S R(φ) o``, S the 90° rotation."""
+        assert self.orientation is not None     # the callers' branch
+        phi, rate = self.orientation(t)
+        c, s = np.cos(phi), np.sin(phi)
         sd = self.offsets @ np.array([[c, s], [-s, c]])
-        return sd, w * np.c_[-sd[:, 1], sd[:, 0]]
+        return sd, rate * np.c_[-sd[:, 1], sd[:, 0]]
 
     def sigma(self, p: FloatArray) -> FloatArray:
         return np.asarray((p - mean_rows(p)).reshape(-1))
@@ -192,7 +237,7 @@ class RigidFormation(Task):
         # e = sigma_f,d_dot + Lambda sigma_tilde; v = J_f e = e − mean(e). For a scalar Lambda e
         # already has zero mean (sigma_f,d, its rate and sigma_f all do), so the subtraction is skipped.
         e: FloatArray
-        if self.rotation_rate:
+        if self.orientation is not None:
             sd, rate = self._rotated(t)
             e = rate + (sd - (p - mean_rows(p))) * self._lambda2
         else:
@@ -221,7 +266,7 @@ class RigidFormation(Task):
         return 2 * len(p) - 2
 
     def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
-        if not self._scalar_gain or self.rotation_rate:    # the numpy level
+        if not self._scalar_gain or self.orientation is not None:    # the numpy level
             return None
         if damping is None:
             return self._plain_op       # the same op every step

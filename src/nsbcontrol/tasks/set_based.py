@@ -42,6 +42,11 @@ class SetBasedTask(Task):
     module docstring."""
 
     set_based = True
+    #: Under ``activation="advancing"``, every row is a candidate on each bounded side at every
+    #: step, not only at a bound (a discrete-time barrier): inside the set a row may approach its
+    #: bound no faster than λ times its distance to it, so it reaches the bound without overshoot
+    #: when λT < 1 — for rows the lower levels can swing across the bound within one period.
+    anticipates: ClassVar[bool] = False
 
     def __init__(self, gain: float = 1.0, activation: Activation = "advancing",
                  name: str | None = None) -> None:
@@ -68,21 +73,26 @@ class SetBasedTask(Task):
         lower, upper = (np.broadcast_to(np.asarray(b, dtype=np.float64), sigma.shape)
                         for b in self.bounds(p, t))
         low, high = sigma <= lower, sigma >= upper
+        ahead = self.anticipates and self.activation == "advancing"
+        if ahead:
+            low, high = low | np.isfinite(lower), high | np.isfinite(upper)
         if not (low.any() or high.any()):
             return []
         J = self.jacobian(p)
         lam = float(self.Lambda)
         rows = []
-        for k in np.flatnonzero(low | high):
-            bound, sense = (lower[k], 1) if low[k] else (upper[k], -1)
+        for k, side in [(k, -1) for k in np.flatnonzero(low)] + [(k, 1) for k in np.flatnonzero(high)]:
+            bound, sense = (lower[k], 1) if side < 0 else (upper[k], -1)
             norm = float(np.linalg.norm(J[k]))
             if norm <= 1e-12:
                 continue            # a row that cannot move: nothing to enforce
             err = bound - sigma[k]
-            rows.append((abs(err), k, DenseLevel(J[k:k + 1], np.array([lam * err]), np.array([err]),
-                                                 sense if self.activation == "advancing" else 0)))
-        rows.sort(key=lambda r: (-r[0], r[1]))
-        return [r[2] for r in rows]
+            margin = sense * -err       # ≤ 0 at or beyond the bound: most violated first, then nearest
+            rows.append((margin, k, side, DenseLevel(
+                J[k:k + 1], np.array([lam * err]), np.array([err if margin <= 0 else 0.0]),
+                sense if self.activation == "advancing" else 0)))
+        rows.sort(key=lambda r: (r[0], r[1], r[2]))
+        return [r[3] for r in rows]
 
     def dense_levels(self, p: FloatArray, t: float, damping: Damping | None = None) -> list[DenseLevel]:
         return self._candidates(p, t)
@@ -138,7 +148,7 @@ class SetBasedTask(Task):
 
     def sigma_tilde(self, p: FloatArray, t: float = 0.0) -> FloatArray:
         """The violations of the rows at or beyond a bound (zero inside the set)."""
-        levels = self._candidates(p, t)
+        levels = [lv for lv in self._candidates(p, t) if lv.sigma_tilde[0] != 0.0 or not self.anticipates]
         return np.concatenate([lv.sigma_tilde for lv in levels]) if levels else np.zeros(0)
 
 

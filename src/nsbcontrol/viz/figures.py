@@ -125,7 +125,7 @@ def snapshot_times(run: RunData) -> list[float]:
     if events:
         out.append(events[0] + 0.3 * (phases[1].settling_time or 10.0))
     out.append(end)
-    return out
+    return sorted(out)      # in time order, whatever came first
 
 
 def fig_snapshots(run: RunData, times: list[float] | None = None) -> Figure:
