@@ -11,7 +11,7 @@ import pytest
 
 from nsbcontrol.errors import NSBError
 from nsbcontrol.mission import example_text, loads_mission
-from nsbcontrol.obstacles import Segment
+from nsbcontrol.obstacles import Circle, Segment
 from nsbcontrol.rundir import RunData, write_run
 from nsbcontrol.sim import simulate
 from nsbcontrol.sim.log import COLUMNS, Log
@@ -124,6 +124,34 @@ def test_safety_monitor_large_team_path_equals_dense(spread: float) -> None:
             assert a[kind]["robot_robot"][key] == pytest.approx(b[kind]["robot_robot"][key]), (kind, key)
         assert a[kind]["robot_robot"]["first"] == b[kind]["robot_robot"]["first"]
     assert (a["contacts"]["robot_robot"]["count"] > 0) == (spread < 10)
+
+
+def test_safety_monitor_large_team_obstacle_pairs_equal_all_pairs() -> None:
+    """A large team watches only the robots that can reach an obstacle (or be the closest to one)
+    in a block; it reports what watching every (robot, obstacle) pair reports."""
+    rng = np.random.default_rng(6)
+    n = DENSE_PAIRS_MAX + 30
+    obstacles = [Circle((0.5, 0.5), 0.1), Segment((1.5, 0.0), (1.5, 1.0))]
+    xy = rng.uniform(0, 2.0, (30, n, 2)) + np.linspace(0, 0.08, 30)[:, None, None]
+    every = SafetyMonitor(obstacles, n, 0.04, 0.16, 0.01, True)
+    every.all_obstacle_pairs = True
+    near = SafetyMonitor(obstacles, n, 0.04, 0.16, 0.01, True)
+    assert not near.all_obstacle_pairs
+    for start in (0, 10, 20):
+        every.observe(start * 0.01, 0.01, xy[start:start + 10])
+        near.observe(start * 0.01, 0.01, xy[start:start + 10])
+    a, b = every.report(), near.report()
+    assert a["min_obstacle_clearance"] == b["min_obstacle_clearance"]
+    for kind in ("contacts", "intrusions"):
+        assert a[kind]["robot_obstacle"] == b[kind]["robot_obstacle"], kind
+    assert a["contacts"]["robot_obstacle"]["count"] > 0 and a["intrusions"]["robot_obstacle"]["count"] > 0
+    far = SafetyMonitor(obstacles, n, 0.04, 0.16, 0.01, True)      # nobody near: the closest still exact
+    far_every = SafetyMonitor(obstacles, n, 0.04, 0.16, 0.01, True)
+    far_every.all_obstacle_pairs = True
+    away = xy[:10] + 50.0
+    far.observe(0.0, 0.01, away)
+    far_every.observe(0.0, 0.01, away)
+    assert far.report()["min_obstacle_clearance"] == far_every.report()["min_obstacle_clearance"]
 
 
 def test_result_in_a_notebook(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

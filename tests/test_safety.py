@@ -108,6 +108,68 @@ def test_the_command_check_predicts_the_wheels_lag() -> None:
     assert layer.unsafe(poses, zero, running)[0]                              # the coasting wheels are not
 
 
+def test_the_command_check_of_a_large_team_follows_only_robots_that_can_reach_an_obstacle() -> None:
+    """From 64 robots on, only the robots whose predicted path can reach an obstacle are followed
+    along it; the check judges (and slows) every robot as following all of them does."""
+    from nsbcontrol.obstacles import Circle
+    from nsbcontrol.safety import SafetyLayer
+
+    rng = np.random.default_rng(12)
+    model = khepera2()
+    n = 150
+    obstacles = (Segment((0.0, 1.0), (2.0, 1.0)), Circle((1.0, 0.4), 0.1))
+    poses = np.c_[rng.uniform(0, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n)]
+    cmd = model.command(poses, rng.uniform(-0.2, 0.2, (n, 2)))
+    m = noise_margin("uniform", 0.005)
+    for robots in (False, True):     # the obstacles alone, then with the robot pairs
+        near = SafetyLayer(obstacles, model, 0.2, m, avoid_robots=robots)
+        every = SafetyLayer(obstacles, model, 0.2, m, avoid_robots=robots, all_obstacle_samples_below=n + 1)
+        assert n >= near.all_obstacle_samples_below
+        bad = every.unsafe(poses, cmd)
+        np.testing.assert_array_equal(near.unsafe(poses, cmd), bad)
+        assert bad.sum() > 3        # some robots are about to touch, so the case means something
+        np.testing.assert_array_equal(near.check(poses, cmd).actuators, every.check(poses, cmd).actuators)
+
+
+def test_barrier_active_sets_skip_only_vehicles_that_need_none() -> None:
+    """active_sets tests every vehicle's rows at once and solves only where some row may bind; the
+    sets equal solving every vehicle with rows, including demands that put a row right at its
+    bound (within active_set's tolerance)."""
+    rng = np.random.default_rng(21)
+    barrier = BodyBarrier(0.04, 0.01, 0.2, (Segment((0.0, 0.6), (1.0, 0.6)),), max_speed=0.3)
+    p = rng.uniform(0, 0.6, (40, 2))
+    w = rng.uniform(-0.3, 0.3, (40, 2))
+    rows, sets = barrier.active_sets(p, w)
+    k = int(np.flatnonzero(np.bincount(rows.vehicle, minlength=40))[0])
+    lo = int(np.searchsorted(rows.vehicle, k))       # move vehicle k's first row onto its bound
+    a, b = rows.a[lo], rows.b[lo]
+    w[k] += (b - a @ w[k] - 5e-11) * a
+    rows, sets = barrier.active_sets(p, w)
+    starts = np.searchsorted(rows.vehicle, np.arange(41))
+    solved = 0
+    for i in range(40):
+        if starts[i + 1] > starts[i]:
+            expect = starts[i] + active_set(w[i], rows.a[starts[i]:starts[i + 1]], rows.b[starts[i]:starts[i + 1]])
+            np.testing.assert_array_equal(sets[i], expect)
+            solved += len(expect) > 0
+        else:
+            assert len(sets[i]) == 0
+    assert solved > 2
+
+
+@pytest.mark.parametrize("name", ["circle_100", "narrow_passage"])
+def test_the_escape_looks_only_where_it_can_act(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The escape screens the obstacle task's candidates in one pass before its per-vehicle rules;
+    a run equals one where every candidate goes through those rules (robots pressed together in
+    circle_100, a trap in narrow_passage)."""
+    from nsbcontrol.tasks.escape import Escape
+
+    m = load_example(name)
+    screened = simulate(m)
+    monkeypatch.setattr(Escape, "_worth_a_look", lambda self, w, vehicle, *rest: np.arange(len(vehicle)))
+    np.testing.assert_array_equal(simulate(m).log.pose, screened.log.pose)
+
+
 def test_barrier_level_is_eq6_with_its_active_set() -> None:
     """In a stack, the barrier's closed-form level (per-vehicle active sets) gives what the dense
     path's explicit SVD nesting of the same active sets as equality levels gives, and its report

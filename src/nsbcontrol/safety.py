@@ -45,6 +45,9 @@ class SafetyLayer:
     margin: float
     avoid_robots: bool = True
     samples: int = 8
+    #: Below this many robots every robot's obstacle distance is taken at every sample; from it on,
+    #: only the robots whose path can reach an obstacle (the judgement is the same).
+    all_obstacle_samples_below: int = _kernels.GRID_MIN_PAIRS
 
     @property
     def radius(self) -> float:
@@ -67,8 +70,17 @@ class SafetyLayer:
         d = paths[:, pairs[:, 0]] - paths[:, pairs[:, 1]]
         pair = np.hypot(d[..., 0], d[..., 1])
         obst = np.full((K, n), np.inf)
-        if len(self._field):
+        if len(self._field) and n < self.all_obstacle_samples_below:
             obst = self._field.distances(paths.reshape(-1, 2)).min(axis=1).reshape(K, n)
+        elif len(self._field):
+            # a large team: along the paths only the robots whose travel can bring them within
+            # contact + margin of an obstacle; the others keep their present distance, which
+            # judges them exactly as their whole path would (never within reach: not unsafe)
+            now = self._field.distances(paths[0]).min(axis=1)
+            travel_i = np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max(axis=0)
+            near = np.flatnonzero(now < self.radius + self.margin + travel_i + 1e-9)
+            obst = np.broadcast_to(now, (K, n)).copy()
+            obst[:, near] = self._field.distances(paths[:, near].reshape(-1, 2)).min(axis=1).reshape(K, -1)
         return pairs, pair, obst
 
     def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:

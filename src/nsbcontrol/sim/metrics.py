@@ -91,13 +91,15 @@ class SafetyMonitor:
         self.robot_intrusions = _Episodes("robots", n)
         self.obstacle_intrusions = _Episodes("robot_obstacle", max(n, len(obstacles)))
         self._pairs = _kernels.all_pairs(n) if n <= DENSE_PAIRS_MAX else None
+        #: Watch every (robot, obstacle) pair at every step (a small team), or only those in reach.
+        self.all_obstacle_pairs = n <= DENSE_PAIRS_MAX
         self._field = ObstacleField(obstacles)
         ri, oi = np.meshgrid(np.arange(n), np.arange(len(obstacles)), indexing="ij")
         self._robot_obstacle = np.stack([ri.ravel(), oi.ravel()], axis=1)
 
     def observe(self, t0: float, dt: float, xy: FloatArray) -> None:
         """Positions ``xy`` (S, n, 2) at times t0 + (s+1)·dt."""
-        S, n, _ = xy.shape
+        n = xy.shape[1]
         if n > 1 and self._pairs is not None:
             i, j = self._pairs[:, 0], self._pairs[:, 1]
             dist = np.hypot(xy[:, i, 0] - xy[:, j, 0], xy[:, i, 1] - xy[:, j, 1])    # (S, P)
@@ -111,16 +113,31 @@ class SafetyMonitor:
         elif n > 1:
             self._observe_large(t0, dt, xy)
         if self.obstacles:
-            dist = self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)       # (S, n·m)
+            keys, dist = self._obstacle_block(xy)                                  # (K, 2), (S, K)
             clear = dist - self.r
             s, k = np.unravel_index(int(np.argmin(clear)), clear.shape)
             if clear[s, k] < self.min_clear[0]:
-                rob, ob = self._robot_obstacle[k]
+                rob, ob = keys[k]
                 self.min_clear = (float(clear[s, k]), int(rob), int(ob), t0 + (s + 1) * dt)
-            self.obstacle_contacts.block(t0, dt, self._robot_obstacle, clear < 0, -clear)
+            self.obstacle_contacts.block(t0, dt, keys, clear < 0, -clear)
             if self.d is not None:
-                self.obstacle_intrusions.block(t0, dt, self._robot_obstacle, dist < self.d - self.tol,
-                                               self.d - dist)
+                self.obstacle_intrusions.block(t0, dt, keys, dist < self.d - self.tol, self.d - dist)
+
+    def _obstacle_block(self, xy: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+        """The (robot, obstacle) keys worth watching in a block and their distances (S, K): every
+        pair of a small team; of a large one, the robots that can come within reach of an
+        obstacle, or be the closest to one, during the block (each moves at most ``travel`` from its
+        first sample), robot-major as for a small team, so the same first closest pair is found."""
+        S, n, _ = xy.shape
+        m = len(self.obstacles)
+        if self.all_obstacle_pairs:
+            return self._robot_obstacle, self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)
+        travel = float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
+        first = self._field.distances(xy[0]).min(axis=1)                          # (n,)
+        reach = max(self.r, self.d or 0.0)
+        near = np.flatnonzero((first < reach + travel) | (first <= first.min() + 2.0 * travel))
+        keys = np.stack([np.repeat(near, m), np.tile(np.arange(m), len(near))], axis=1)
+        return keys, self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
 
     def _observe_large(self, t0: float, dt: float, xy: FloatArray) -> None:
         """A block of a large team: the pairs that can come within reach during the block, from one

@@ -194,10 +194,16 @@ class BodyBarrier(SetBasedTask):
         rows = self.rows(p, self._reach(w))
         sets: list[NDArray[np.intp]] = [np.zeros(0, dtype=np.intp)] * len(p)
         starts = np.searchsorted(rows.vehicle, np.arange(len(p) + 1))
-        for i in range(len(p)):
+        # a vehicle whose rows all hold with room to spare has an empty active set: only the rest
+        # go through active_set, whose own test (to within its tolerance) decides
+        slack = np.einsum("kc,kc->k", rows.a, w[rows.vehicle]) - rows.b
+        unsure = np.zeros(len(p), dtype=bool)
+        unsure[rows.vehicle[slack < SURELY_FEASIBLE]] = True
+        if self.moving is not None:
+            unsure &= self.moving
+        for i in np.flatnonzero(unsure):
             lo, hi = starts[i], starts[i + 1]
-            if hi > lo and (self.moving is None or self.moving[i]):
-                sets[i] = lo + active_set(w[i], rows.a[lo:hi], rows.b[lo:hi])
+            sets[i] = lo + active_set(w[i], rows.a[lo:hi], rows.b[lo:hi])
         return rows, sets
 
     def level(self, p: FloatArray, t: float, w_below: FloatArray,
@@ -308,11 +314,17 @@ def _project_sets(rows: Rows, sets: list[NDArray[np.intp]], x: FloatArray) -> Fl
     return out
 
 
+#: The tolerance of :func:`active_set`'s feasibility test.
+FEASIBLE_TOL = 1e-10
+#: A row whose slack is at least this holds under that test whatever the rounding of its product.
+SURELY_FEASIBLE = -FEASIBLE_TOL + 1e-9
+
+
 def active_set(w: FloatArray, A: FloatArray, b: FloatArray) -> NDArray[np.intp]:
     """The active set (row indices) of ``argmin ‖u − w‖ s.t. A u ≥ b`` in 2-D (unit rows): none if
     w is feasible; else the best feasible projection on one row, or on the corner of two (both
     multipliers ≥ 0); if nothing is feasible, the violated rows (met in least squares)."""
-    tol = 1e-10
+    tol = FEASIBLE_TOL
 
     def feasible(u: FloatArray) -> bool:
         return bool(np.all(A @ u >= b - tol))

@@ -73,7 +73,7 @@ class Escape:
         """
         out = w.copy()
         seen: set[int] = set()
-        for k in range(len(vehicle)):
+        for k in self._worth_a_look(w, vehicle, source, distance, normal, ids, d):
             i = int(vehicle[k])
             robot = int(ids[i])
             key = (int(source[k]), int(ids[index[k]]) if source[k] == 1 else int(index[k]))
@@ -84,17 +84,38 @@ class Escape:
                 continue                 # a new escape starts from the closest obstacle only
             seen.add(robot)
             self._vehicle(out, i, robot, key, float(distance[k]), normal[k], p, obstacles, d)
-        for robot in [r for r in self.latched if r not in seen]:
+        unseen = [r for r in self.latched if r not in seen]
+        if unseen:
+            # each team robot's place among the working ones (−1: not working), made once
+            top = max(int(ids.max()) if len(ids) else 0, max(self.latched), *(
+                v[1] for v in self.latched.values() if v[0] == 1)) + 1
+            place = np.full(top, -1, dtype=np.intp)
+            place[ids] = np.arange(len(ids))
+        for robot in unseen:
             # beyond d of its obstacle the vehicle keeps following the boundary (around a convex end
             # the tangent leaves it) until released, or until it is far from it
             source_, idx = self.latched[robot][:2]
-            where = np.flatnonzero(ids == robot)
-            found = _separation(source_, idx, where, p, ids, obstacles)
+            found = _separation(source_, idx, int(place[robot]), p, place, obstacles)
             if found is None or found[0] > KEEP * d:
                 del self.latched[robot]
                 continue
-            self._vehicle(out, int(where[0]), robot, (source_, idx), found[0], found[1], p, obstacles, d)
+            self._vehicle(out, int(place[robot]), robot, (source_, idx), found[0], found[1], p, obstacles, d)
         return out
+
+    def _worth_a_look(self, w: FloatArray, vehicle: IntArray, source: IntArray, distance: FloatArray,
+                      normal: FloatArray, ids: IntArray, d: float) -> IntArray:
+        """The candidates :meth:`_vehicle` may act on, in order. A vehicle with no latch acts only
+        on a closest obstacle within d that its demand points into, and on another robot only when
+        the demand's sideways part is small; the rest would return untouched, so they are found
+        here in one pass (with a slack, so that _vehicle's own test decides every case near its
+        thresholds). Every candidate of a latched vehicle is looked at."""
+        wk = w[vehicle]
+        slack = 1e-9 * (1.0 + np.abs(wk).sum(axis=1))
+        inward = -(normal * wk).sum(axis=1)
+        side = np.abs(normal[:, 0] * wk[:, 1] - normal[:, 1] * wk[:, 0])
+        maybe = (distance < d) & (inward > -slack) & ((source == 0) | (side < TRIGGER * inward + slack))
+        latched = np.fromiter(self.latched, dtype=np.intp, count=len(self.latched))
+        return np.flatnonzero(maybe | np.isin(ids[vehicle], latched))
 
     def _vehicle(self, out: FloatArray, i: int, robot: int, key: tuple[int, int], sigma: float,
                  r: FloatArray, p: FloatArray, obstacles: tuple[Obstacle, ...], d: float) -> None:
@@ -137,20 +158,21 @@ class Escape:
         out[i] = speed * direction / float(np.hypot(direction[0], direction[1]))
 
 
-def _separation(source: int, idx: int, where: IntArray, p: FloatArray, ids: IntArray,
+def _separation(source: int, idx: int, vehicle: int, p: FloatArray, place: IntArray,
                 obstacles: tuple[Obstacle, ...]) -> tuple[float, FloatArray] | None:
-    """Distance and outward normal from a latched obstacle (or robot) to its vehicle, or None when
-    either is no longer in the team."""
-    if len(where) == 0:
+    """Distance and outward normal from a latched obstacle (or robot ``idx`` of the team) to its
+    ``vehicle`` (its place among the working robots, −1 if none), or None when either is no
+    longer working; ``place`` maps team robots to their places."""
+    if vehicle < 0:
         return None
-    q = p[int(where[0])]
+    q = p[vehicle]
     if source == 0:
         od = obstacles[idx].distance(q[None, :])
         return float(od.distance[0]), od.normal[0]
-    other = np.flatnonzero(ids == idx)
-    if len(other) == 0:
+    other = int(place[idx])
+    if other < 0:
         return None
-    diff = q - p[int(other[0])]
+    diff = q - p[other]
     s = float(np.hypot(diff[0], diff[1]))
     return (s, diff / s) if s > 1e-12 else None
 
