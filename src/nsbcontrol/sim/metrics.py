@@ -128,7 +128,7 @@ class SafetyMonitor:
         pair of a small team; of a large one, the robots that can come within reach of an
         obstacle, or be the closest to one, during the block (each moves at most ``travel`` from its
         first sample), robot-major as for a small team, so the same first closest pair is found."""
-        S, n, _ = xy.shape
+        S = xy.shape[0]
         m = len(self.obstacles)
         if self.all_obstacle_pairs:
             return self._robot_obstacle, self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)
