@@ -65,6 +65,7 @@ class MissionController:
         self._stack: list[Task] | None = None
         #: The team's measured poses (n, 3) of the current step (None until the loop gives them).
         self.poses: FloatArray | None = None
+        self._active: IntArray | None = None
         c = mission.controller
         self.composition, self.path, self.damping = c.composition, c.path, c.damping_object()
         T = mission.timing.control_period
@@ -111,8 +112,13 @@ class MissionController:
     # -- state ---------------------------------------------------------------------------------
     @property
     def active(self) -> IntArray:
-        """Indices of the robots still working, ascending."""
-        return np.array([i for i in range(self.n) if i not in self.failed], dtype=np.intp)
+        """Indices of the robots still working, ascending (read-only; remade after a failure,
+        the only change: robots fail, they never come back)."""
+        if self._active is None or len(self._active) != self.n - len(self.failed):
+            act = np.setdiff1d(np.arange(self.n, dtype=np.intp), np.fromiter(self.failed, np.intp))
+            act.setflags(write=False)
+            self._active = act
+        return self._active
 
     def formation_offsets(self) -> FloatArray | None:
         """Offsets of the active robots (in index order), or None without a formation task."""
