@@ -31,8 +31,13 @@ test: $(VENV)/.installed-extras
 docs: $(VENV)/.installed-extras
 	MPLBACKEND=Agg $(BIN)/python -m sphinx -b html -W --keep-going docs docs/_build/html
 
-bench: $(VENV)/.installed
-	$(BIN)/python bench/bench_nsb_velocity.py --sizes 5 50 500 10000 100000 1000000 --plot docs/images/scaling.png
+# bench/ also times IR-SIM's ORCA step and the Robotarium's barrier certificate beside the NSB step
+$(VENV)/.installed-bench: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[dev,orca,bench]'
+	touch $@
+
+bench: $(VENV)/.installed-bench
+	MPLBACKEND=Agg $(BIN)/python bench/bench_nsb_velocity.py --sizes 5 50 500 10000 100000 1000000 --plot docs/images/scaling.png
 	$(BIN)/python bench/bench_simulation.py
 	$(BIN)/python bench/bench_study.py
 	$(BIN)/python bench/bench_live.py

@@ -11,6 +11,13 @@ avoidance tasks are active. Four columns are measured side by side in one run:
 * orca      — one step of RVO2 (pyrvo, the ORCA that IR-SIM ships; with the ``orca`` extra) for the
               same robots: the cost of a peer's collision-avoidance step, as a yardstick.
 
+Then the peers as their users run them, at n = 5, 50, 200 (``--peer-sizes``; with the ``bench``
+extra), beside nsb_velocity in the same run: IR-SIM's ORCA step (its ``orca`` group behaviour
+computing every robot's velocity, robots of radius d/2 = 0.08 m, the segment as an obstacle) and
+the Robotarium's barrier certificate (``create_single_integrator_barrier_certificate``, its QP
+through cvxopt, safety radius d, speeds within its 0.2 m/s, filtering the NSB velocity), each with
+its ratio to nsb_velocity.
+
 With ``--plot PATH``: also the scaling plot, time per robot against n for every column (``make
 bench`` writes ``docs/images/scaling.png``).
 
@@ -19,12 +26,14 @@ With ``--neighbours``: the robot-neighbour search alone, side by side — all pa
 ``GRID_MIN_ROBOTS`` (grid instead of all pairs) and ``_kernels.PARALLEL_MIN`` (threads).
 
 Usage: python bench/bench_nsb_velocity.py [--sizes 5 50 500 10000 100000] [--plot PNG] [--neighbours]
+                                          [--peer-sizes 5 50 200]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from functools import partial
@@ -63,6 +72,73 @@ def orca_step(p: np.ndarray, preferred: np.ndarray, budget: float) -> float | No
         sim.do_step()
 
     return median_time(step, budget)
+
+
+def irsim_orca_step(p: np.ndarray, goal: tuple[float, float], budget: float) -> float | None:
+    """Median time of IR-SIM's ORCA step (its group behaviour giving every robot its velocity) for
+    omni robots at ``p`` heading for ``goal`` past the segment; None without IR-SIM."""
+    try:
+        import irsim
+        import yaml
+    except ImportError:
+        return None
+    world = {
+        "world": {"height": 10, "width": 10, "step_time": 0.2, "sample_time": 0.2,
+                  "collision_mode": "unobstructed"},
+        "robot": [{"number": len(p), "distribution": {"name": "manual"}, "kinematics": {"name": "omni"},
+                   "shape": {"name": "circle", "radius": 0.08},
+                   "state": [[float(x), float(y), 0.0] for x, y in p],
+                   "goal": [goal[0], goal[1], 0.0], "group_behavior": {"name": "orca"}}],
+        "obstacle": [{"shape": {"name": "linestring", "vertices": [[0.45, 1.0], [0.75, 1.0]]},
+                      "state": [0.0, 0.0, 0.0]}],
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "nsb_peer.yaml"
+        path.write_text(yaml.safe_dump(world))
+        env = irsim.make(str(path), display=False, save_ani=False)
+    # the robots' group (IR-SIM keeps its groups on the environment; the obstacle is another)
+    group = next(g for g in env._object_groups if len(g) == len(p))
+    return median_time(group.gen_group_vel, budget)
+
+
+def robotarium_certificate(p: np.ndarray, preferred: np.ndarray, budget: float) -> float | None:
+    """Median time of the Robotarium's single-integrator barrier certificate filtering the
+    velocities ``preferred`` (n, 2) at ``p`` (its QP over every pair, cvxopt); None without it."""
+    try:
+        from rps.utilities.barrier_certificates import create_single_integrator_barrier_certificate
+    except ImportError:
+        return None
+    certify = create_single_integrator_barrier_certificate(safety_radius=0.16, magnitude_limit=0.2)
+    x, dxi = np.ascontiguousarray(p.T), np.ascontiguousarray(preferred.T)
+    return median_time(lambda: certify(dxi, x), budget)
+
+
+def peers(sizes: list[int], budget: float, rng: np.random.Generator) -> None:
+    """nsb_velocity beside IR-SIM's ORCA step and the Robotarium's barrier certificate."""
+    head = ("n", "nsb_velocity", "IR-SIM ORCA", "Robotarium CBF", "IR-SIM/nsb", "Robotarium/nsb")
+    widths = (8, 13, 13, 15, 11, 15)
+    print("\npeers, as their users run them (the bench extra):")
+    print(" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True)))
+    for n in sizes:
+        p = positions(n, rng)
+        stack = paper_stack(n)
+        t_nsb = median_time(partial(nsb_velocity, stack, p), budget)
+        t_irsim = irsim_orca_step(p, (0.8, 1.5), budget)
+        t_rps = robotarium_certificate(p, nsb_velocity(stack, p).reshape(-1, 2), budget)
+
+        def ratio(t: float | None, t_nsb: float = t_nsb) -> str:
+            return f"{t / t_nsb:,.0f}×" if t else "—"
+
+        print(f"{n:>8} {fmt(t_nsb):>13} {fmt(t_irsim):>13} {fmt(t_rps):>15} {ratio(t_irsim):>11} "
+              f"{ratio(t_rps):>15}", flush=True)
+    if not all(_importable(m) for m in ("irsim", "rps")):
+        print("(— : not installed; pip install -e '.[bench]')")
+
+
+def _importable(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
 
 
 def paper_stack(n: int, compiled: bool = True) -> list[Task]:
@@ -137,6 +213,8 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 50, 500, 10_000, 100_000])
     ap.add_argument("--budget", type=float, default=1.0, help="seconds of calls per measurement")
     ap.add_argument("--neighbours", action="store_true", help="time the neighbour searches alone")
+    ap.add_argument("--peer-sizes", type=int, nargs="*", default=[5, 50, 200],
+                    help="sizes of the table beside IR-SIM and the Robotarium (none: skip it)")
     ap.add_argument("--plot", type=Path, default=None,
                     help="write the scaling plot (time per robot against n, fast and numpy) here")
     args = ap.parse_args()
@@ -166,6 +244,8 @@ def main() -> None:
     if args.plot is not None:
         scaling_plot(rows, args.plot)
         print(f"scaling plot: {args.plot}")
+    if args.peer_sizes:
+        peers(args.peer_sizes, args.budget, rng)
 
 
 def scaling_plot(rows: list[tuple[int, float, float, float | None, float | None]], path: Path) -> None:
