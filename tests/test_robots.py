@@ -24,6 +24,19 @@ def test_point_robot_is_explicit_euler() -> None:
     np.testing.assert_allclose(traj[:, 0, 2], 0.3)
 
 
+def test_point_robot_paths_of_a_large_team_are_numpys_to_the_bit() -> None:
+    """The compiled pass gives exactly numpy's p + dt·cumsum(v) and |v| (the simulator's logs do
+    not change with it), for many robots and steps, a −0 velocity included."""
+    rng = np.random.default_rng(3)
+    poses = rng.uniform(-5, 5, (3000, 3))
+    vel = rng.uniform(-0.3, 0.3, (40, 3000, 2))
+    vel[0, 0] = -0.0
+    traj, speed, *_ = PointRobot().integrate(poses, vel, np.zeros((3000, 2)), 0.005)
+    np.testing.assert_array_equal(traj[..., :2], poses[None, :, :2] + 0.005 * np.cumsum(vel, axis=0))
+    np.testing.assert_array_equal(traj[..., 2], np.broadcast_to(poses[:, 2], (40, 3000)))
+    np.testing.assert_array_equal(speed, np.hypot(vel[..., 0], vel[..., 1]))
+
+
 def test_unicycle_straight_run() -> None:
     m = Unicycle()
     theta = 0.7

@@ -453,6 +453,33 @@ def vehicle_rank(vehicle, normal, tol):
 
 # -- the fused fold of eq. (6) ---------------------------------------------------------------------
 #: Levels the fused fold knows (``Task.fold_op``): the paper's three tasks in closed form.
+# -- the point robot's physics ---------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def point_paths(poses, actuators, dt):
+    """Positions after each of S steps of ``dt`` (s) at velocities ``actuators`` (S, n, 2) from
+    ``poses`` (n, 3), the heading kept, and the speeds (S, n): numpy's ``poses + dt · cumsum``
+    in one pass and the same order of operations (a running sum along the steps, from the first
+    velocity itself), so the same numbers."""
+    S, n = actuators.shape[0], actuators.shape[1]
+    out = np.empty((S, n, 3))
+    speed = np.empty((S, n))
+    cx = np.empty(n)
+    cy = np.empty(n)
+    for s in range(S):
+        for i in range(n):
+            ax, ay = actuators[s, i, 0], actuators[s, i, 1]
+            if s == 0:
+                cx[i], cy[i] = ax, ay
+            else:
+                cx[i] += ax
+                cy[i] += ay
+            out[s, i, 0] = poses[i, 0] + dt * cx[i]
+            out[s, i, 1] = poses[i, 1] + dt * cy[i]
+            out[s, i, 2] = poses[i, 2]
+            speed[s, i] = np.hypot(ax, ay)
+    return out, speed
+
+
 FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
 
 
@@ -552,5 +579,6 @@ def warm_up(threads: bool = False) -> None:
         dist(p, shapes, params, edges, False)
         fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
     nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
+    point_paths(np.zeros((2, 3)), np.zeros((1, 2, 2)), 0.1)
     pairs_from_lists(ptr, idx)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

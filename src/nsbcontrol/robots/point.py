@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field
 
+from .. import _kernels
 from .. import _validate as val
 from ..registry import register_robot
 from ..spec import NonNegative, Positive, Strict
@@ -56,9 +57,6 @@ class PointRobot(RobotModel):
 
     def integrate(self, poses: FloatArray, actuators: FloatArray, state: FloatArray,
                   dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        S = actuators.shape[0]
-        out = np.empty((S,) + poses.shape)
-        out[:, :, :2] = poses[None, :, :2] + dt * np.cumsum(actuators, axis=0)
-        out[:, :, 2] = poses[None, :, 2]
-        speed = np.hypot(actuators[..., 0], actuators[..., 1])
+        out, speed = _kernels.point_paths(np.ascontiguousarray(poses, dtype=np.float64),
+                                          np.ascontiguousarray(actuators, dtype=np.float64), float(dt))
         return out, speed, np.zeros_like(speed), actuators[-1].copy()
