@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -45,11 +46,14 @@ class _Episodes:
         return self._codes
 
     def block(self, t0: float, dt: float, keys: NDArray[np.intp], hold: NDArray[np.bool_],
-              depth: FloatArray) -> None:
-        """``keys`` (K, q), ``hold`` and ``depth`` (S, K) for steps at t0 + (s+1)·dt."""
+              depth: FloatArray | Callable[[], FloatArray]) -> None:
+        """``keys`` (K, q), ``hold`` and ``depth`` (S, K) for steps at t0 + (s+1)·dt; ``depth`` may
+        be a function that makes it, called only when something holds."""
         if not hold.any():          # the usual case: nothing holds, nothing to count
             self.prev_codes = _NO_CODES
             return
+        if callable(depth):
+            depth = depth()
         codes = self._codes_of(keys)
         before = (np.isin(codes, self.prev_codes, assume_unique=True) if len(self.prev_codes)
                   else np.zeros(len(codes), dtype=bool))
@@ -106,10 +110,7 @@ class SafetyMonitor:
             s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
             if dist[s, k] < self.min_robot[0]:
                 self.min_robot = (float(dist[s, k]), (int(i[k]), int(j[k])), t0 + (s + 1) * dt)
-            self.robot_contacts.block(t0, dt, self._pairs, dist < 2 * self.r, 2 * self.r - dist)
-            if self.avoid_robots:
-                assert self.d is not None
-                self.robot_intrusions.block(t0, dt, self._pairs, dist < self.d - self.tol, self.d - dist)
+            self._robot_blocks(t0, dt, self._pairs, dist)
         elif n > 1:
             self._observe_large(t0, dt, xy)
         if self.obstacles:
@@ -119,9 +120,10 @@ class SafetyMonitor:
             if clear[s, k] < self.min_clear[0]:
                 rob, ob = keys[k]
                 self.min_clear = (float(clear[s, k]), int(rob), int(ob), t0 + (s + 1) * dt)
-            self.obstacle_contacts.block(t0, dt, keys, clear < 0, -clear)
+            self.obstacle_contacts.block(t0, dt, keys, clear < 0, lambda: -clear)
             if self.d is not None:
-                self.obstacle_intrusions.block(t0, dt, keys, dist < self.d - self.tol, self.d - dist)
+                d = self.d
+                self.obstacle_intrusions.block(t0, dt, keys, dist < d - self.tol, lambda: d - dist)
 
     def _obstacle_block(self, xy: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
         """The (robot, obstacle) keys worth watching in a block and their distances (S, K): every
@@ -160,10 +162,15 @@ class SafetyMonitor:
                     closest, pair, t = float(dd[k, 1]), (a, b), t0 + (at + 1) * dt
         if closest < self.min_robot[0]:
             self.min_robot = (closest, pair, t)
-        self.robot_contacts.block(t0, dt, pairs, dist < 2 * self.r, 2 * self.r - dist)
-        if self.avoid_robots:
-            assert self.d is not None
-            self.robot_intrusions.block(t0, dt, pairs, dist < self.d - self.tol, self.d - dist)
+        self._robot_blocks(t0, dt, pairs, dist)
+
+    def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
+        """The robot pairs' contacts and intrusions of a block (their depths made only if any)."""
+        contact = 2 * self.r
+        self.robot_contacts.block(t0, dt, pairs, dist < contact, lambda: contact - dist)
+        if self.avoid_robots and self.d is not None:
+            d = self.d
+            self.robot_intrusions.block(t0, dt, pairs, dist < d - self.tol, lambda: d - dist)
 
     def report(self) -> dict[str, Any]:
         rc, oc = self.robot_contacts.report(), self.obstacle_contacts.report()
