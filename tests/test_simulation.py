@@ -94,6 +94,26 @@ def test_paper_mission_default_seed() -> None:
     assert d[np.triu_indices(5, 1)].min() >= 0.2
 
 
+def test_random_starts_keep_clear_of_the_obstacles() -> None:
+    """Random initial positions are drawn where no robot starts on an obstacle: every centre at
+    least half the spacing from each one, as from its neighbours' midpoint (a region that covers a
+    disc and crosses a segment), with the spacing between robots kept."""
+    from nsbcontrol.mission.build import initial_poses
+
+    m = parse_mission({
+        "duration": 5.0, "seed": 4,
+        "robots": {"model": "point", "count": 40,
+                   "initial": {"random": {"region": [[0.0, 0.0], [2.0, 2.0]], "min_spacing": 0.2}}},
+        "obstacles": [{"circle": {"center": [1.0, 1.0], "radius": 0.5}}, {"segment": [[0.0, 0.3], [2.0, 0.3]]}],
+        "tasks": [{"barycenter": {"target": [1.0, 1.0]}}]})
+    for seed in range(5):
+        p = initial_poses(m, np.random.default_rng(seed))[:, :2]
+        assert np.hypot(*(p - [1.0, 1.0]).T).min() >= 0.5 + 0.1
+        assert np.abs(p[:, 1] - 0.3).min() >= 0.1
+        d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1))
+        assert d[np.triu_indices(40, 1)].min() >= 0.2
+
+
 def test_failure_event() -> None:
     """A failed robot stops where it is, the shape is re-spread over the rest, the rest avoid it."""
     m = parse_mission({

@@ -453,6 +453,111 @@ def vehicle_rank(vehicle, normal, tol):
 
 # -- the fused fold of eq. (6) ---------------------------------------------------------------------
 #: Levels the fused fold knows (``Task.fold_op``): the paper's three tasks in closed form.
+# -- the safe law's barrier: every vehicle's 2-D problem ---------------------------------------------
+@njit(cache=True, nogil=True, inline="always")
+def _meets(ux, uy, a, b, lo, hi, tol):
+    """Whether u satisfies every row lo:hi, ``a_k · u ≥ b_k − tol``."""
+    for k in range(lo, hi):  # noqa: SIM110 - numba compiles the loop, not a generator
+        if a[k, 0] * ux + a[k, 1] * uy < b[k] - tol:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def barrier_sets(w, a, b, vptr, need, tol):
+    """Each vehicle i with ``need[i]``: the active set of ``argmin ‖u − w_i‖ s.t. a_k · u ≥ b_k``
+    over its unit rows ``vptr[i]:vptr[i + 1]`` (``tasks.body_barrier.active_set``), as flags (R,):
+    none if w_i is feasible; else the cheapest feasible projection on one violated row; else the
+    cheapest feasible corner of two rows with both multipliers ≥ −tol; else (squeezed) the
+    violated rows. Vehicles are independent, each solved in closed form (2 × 2 by Cramer's rule)."""
+    sel = np.zeros(a.shape[0], np.bool_)
+    for i in range(w.shape[0]):
+        if not need[i]:
+            continue
+        lo, hi = vptr[i], vptr[i + 1]
+        wx, wy = w[i, 0], w[i, 1]
+        if _meets(wx, wy, a, b, lo, hi, tol):
+            continue
+        first, second, best = -1, -1, np.inf
+        for v in range(lo, hi):
+            gap = b[v] - (a[v, 0] * wx + a[v, 1] * wy)
+            if gap > 0.0:
+                ux, uy = wx + gap * a[v, 0], wy + gap * a[v, 1]
+                cost = (ux - wx) * (ux - wx) + (uy - wy) * (uy - wy)
+                if cost < best and _meets(ux, uy, a, b, lo, hi, tol):
+                    first, best = v, cost
+        if first >= 0:
+            sel[first] = True
+            continue
+        for k in range(lo, hi):
+            for j in range(k + 1, hi):
+                det = a[k, 0] * a[j, 1] - a[k, 1] * a[j, 0]
+                if abs(det) < 1e-12:
+                    continue
+                ux = (b[k] * a[j, 1] - a[k, 1] * b[j]) / det
+                uy = (a[k, 0] * b[j] - b[k] * a[j, 0]) / det
+                ex, ey = ux - wx, uy - wy            # = λ_k a_k + λ_j a_j (KKT), λ ≥ 0
+                lam_k = (ex * a[j, 1] - a[j, 0] * ey) / det
+                lam_j = (a[k, 0] * ey - ex * a[k, 1]) / det
+                if lam_k < -tol or lam_j < -tol or not _meets(ux, uy, a, b, lo, hi, tol):
+                    continue
+                cost = ex * ex + ey * ey
+                if cost < best:
+                    first, second, best = k, j, cost
+        if first >= 0:
+            sel[first] = True
+            sel[second] = True
+            continue
+        for v in range(lo, hi):             # squeezed: violate the rows least
+            if a[v, 0] * wx + a[v, 1] * wy < b[v]:
+                sel[v] = True
+    return sel
+
+
+@njit(cache=True, nogil=True)
+def barrier_meet(w, a, b, vptr, sel):
+    """``w`` (n, 2) with each vehicle's selected rows met as equalities, ``A⁺ b + (I − A⁺A) w``:
+    one row by its projection, two independent rows at their corner, more (or dependent) in
+    least squares of minimum change."""
+    out = w.copy()
+    for i in range(w.shape[0]):
+        lo, hi = vptr[i], vptr[i + 1]
+        m = 0
+        for k in range(lo, hi):
+            if sel[k]:
+                m += 1
+        if m == 0:
+            continue
+        wx, wy = w[i, 0], w[i, 1]
+        rows = np.empty(m, np.intp)
+        c = 0
+        for k in range(lo, hi):
+            if sel[k]:
+                rows[c] = k
+                c += 1
+        k = rows[0]
+        if m == 1:
+            gap = (b[k] - (a[k, 0] * wx + a[k, 1] * wy)) / (a[k, 0] * a[k, 0] + a[k, 1] * a[k, 1])
+            out[i, 0], out[i, 1] = wx + gap * a[k, 0], wy + gap * a[k, 1]
+            continue
+        if m == 2:
+            j = rows[1]
+            det = a[k, 0] * a[j, 1] - a[k, 1] * a[j, 0]
+            if abs(det) >= 1e-12:
+                out[i, 0] = (b[k] * a[j, 1] - a[k, 1] * b[j]) / det
+                out[i, 1] = (a[k, 0] * b[j] - b[k] * a[j, 0]) / det
+                continue
+        A = np.empty((m, 2))
+        r = np.empty(m)
+        for q in range(m):
+            k = rows[q]
+            A[q, 0], A[q, 1] = a[k, 0], a[k, 1]
+            r[q] = b[k] - (a[k, 0] * wx + a[k, 1] * wy)
+        x = np.linalg.lstsq(A, r)[0]
+        out[i, 0], out[i, 1] = wx + x[0], wy + x[1]
+    return out
+
+
 # -- the point robot's physics ---------------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def point_paths(poses, actuators, dt):
@@ -580,5 +685,8 @@ def warm_up(threads: bool = False) -> None:
         fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
     nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
     point_paths(np.zeros((2, 3)), np.zeros((1, 2, 2)), 0.1)
+    rows_a, rows_b, vptr2 = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]), np.zeros(3), np.array([0, 3, 3])
+    chosen = barrier_sets(w, rows_a, rows_b, vptr2, np.ones(2, dtype=np.bool_), 1e-10)
+    barrier_meet(w, rows_a, rows_b, vptr2, chosen)
     pairs_from_lists(ptr, idx)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

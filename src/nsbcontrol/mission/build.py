@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import MissionError
-from ..obstacles import Obstacle
+from ..obstacles import Obstacle, ObstacleField
 from ..robots import RobotModel
 from .schema import Mission, Robots
 
@@ -43,6 +43,9 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
     pts = np.empty((n, 2))
     placed = 0
     spacing = init.random.min_spacing
+    # nobody starts on an obstacle: a centre at least half the spacing from every one, the room a
+    # robot has from its neighbours' midpoint
+    field = ObstacleField(build_obstacles(mission))
     cells: dict[tuple[int, int], list[int]] = {}     # placed points by cell of side spacing
     for _ in range(200 * n + 1000):     # rejection sampling: uniform among valid placements
         if placed == n:
@@ -52,13 +55,16 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
         near = [k for gx in (cx - 1, cx, cx + 1) for gy in (cy - 1, cy, cy + 1)
                 for k in cells.get((gx, gy), ())]
         # a point closer than spacing lies in the 3 x 3 cells around q
+        if len(field) and field.distances(q[None, :]).min() < 0.5 * spacing:
+            continue
         if not near or np.min(np.hypot(*(pts[near] - q).T)) >= spacing:
             pts[placed] = q
             cells.setdefault((cx, cy), []).append(placed)
             placed += 1
     if placed < n:
         raise MissionError(f"could place only {placed} of {n} robots {init.random.min_spacing:g} m "
-                           "apart in the region; enlarge it or lower min_spacing",
+                           f"apart (and {0.5 * spacing:g} m from the obstacles) in the region; enlarge "
+                           "it or lower min_spacing",
                            field="robots.initial.random")
     if init.random.heading_deg is None:
         heading = rng.uniform(-np.pi, np.pi, n)

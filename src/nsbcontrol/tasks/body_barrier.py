@@ -45,6 +45,7 @@ from .set_based import SetBasedTask
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 
 
 class Rows(NamedTuple):
@@ -188,41 +189,43 @@ class BodyBarrier(SetBasedTask):
         fastest = float(np.hypot(w[:, 0], w[:, 1]).max()) if len(w) else 0.0
         return 2.0 * fastest * self.period + self.margin
 
-    def active_sets(self, p: FloatArray, w: FloatArray) -> tuple[Rows, list[NDArray[np.intp]]]:
-        """The candidate rows for demand ``w`` (n, 2) and, per vehicle, the rows (indices into
-        them) of its active set: empty when the demand is safe as it is."""
+    def _selection(self, p: FloatArray, w: FloatArray) -> tuple[Rows, IntArray, BoolArray]:
+        """The candidate rows for demand ``w`` (n, 2), each vehicle's first row (n + 1,) and the
+        rows of the active sets (flags, compiled :func:`~nsbcontrol._kernels.barrier_sets`)."""
         rows = self.rows(p, self._reach(w))
-        sets: list[NDArray[np.intp]] = [np.zeros(0, dtype=np.intp)] * len(p)
         starts = np.searchsorted(rows.vehicle, np.arange(len(p) + 1))
         # a vehicle whose rows all hold with room to spare has an empty active set: only the rest
-        # go through active_set, whose own test (to within its tolerance) decides
+        # are solved, the solver's own test (to within its tolerance) deciding
         slack = np.einsum("kc,kc->k", rows.a, w[rows.vehicle]) - rows.b
         unsure = np.zeros(len(p), dtype=bool)
         unsure[rows.vehicle[slack < SURELY_FEASIBLE]] = True
         if self.moving is not None:
             unsure &= self.moving
-        for i in np.flatnonzero(unsure):
-            lo, hi = starts[i], starts[i + 1]
-            sets[i] = lo + active_set(w[i], rows.a[lo:hi], rows.b[lo:hi])
-        return rows, sets
+        w = np.ascontiguousarray(w, dtype=np.float64)
+        sel = _kernels.barrier_sets(w, np.ascontiguousarray(rows.a), rows.b, starts, unsure, FEASIBLE_TOL)
+        return rows, starts, sel
+
+    def active_sets(self, p: FloatArray, w: FloatArray) -> tuple[Rows, list[NDArray[np.intp]]]:
+        """The candidate rows for demand ``w`` (n, 2) and, per vehicle, the rows (indices into
+        them) of its active set: empty when the demand is safe as it is."""
+        rows, starts, sel = self._selection(p, w)
+        return rows, _sets(sel, starts, len(p))
 
     def level(self, p: FloatArray, t: float, w_below: FloatArray,
               damping: Damping | None = None) -> Level:
         n = len(p)
         w = self.demand(p, w_below).reshape(n, 2)
-        rows, sets = self.active_sets(p, w)
-        out = w.copy()
-        for i, S in enumerate(sets):
-            if len(S):
-                out[i] = meet_rows(rows.a[S], rows.b[S], w[i])
+        rows, starts, sel = self._selection(p, w)
+        out = _kernels.barrier_meet(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(rows.a),
+                                    rows.b, starts, sel)
         change = (w - w_below.reshape(n, 2)).reshape(-1)
 
         def details() -> LevelDetails:
+            sets = _sets(sel, starts, n)
+
             def velocity() -> FloatArray:
-                vel = np.zeros((n, 2))
-                for i, S in enumerate(sets):
-                    if len(S):
-                        vel[i] = meet_rows(rows.a[S], rows.b[S], np.zeros(2))
+                vel: FloatArray = _kernels.barrier_meet(np.zeros((n, 2)), np.ascontiguousarray(rows.a),
+                                                        rows.b, starts, sel)
                 return vel.reshape(-1) + _project_sets(rows, sets, change.reshape(n, 2)).reshape(-1)
 
             def project(x: FloatArray) -> FloatArray:
@@ -300,8 +303,11 @@ def _robot_pairs(c: FloatArray, others: FloatArray, reach: float) -> tuple[
 
 def meet_rows(A: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:
     """``A⁺ b + (I − A⁺A) w``: the rows ``A`` (k, 2) met as equalities (least squares, minimum
-    change, when k > 2 or they are dependent)."""
-    out: FloatArray = w + np.linalg.lstsq(A, b - A @ w, rcond=None)[0]
+    change, when k > 2 or they are dependent); one vehicle of :func:`~nsbcontrol._kernels.barrier_meet`."""
+    k = len(b)
+    out: FloatArray = _kernels.barrier_meet(
+        np.ascontiguousarray(w, dtype=np.float64).reshape(1, 2), np.ascontiguousarray(A, dtype=np.float64),
+        np.asarray(b, dtype=np.float64), np.array([0, k], dtype=np.intp), np.ones(k, dtype=np.bool_))[0]
     return out
 
 
@@ -322,38 +328,29 @@ SURELY_FEASIBLE = -FEASIBLE_TOL + 1e-9
 
 def active_set(w: FloatArray, A: FloatArray, b: FloatArray) -> NDArray[np.intp]:
     """The active set (row indices) of ``argmin ‖u − w‖ s.t. A u ≥ b`` in 2-D (unit rows): none if
-    w is feasible; else the best feasible projection on one row, or on the corner of two (both
-    multipliers ≥ 0); if nothing is feasible, the violated rows (met in least squares)."""
-    tol = FEASIBLE_TOL
+    w is feasible; else the best feasible projection on one row (the optimum of its relaxation, so
+    optimal outright when it satisfies the others), or on the corner of two (both multipliers ≥ 0);
+    if nothing is feasible, the violated rows (met in least squares). One vehicle of
+    :func:`~nsbcontrol._kernels.barrier_sets`, which every path uses."""
+    sel = _kernels.barrier_sets(np.ascontiguousarray(w, dtype=np.float64).reshape(1, 2),
+                                np.ascontiguousarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64),
+                                np.array([0, len(b)], dtype=np.intp), np.ones(1, dtype=np.bool_),
+                                FEASIBLE_TOL)
+    return np.flatnonzero(sel).astype(np.intp)
 
-    def feasible(u: FloatArray) -> bool:
-        return bool(np.all(A @ u >= b - tol))
 
-    if feasible(w):
-        return np.zeros(0, dtype=np.intp)
-    best: NDArray[np.intp] | None = None
-    best_cost = np.inf
-    # one active row: the projection on a violated one (the optimum of its relaxation, so optimal
-    # outright when it satisfies the others)
-    for v in np.flatnonzero(A @ w < b):
-        u = w + (b[v] - A[v] @ w) * A[v]
-        cost = float((u - w) @ (u - w))
-        if cost < best_cost and feasible(u):
-            best, best_cost = np.array([v], dtype=np.intp), cost
-    if best is not None:
-        return best
-    for k in range(len(b)):
-        for j in range(k + 1, len(b)):
-            M = np.array([A[k], A[j]])
-            if abs(float(np.linalg.det(M))) < 1e-12:
-                continue
-            u = np.linalg.solve(M, np.array([b[k], b[j]]))
-            lam = np.linalg.solve(M.T, u - w)        # KKT: u − w = λₖ aₖ + λⱼ aⱼ, λ ≥ 0
-            if np.any(lam < -tol) or not feasible(u):
-                continue
-            cost = float((u - w) @ (u - w))
-            if cost < best_cost:
-                best, best_cost = np.array([k, j], dtype=np.intp), cost
-    if best is not None:
-        return best
-    return np.flatnonzero(A @ w < b).astype(np.intp)   # squeezed: violate the rows least
+def _sets(sel: BoolArray, starts: IntArray, n: int) -> list[NDArray[np.intp]]:
+    """Per vehicle, the indices of its selected rows (rows ordered by vehicle)."""
+    sets: list[NDArray[np.intp]] = [np.zeros(0, dtype=np.intp)] * n
+    chosen = np.flatnonzero(sel)
+    if len(chosen):
+        owner = np.searchsorted(starts, chosen, side="right") - 1
+        for i, part in zip(*_split_by(owner, chosen), strict=True):
+            sets[i] = part
+    return sets
+
+
+def _split_by(owner: IntArray, items: IntArray) -> tuple[list[int], list[NDArray[np.intp]]]:
+    """``items`` grouped by their (ascending) ``owner``: the owners and each one's items."""
+    cut = np.flatnonzero(np.diff(owner)) + 1
+    return [int(o) for o in owner[np.r_[0, cut]]], np.split(items, cut)

@@ -1,8 +1,11 @@
-# Ten thousand point robots gather from a scatter into a 100 x 100 grid, carry it through a field of
-# discs and re-form it as a 200 x 50 grid beyond them: the scale case of the compiled cell grid,
-# with the safe law (barrier and command check) and the safety monitor on.
+# Ten thousand point robots head from a scatter for a 100 x 100 grid, carry it towards a field of
+# discs and re-form it as a 200 x 50 grid: the scale case of the compiled cell grid, with the safe
+# law (barrier and command check) and the safety monitor on. It measures the control step at scale,
+# not a formation reached: the slots go by robot index, so robots cross the whole 50 m field at
+# 0.3 m/s and in its 40 s the grid is not reached (the median slot error falls from 21.5 m to
+# 15.4 m, with no contact).
 name: grid_10000
-description: 10 000 robots form a grid, cross a disc field and re-form (cell-grid neighbours).
+description: 10 000 robots head for a grid through a disc field (a load case of the control step).
 duration: 40.0
 seed: 3
 robots:
