@@ -63,24 +63,27 @@ class SafetyLayer:
         present (inf where nothing is checked)."""
         K, n = paths.shape[:2]
         pairs = np.zeros((0, 2), dtype=np.intp)
+        large = bool(len(self._field)) and n >= self.all_obstacle_samples_below
+        # each robot's farthest travel along its path, for the pairs and a large team's obstacles
+        travel = (np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max(axis=0)
+                  if (self.avoid_robots and n > 1) or large else np.zeros(n))
         if self.avoid_robots and n > 1:
             # only pairs that the paths' travel can bring within contact + margin
-            travel = float(np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max())
-            pairs = _kernels.close_pairs(paths[0], 2 * self.radius + self.margin + 2 * travel + RETREAT)
+            pairs = _kernels.close_pairs(paths[0], 2 * self.radius + self.margin + 2 * float(travel.max())
+                                         + RETREAT)
         d = paths[:, pairs[:, 0]] - paths[:, pairs[:, 1]]
         pair = np.hypot(d[..., 0], d[..., 1])
         obst = np.full((K, n), np.inf)
-        if len(self._field) and n < self.all_obstacle_samples_below:
-            obst = self._field.distances(paths.reshape(-1, 2)).min(axis=1).reshape(K, n)
-        elif len(self._field):
+        if large:
             # a large team: along the paths only the robots whose travel can bring them within
             # contact + margin of an obstacle; the others keep their present distance, which
             # judges them exactly as their whole path would (never within reach: not unsafe)
             now = self._field.distances(paths[0]).min(axis=1)
-            travel_i = np.hypot(*(paths - paths[:1]).transpose(2, 0, 1)).max(axis=0)
-            near = np.flatnonzero(now < self.radius + self.margin + travel_i + 1e-9)
+            near = np.flatnonzero(now < self.radius + self.margin + travel + 1e-9)
             obst = np.broadcast_to(now, (K, n)).copy()
             obst[:, near] = self._field.distances(paths[:, near].reshape(-1, 2)).min(axis=1).reshape(K, -1)
+        elif len(self._field):
+            obst = self._field.distances(paths.reshape(-1, 2)).min(axis=1).reshape(K, n)
         return pairs, pair, obst
 
     def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:

@@ -391,6 +391,9 @@ class Mission(Strict):
                     check(n)
                 except FieldIssue as issue:
                     raise FieldIssue(("tasks", k, t.kind, *issue.loc), str(issue)) from None
+            fits = getattr(t.spec, "check_mission", None)
+            if fits is not None:
+                fits(self, ("tasks", k, t.kind))
         kinds = {t.kind for t in self.tasks}
         for k, ev in enumerate(self.events):
             if ev.at is not None and ev.at > self.duration:
@@ -423,10 +426,6 @@ class Mission(Strict):
             if needs is not None and needs not in kinds:
                 raise FieldIssue(("events", k), f"the stack has no {needs} task to change")
         self._check_decentralized()
-        for k, t in enumerate(self.tasks):
-            fits = getattr(t.spec, "check_mission", None)
-            if fits is not None:
-                fits(self, ("tasks", k, t.kind))
         if self.robots.initial.random is not None:
             (x0, y0), (x1, y1) = self.robots.initial.random.region
             spacing = self.robots.initial.random.min_spacing

@@ -289,11 +289,13 @@ class MissionController:
         self.poses = poses
 
     def feed(self, stack: list[Task], active: IntArray | None = None) -> None:
-        """Give every task of ``stack`` the poses of this step of the working robots (``active``,
-        default :attr:`active`), through ``Task.observe_poses``."""
-        if self.poses is not None:
+        """Give the tasks of ``stack`` that read poses (those overriding ``Task.observe_poses``)
+        this step's poses of the working robots (``active``, default :attr:`active`); a stack
+        without one costs nothing."""
+        readers = [task for task in stack if type(task).observe_poses is not Task.observe_poses]
+        if readers and self.poses is not None:
             mine = self.poses[self.active if active is None else active]
-            for task in stack:
+            for task in readers:
                 task.observe_poses(mine)
 
     def stack(self) -> list[Task]:

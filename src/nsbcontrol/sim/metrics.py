@@ -104,6 +104,11 @@ class SafetyMonitor:
     def observe(self, t0: float, dt: float, xy: FloatArray) -> None:
         """Positions ``xy`` (S, n, 2) at times t0 + (s+1)·dt."""
         n = xy.shape[1]
+        # the farthest any robot moves from the block's first sample: what a large team's pairs
+        # and obstacle pairs are found with (one pass, shared)
+        travel = (float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
+                  if (n > 1 and self._pairs is None) or (self.obstacles and not self.all_obstacle_pairs)
+                  else 0.0)
         if n > 1 and self._pairs is not None:
             i, j = self._pairs[:, 0], self._pairs[:, 1]
             dist = np.hypot(xy[:, i, 0] - xy[:, j, 0], xy[:, i, 1] - xy[:, j, 1])    # (S, P)
@@ -112,9 +117,9 @@ class SafetyMonitor:
                 self.min_robot = (float(dist[s, k]), (int(i[k]), int(j[k])), t0 + (s + 1) * dt)
             self._robot_blocks(t0, dt, self._pairs, dist)
         elif n > 1:
-            self._observe_large(t0, dt, xy)
+            self._observe_large(t0, dt, xy, travel)
         if self.obstacles:
-            keys, dist = self._obstacle_block(xy)                                  # (K, 2), (S, K)
+            keys, dist = self._obstacle_block(xy, travel)                          # (K, 2), (S, K)
             clear = dist - self.r
             s, k = np.unravel_index(int(np.argmin(clear)), clear.shape)
             if clear[s, k] < self.min_clear[0]:
@@ -125,7 +130,7 @@ class SafetyMonitor:
                 d = self.d
                 self.obstacle_intrusions.block(t0, dt, keys, dist < d - self.tol, lambda: d - dist)
 
-    def _obstacle_block(self, xy: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+    def _obstacle_block(self, xy: FloatArray, travel: float) -> tuple[NDArray[np.intp], FloatArray]:
         """The (robot, obstacle) keys worth watching in a block and their distances (S, K): every
         pair of a small team; of a large one, the robots that can come within reach of an
         obstacle, or be the closest to one, during the block (each moves at most ``travel`` from its
@@ -134,18 +139,16 @@ class SafetyMonitor:
         m = len(self.obstacles)
         if self.all_obstacle_pairs:
             return self._robot_obstacle, self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)
-        travel = float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
         first = self._field.distances(xy[0]).min(axis=1)                          # (n,)
         reach = max(self.r, self.d or 0.0)
         near = np.flatnonzero((first < reach + travel) | (first <= first.min() + 2.0 * travel))
         keys = np.stack([np.repeat(near, m), np.tile(np.arange(m), len(near))], axis=1)
         return keys, self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
 
-    def _observe_large(self, t0: float, dt: float, xy: FloatArray) -> None:
+    def _observe_large(self, t0: float, dt: float, xy: FloatArray, travel: float) -> None:
         """A block of a large team: the pairs that can come within reach during the block, from one
-        cell grid at its first sample grown by twice the farthest travel in it."""
+        cell grid at its first sample grown by twice the farthest ``travel`` in it."""
         reach = max(2 * self.r, self.d or 0.0)
-        travel = float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
         pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
         gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
         dist = np.hypot(gap[..., 0], gap[..., 1])                              # (S, P)

@@ -345,12 +345,7 @@ def _sets(sel: BoolArray, starts: IntArray, n: int) -> list[NDArray[np.intp]]:
     chosen = np.flatnonzero(sel)
     if len(chosen):
         owner = np.searchsorted(starts, chosen, side="right") - 1
-        for i, part in zip(*_split_by(owner, chosen), strict=True):
+        cut = np.flatnonzero(np.diff(owner)) + 1
+        for i, part in zip(owner[np.r_[0, cut]].tolist(), np.split(chosen, cut), strict=True):
             sets[i] = part
     return sets
-
-
-def _split_by(owner: IntArray, items: IntArray) -> tuple[list[int], list[NDArray[np.intp]]]:
-    """``items`` grouped by their (ascending) ``owner``: the owners and each one's items."""
-    cut = np.flatnonzero(np.diff(owner)) + 1
-    return [int(o) for o in owner[np.r_[0, cut]]], np.split(items, cut)

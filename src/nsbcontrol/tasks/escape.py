@@ -84,22 +84,16 @@ class Escape:
                 continue                 # a new escape starts from the closest obstacle only
             seen.add(robot)
             self._vehicle(out, i, robot, key, float(distance[k]), normal[k], p, obstacles, d)
-        unseen = [r for r in self.latched if r not in seen]
-        if unseen:
-            # each team robot's place among the working ones (−1: not working), made once
-            top = max(int(ids.max()) if len(ids) else 0, max(self.latched), *(
-                v[1] for v in self.latched.values() if v[0] == 1)) + 1
-            place = np.full(top, -1, dtype=np.intp)
-            place[ids] = np.arange(len(ids))
-        for robot in unseen:
+        for robot in [r for r in self.latched if r not in seen]:
             # beyond d of its obstacle the vehicle keeps following the boundary (around a convex end
             # the tangent leaves it) until released, or until it is far from it
             source_, idx = self.latched[robot][:2]
-            found = _separation(source_, idx, int(place[robot]), p, place, obstacles)
+            i = _place(ids, robot)
+            found = _separation(source_, idx, i, p, ids, obstacles)
             if found is None or found[0] > KEEP * d:
                 del self.latched[robot]
                 continue
-            self._vehicle(out, int(place[robot]), robot, (source_, idx), found[0], found[1], p, obstacles, d)
+            self._vehicle(out, i, robot, (source_, idx), found[0], found[1], p, obstacles, d)
         return out
 
     def _worth_a_look(self, w: FloatArray, vehicle: IntArray, source: IntArray, distance: FloatArray,
@@ -158,18 +152,25 @@ class Escape:
         out[i] = speed * direction / float(np.hypot(direction[0], direction[1]))
 
 
-def _separation(source: int, idx: int, vehicle: int, p: FloatArray, place: IntArray,
+def _place(ids: IntArray, robot: int) -> int:
+    """The place of team robot ``robot`` among the working robots ``ids`` (ascending), −1 if it is
+    not one of them."""
+    k = int(np.searchsorted(ids, robot))
+    return k if k < len(ids) and int(ids[k]) == robot else -1
+
+
+def _separation(source: int, idx: int, vehicle: int, p: FloatArray, ids: IntArray,
                 obstacles: tuple[Obstacle, ...]) -> tuple[float, FloatArray] | None:
     """Distance and outward normal from a latched obstacle (or robot ``idx`` of the team) to its
-    ``vehicle`` (its place among the working robots, −1 if none), or None when either is no
-    longer working; ``place`` maps team robots to their places."""
+    ``vehicle`` (its place among the working robots ``ids``, −1 if none), or None when either is
+    no longer working."""
     if vehicle < 0:
         return None
     q = p[vehicle]
     if source == 0:
         od = obstacles[idx].distance(q[None, :])
         return float(od.distance[0]), od.normal[0]
-    other = int(place[idx])
+    other = _place(ids, idx)
     if other < 0:
         return None
     diff = q - p[other]
