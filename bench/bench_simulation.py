@@ -1,8 +1,10 @@
 """Benchmark (not a test): wall time of the shipped missions, reported as a ratio to real time.
 
-Side by side in one run: the default simulation of the paper's 100 s mission, and the same mission
-with the obstacle task on the numpy reference path (`controller: {compiled: false}`), the baseline
-that shows what the compiled kernels buy in the whole loop; then `circle_100` and (``--large``)
+Side by side in one run: the default simulation of the paper's 100 s mission (the batched engine,
+one compiled loop), the same on the Python control loop (``engine="loop"``, the baseline the
+batched engine is measured against) and on the loop with the obstacle task on the numpy reference
+path (`controller: {compiled: false}`), which shows what the compiled kernels buy inside the loop;
+then `circle_100` and (``--large``)
 `grid_10000`; then the start-up of the command line: `nsb run paper` as a user types it (no report,
 no MCAP), beside the simulate() call inside it.
 Usage: python bench/bench_simulation.py [--repeats 5] [--large]
@@ -20,17 +22,18 @@ from pathlib import Path
 
 from nsbcontrol.mission import load_example
 from nsbcontrol.sim import simulate
+from nsbcontrol.sim.engine import Engine
 
 
-def wall(repeats: int, compiled: bool) -> float:
+def wall(repeats: int, compiled: bool, engine: Engine = "auto") -> float:
     paper = load_example("paper")
     controller = paper.controller.model_copy(update={"compiled": compiled})
     mission = paper.model_copy(update={"controller": controller})
-    simulate(mission)                       # warm-up: kernel cache, imports
+    simulate(mission, engine=engine)        # warm-up: kernel cache, imports
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        simulate(mission)
+        simulate(mission, engine=engine)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -68,12 +71,12 @@ def main() -> None:
     args = ap.parse_args()
     duration = load_example("paper").duration
     fast = wall(args.repeats, compiled=True)
-    numpy = wall(args.repeats, compiled=False)
-    print(f"paper mission, {duration:g} s simulated (5 robots, 5 ms physics, 200 ms control)")
-    print(f"{'path':>10} {'wall (s)':>9} {'real time / wall':>17}")
-    print(f"{'default':>10} {fast:9.3f} {duration / fast:16.0f}×")
-    print(f"{'numpy':>10} {numpy:9.3f} {duration / numpy:16.0f}×")
-    print(f"numpy / default: {numpy / fast:.2f}×")
+    loop = wall(args.repeats, compiled=True, engine="loop")
+    numpy = wall(args.repeats, compiled=False, engine="loop")
+    print(f"paper mission, {duration:g} s simulated (5 robots, 5 ms physics, 200 ms control, safe law)")
+    print(f"{'engine':>22} {'wall (s)':>9} {'real time / wall':>17} {'ratio to default':>17}")
+    for label, w in (("default (batch)", fast), ("loop", loop), ("loop, numpy obstacles", numpy)):
+        print(f"{label:>22} {w:9.4f} {duration / w:16.0f}× {w / fast:16.1f}×")
     for name in ["circle_100"] + (["grid_10000"] if args.large else []):
         w, duration = mission_wall(name, args.repeats if name == "circle_100" else 1)
         print(f"{name}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time")

@@ -72,7 +72,8 @@ def test_decentralized_equals_centralized_when_every_robot_senses_everyone() -> 
     central = parse_mission(doc)
     doc["controller"]["decentralized"] = {"communication": {"radius": 10.0, "delay": 0.2, "loss": 0.5},
                                           "sensing_radius": 50.0}
-    a, b = simulate(central), simulate(parse_mission(doc))
+    # both on the Python loop (a decentralized mission always is): bit for bit
+    a, b = simulate(central, engine="loop"), simulate(parse_mission(doc))
     np.testing.assert_array_equal(a.log.pose, b.log.pose)
     np.testing.assert_array_equal(a.log.u, b.log.u)
     # every view is the measured team: the observer's error is the measurement error itself

@@ -530,7 +530,7 @@ def test_live_driver_on_the_simulations_poses_gives_the_simulations_log(tmp_path
     """Sim and live run on one loop driver: fed the poses the simulator measured, the live runner
     (a fake clock, an in-memory world) computes the same commands and logs the same rows."""
     mission = load_example("paper").model_copy(update={"duration": 60.0})
-    sim = simulate(mission)
+    sim = simulate(mission, engine="loop")     # the live runner's loop, bit for bit
     assert sim.log.age is not None
     world = Replay(sim.log.measured, sim.log.age)
     config = RobotsFile.model_validate({"robots": {i: {"port": f"/dev/null{i}"} for i in range(5)}})

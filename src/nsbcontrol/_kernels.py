@@ -599,8 +599,8 @@ def _mean(a):
 
 
 @njit(inline="always")
-def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
-          nbr_ptr, nbr_idx, all_pairs, threads):
+def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
+               nbr_ptr, nbr_idx, all_pairs, threads):
     """Eq. (6) over levels ``codes`` (highest first), lowest first from w = 0, in one pass each:
 
     * barycenter, ``scal[L] = [σd_x, σd_y, σ̇d_x, σ̇d_y, λ_x, λ_y, damping factor]``:
@@ -608,10 +608,15 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
     * rigid formation, ``scal[L, 0]`` = λ × damping factor, ``offsets`` (n, 2) of zero mean:
       ``w_i ← g (offset_i − (p_i − mean p)) + mean w``;
     * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
+
+    Returns w (n, 2) and the obstacle level's candidates (ints, floats, their active flags set;
+    empty without one), which the batched simulator logs.
     """
     n = p.shape[0]
     mx, my = _mean(p)
     w = np.zeros((n, 2))
+    ints = np.empty((0, 5), np.intp)
+    flts = np.empty((0, 3))
     for L in range(codes.shape[0] - 1, -1, -1):
         code = codes[L]
         if code == FOLD_AVOID:
@@ -636,7 +641,15 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
             for i in prange(n):
                 w[i, 0] = g * (offsets[i, 0] - (p[i, 0] - mx)) + wx
                 w[i, 1] = g * (offsets[i, 1] - (p[i, 1] - my)) + wy
-    return w
+    return w, ints, flts
+
+
+@njit(inline="always")
+def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
+          nbr_ptr, nbr_idx, all_pairs, threads):
+    """:func:`_fold_with`'s w (n, 2)."""
+    return _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
+                      avoid_robots, nbr_ptr, nbr_idx, all_pairs, threads)[0]
 
 
 @njit(cache=True, nogil=True)

@@ -61,9 +61,10 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     return load_mission(path)
 
 
-def _compiled(robots: int) -> None:
-    """Load the compiled kernels before a run, saying so when they must be compiled first (once
-    per install; numba caches them), so that the wait is not mistaken for a hang."""
+def _compiled(robots: int, batch: bool = False) -> None:
+    """Load the compiled kernels before a run (``batch``: and the batched simulator's, for a
+    study), saying so when they must be compiled first (once per install; numba caches them), so
+    that the wait is not mistaken for a hang."""
     import threading
 
     from . import _kernels
@@ -73,6 +74,10 @@ def _compiled(robots: int) -> None:
     note.start()
     try:
         _kernels.warm_up(threads=robots >= _kernels.PARALLEL_MIN)
+        if batch:
+            from .sim import batch as batched
+
+            batched.warm_up()
     finally:
         note.cancel()
 
@@ -206,7 +211,7 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
-    _compiled(m.robots.count)      # here, before the workers would compile them side by side
+    _compiled(m.robots.count, batch=True)      # here, before the workers would compile them side by side
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:

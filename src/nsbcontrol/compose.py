@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -265,9 +265,12 @@ def _trusts_fold_op(cls: type[Task]) -> bool:
     return trusted
 
 
-def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[int, FloatArray]:
-    """Fold the lowest levels that have a fold op (at most one formation and one obstacle task)
-    in one compiled pass; returns how many levels are left above them and their output w (2n,)."""
+def fold_args(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[
+        int, tuple[Any, ...] | None]:
+    """The lowest levels that have a fold op (at most one formation and one obstacle task) as the
+    arguments of :func:`~nsbcontrol._kernels.fold` after ``p``: returns how many levels are left
+    above them and the arguments (None when no level folds). The batched simulator packs its
+    steps with it too."""
     ops: list[FoldOp] = []
     kinds: set[int] = set()
     top = len(tasks)
@@ -280,7 +283,7 @@ def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -
         kinds.add(op.code)
         top -= 1
     if not ops:
-        return top, np.zeros(2 * len(p))
+        return top, None
     ops.reverse()
     key = tuple(op.code for op in ops)
     codes = _CODES.get(key)
@@ -296,7 +299,16 @@ def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -
             offsets = op.offsets
         if op.avoid is not None:
             avoid = op.avoid
-    w = _kernels.fold(p, codes, scal, offsets, *avoid)  # type: ignore[arg-type]
+    return top, (codes, scal, offsets, *avoid)
+
+
+def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[int, FloatArray]:
+    """Fold the lowest levels that have a fold op in one compiled pass; returns how many levels
+    are left above them and their output w (2n,)."""
+    top, args = fold_args(tasks, p, t, damping)
+    if args is None:
+        return top, np.zeros(2 * len(p))
+    w = _kernels.fold(p, *args)
     return top, w.reshape(-1)
 
 

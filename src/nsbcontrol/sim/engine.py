@@ -12,11 +12,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ArgumentError
 from ..mission.build import build_model, initial_poses
 from ..mission.schema import Mission
 from ..robots import RobotModel
@@ -28,6 +29,8 @@ from .world import SimulatedRobots
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[float, float], None]
+Engine = Literal["auto", "loop", "batch"]
+ENGINES = ("auto", "loop", "batch")
 
 
 @dataclass
@@ -65,11 +68,33 @@ def start_poses(mission: Mission, rng: np.random.Generator | None = None) -> Flo
 
 
 def simulate(mission: Mission, rng: np.random.Generator | None = None,
-             progress: Progress | None = None) -> SimulationResult:
+             progress: Progress | None = None, engine: Engine = "auto") -> SimulationResult:
     """Run ``mission``; ``rng`` defaults to ``np.random.default_rng(mission.seed)``.
 
-    ``progress(t, duration)`` is called after every control period.
+    ``progress(t, duration)`` is called after every control period (once, at the end, for a
+    batched run). ``engine``: ``"loop"`` steps the control loop in Python, the reference (and the
+    only engine for an ``rng`` of your own); ``"batch"`` runs the compiled loop of
+    :mod:`nsbcontrol.sim.batch`, equal to the loop to rounding, and raises
+    :class:`~nsbcontrol.sim.batch.NotBatchable` for a mission it does not run; ``"auto"`` the batch
+    where it runs the mission, else the loop.
     """
+    if engine not in ENGINES:
+        raise ArgumentError("engine", f"one of {ENGINES}", repr(engine))
+    if engine == "batch" and rng is not None:
+        raise ArgumentError("rng", "None with engine='batch' (a batched run is seeded by its seed)",
+                            repr(rng))
+    if engine != "loop" and rng is None:
+        from .batch import NotBatchable, simulate_batch
+
+        try:
+            result = simulate_batch(mission, [mission.seed])[0]
+        except NotBatchable:
+            if engine == "batch":
+                raise
+        else:
+            if progress is not None:
+                progress(mission.duration, mission.duration)
+            return result
     wall = time.perf_counter()
     init_rng, noise_rng, network_rng = _streams(mission, rng)
     model: RobotModel = build_model(mission.robots)

@@ -10,6 +10,7 @@ measured poses, the robots' commands, the log row); :func:`run_loop` drives it o
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,14 @@ from .log import Log
 from .metrics import SafetyMonitor
 
 FloatArray = NDArray[np.float64]
+
+
+def monitor_args(ctrl: MissionController, model: RobotModel) -> tuple[Any, ...]:
+    """The :class:`SafetyMonitor` of a mission whose controller is ``ctrl``, as its arguments: the
+    safety distance and robots of its stack's obstacle-avoidance task (now: call it at the start)."""
+    oa = next((t for t in ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
+    return (ctrl.obstacles, ctrl.n, model.body_radius, oa.d if oa else None,
+            ctrl.mission.metrics.intrusion_tolerance, bool(oa and oa.avoid_robots))
 
 
 class ControlLoop:
@@ -49,10 +58,6 @@ class ControlLoop:
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
         self._last: Command | None = None       # the command the robots are running
 
-    def _avoidance(self) -> ObstacleAvoidance | None:
-        """The stack's obstacle-avoidance task: its d and robots are what safety is measured by."""
-        return next((t for t in self.ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
-
     def time(self, j: int) -> float:
         """Time of control step ``j``, s: a whole number of physics steps, in every world."""
         return j * self._per_control * self._dt
@@ -63,10 +68,7 @@ class ControlLoop:
 
     def safety_monitor(self) -> SafetyMonitor:
         """A monitor of this mission's contacts and intrusions (safety distance from its stack)."""
-        oa = self._avoidance()
-        return SafetyMonitor(self.ctrl.obstacles, self.n, self.model.body_radius,
-                             oa.d if oa else None, self.mission.metrics.intrusion_tolerance,
-                             bool(oa and oa.avoid_robots))
+        return SafetyMonitor(*monitor_args(self.ctrl, self.model))
 
     def step(self, j: int, t: float, measured: FloatArray, true_poses: FloatArray | None = None,
              age: FloatArray | None = None) -> Command:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..mission import Mission, parse_mission
 from ..sim import simulate
+from ..sim.batch import simulate_batch
 from ..sim.engine import SimulationResult
 from ..summary import RunSummary
 
@@ -97,21 +98,32 @@ def _failure_positions(result: SimulationResult, ok: bool) -> tuple[list[float],
 def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[dict[str, Any]]:
     """Simulate ``mission`` (plain data, as validated by the schema) at each seed; one row per run:
     ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised),
-    ``wall_time`` (s) and ``wall_per_step`` (s per control step, the whole loop)."""
+    ``simulator`` ("batch" when the seeds ran together in the batched simulator, "single"),
+    ``wall_time`` (s; a batch's share per run) and ``wall_per_step`` (s per control step)."""
     base = parse_mission(mission, "study")
+    steps = max(round(base.duration / base.timing.control_period), 1)
+    t0 = time.perf_counter()
+    try:
+        batch = simulate_batch(base, seeds)
+    except Exception:   # not batchable (or a batch that raised): run by run, each error its own row
+        batch = None
+    if batch is not None:
+        each = (time.perf_counter() - t0) / max(len(seeds), 1)
+        return [{"variant": variant, "seed": int(res.mission.seed), **metrics_row(res), "error": None,
+                 "simulator": "batch", "wall_time": each, "wall_per_step": each / steps} for res in batch]
     rows = []
     for seed in seeds:
         t0 = time.perf_counter()
         row: dict[str, Any] = {"variant": variant, "seed": int(seed)}
         try:
-            row.update(metrics_row(simulate(base.model_copy(update={"seed": int(seed)}))))
+            row.update(metrics_row(simulate(base.model_copy(update={"seed": int(seed)}), engine="loop")))
             row["error"] = None
         except Exception as exc:  # a run that raises is a result too: the study goes on
             last = traceback.extract_tb(exc.__traceback__)[-1:]
             where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
             row.update({"success": False, "reason": "error", "error": f"{type(exc).__name__}: {exc}{where}"})
+        row["simulator"] = "single"
         row["wall_time"] = time.perf_counter() - t0
-        steps = round(base.duration / base.timing.control_period)
-        row["wall_per_step"] = row["wall_time"] / max(steps, 1)
+        row["wall_per_step"] = row["wall_time"] / steps
         rows.append(row)
     return rows

@@ -1,0 +1,576 @@
+"""The batched simulator's compiled loop: many runs of one mission advanced together, no Python per step.
+
+One run here is what :func:`nsbcontrol.sim.simulate` does for a mission of differential-drive
+robots whose whole stack folds (:func:`nsbcontrol.compose.fold_args`), step for step in the same
+order of operations: the multi-rate world of :class:`~nsbcontrol.sim.world.SimulatedRobots`
+(commands held after the latency, exact arcs at the physics step, the newest measurement of a
+period with its pre-drawn noise), the controller step of :class:`~nsbcontrol.sim.loop.ControlLoop`
+(the steered points, the fold of :mod:`nsbcontrol._kernels`, the heading controller, saturation and
+wheel units of :class:`~nsbcontrol.robots.unicycle.Unicycle`) and what its log records. The parts
+of the plan that do not depend on the run (the stack at every step after its timed events, packed
+by :mod:`nsbcontrol.sim.batch`) come in as arrays; runs go on threads (``run_threads``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ._kernels import (
+    FOLD_AVOID,
+    FOLD_BARYCENTER,
+    FOLD_FORMATION,
+    _candidates_serial,
+    _fold_with,
+    _nest_into,
+    _obstacle_distance,
+    barrier_meet,
+    barrier_sets,
+)
+from .safety import RETREAT, SLOWDOWN
+from .tasks.body_barrier import FEASIBLE_TOL, SURELY_FEASIBLE
+from .tasks.escape import CLOSING, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
+
+#: Heading controllers, by code (``Unicycle.heading_controller``).
+HEADING, POINT_AHEAD, ROBOTARIUM = 0, 1, 2
+#: Levels above the fold, by code (beside ``_kernels.FOLD_*``): the obstacle task with its trap
+#: escape, and the safe law's barrier.
+AVOID_ESCAPE, BARRIER = 3, 4
+#: The escape's look-ahead samples (``tasks.escape._closing`` and ``_blocked``).
+_CLOSING_AT = np.linspace(0.1, 1.0, 10)
+_BLOCKED_AT = np.linspace(0.05, 1.0, 12)
+_SLOWDOWN = np.array(SLOWDOWN)
+
+
+@njit(nogil=True, inline="always")
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(nogil=True, inline="always")
+def _sinc(x):
+    """numpy's sinc: sin(πx)/(πx), its own guard at 0."""
+    y = np.pi * (1.0e-20 if x == 0.0 else x)
+    return np.sin(y) / y
+
+
+@njit(nogil=True)
+def _arcs(start, first, rest, switch, S, dt, wheel_base, out):
+    """``Unicycle.integrate`` without a lag: the poses after each of S steps of ``dt`` from
+    ``start`` (n, 3), wheel speeds ``first`` for the first ``switch`` steps, ``rest`` after, into
+    ``out[:S]`` (a running sum from the block's start, as numpy's cumsum)."""
+    n = start.shape[0]
+    for i in range(n):
+        x0, y0, th0 = start[i, 0], start[i, 1], start[i, 2]
+        cx, cy, ct = 0.0, 0.0, 0.0
+        for s in range(S):
+            src = first if s < switch else rest
+            left, right = src[i, 0], src[i, 1]
+            v = 0.5 * (left + right)
+            om = (right - left) / wheel_base
+            dth = om * dt
+            ct = dth if s == 0 else ct + dth
+            th_end = th0 + ct
+            mid = th_end - 0.5 * dth
+            step = v * dt * _sinc(dth / (2.0 * np.pi))
+            sx, sy = step * np.cos(mid), step * np.sin(mid)
+            cx = sx if s == 0 else cx + sx
+            cy = sy if s == 0 else cy + sy
+            out[s, i, 0] = x0 + cx
+            out[s, i, 1] = y0 + cy
+            out[s, i, 2] = _wrap(th_end)
+
+
+@njit(nogil=True)
+def _advance(true, running, pending, k0, S, latency, dt, wheel_base, traj, block):
+    """Integrate S physics steps from tick ``k0``: ``running`` for the latency, then ``pending``;
+    the positions go to ``traj[k0 + s]``, the poses to ``block[s]``; ``true`` becomes the last."""
+    _arcs(true, running, pending, latency, S, dt, wheel_base, block)
+    for s in range(S):
+        for i in range(true.shape[0]):
+            traj[k0 + s, i, 0], traj[k0 + s, i, 1] = block[s, i, 0], block[s, i, 1]
+    true[:, :] = block[S - 1]
+
+
+@njit(nogil=True)
+def _measure(pose, draw, scale, noisy, out):
+    for i in range(pose.shape[0]):
+        if noisy:
+            out[i, 0] = pose[i, 0] + draw[i, 0] * scale[0]
+            out[i, 1] = pose[i, 1] + draw[i, 1] * scale[1]
+            out[i, 2] = _wrap(pose[i, 2] + draw[i, 2] * scale[2])
+        else:
+            out[i, 0], out[i, 1], out[i, 2] = pose[i, 0], pose[i, 1], pose[i, 2]
+
+
+@njit(nogil=True)
+def _points(poses, controller, look_ahead, out):
+    for i in range(poses.shape[0]):
+        if controller == POINT_AHEAD:
+            th = poses[i, 2]
+            out[i, 0] = poses[i, 0] + look_ahead * np.cos(th)
+            out[i, 1] = poses[i, 1] + look_ahead * np.sin(th)
+        else:
+            out[i, 0], out[i, 1] = poses[i, 0], poses[i, 1]
+
+
+@njit(nogil=True)
+def _command(poses, u, model, units_on, out_wheels, out_units, out_v, out_om, sat_v, sat_w):
+    """The unicycle's command: heading controller, saturation, wheels (quantized to units)."""
+    controller, gain, look_ahead = int(model[0]), model[1], model[2]
+    max_speed, max_turn, clip = model[3], model[4], model[5] != 0.0
+    for i in range(poses.shape[0]):
+        th = poses[i, 2]
+        c, s = np.cos(th), np.sin(th)
+        ux, uy = u[i, 0], u[i, 1]
+        along = c * ux + s * uy
+        across = -s * ux + c * uy
+        if controller == HEADING:
+            speed = np.hypot(ux, uy)
+            e = np.arctan2(across, along) if speed > 1e-12 else 0.0
+            v, om = speed * max(np.cos(e), 0.0), gain * e
+        elif controller == POINT_AHEAD:
+            v, om = along, across / look_ahead
+        else:
+            om = max_turn * np.arctan2(across, along) / (np.pi / 2)
+            v, om = along, min(max(om, -max_turn), max_turn)
+        rv, rw = abs(v) / max_speed, abs(om) / max_turn
+        sat_v[i], sat_w[i] = rv > 1.0, rw > 1.0
+        if clip:
+            v, om = min(max(v, -max_speed), max_speed), min(max(om, -max_turn), max_turn)
+        else:
+            k = max(1.0, max(rv, rw))
+            v, om = v / k, om / k
+        _wheel(i, v, om, model, units_on, out_wheels, out_units, out_v, out_om)
+
+
+@njit(nogil=True, inline="always")
+def _wheel(i, v, om, model, units_on, out_wheels, out_units, out_v, out_om):
+    """Robot i's (v, ω) as wheel speeds, quantized to the robot's units where it takes them."""
+    wheel_base, unit, max_units = model[6], model[7], model[8]
+    half = 0.5 * wheel_base * om
+    left, right = v - half, v + half
+    if units_on:
+        ul = min(max(np.rint(left / unit), -max_units), max_units)
+        ur = min(max(np.rint(right / unit), -max_units), max_units)
+        out_units[i, 0], out_units[i, 1] = int(ul), int(ur)
+        left, right = ul * unit, ur * unit
+        v, om = 0.5 * (left + right), (right - left) / wheel_base
+    out_wheels[i, 0], out_wheels[i, 1] = left, right
+    out_v[i], out_om[i] = v, om
+
+
+# -- the trap escape (tasks/escape.py, one vehicle at a time, latches in arrays) -------------------
+@njit(nogil=True, inline="always")
+def _dist(px, py, k, shapes, params, edges):
+    return _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1], params[k, 2],
+                              shapes[k, 1], shapes[k, 2], edges)
+
+
+@njit(nogil=True)
+def _closing(px, py, dx, dy, d, reach, shapes, params, edges):
+    """Whether sliding from p along the unit (dx, dy) for ``reach`` closes on an obstacle."""
+    for k in range(shapes.shape[0]):
+        now = min(_dist(px, py, k, shapes, params, edges)[0], d)
+        for a in _CLOSING_AT:
+            step = a * reach
+            if _dist(px + step * dx, py + step * dy, k, shapes, params, edges)[0] < now - CLOSING:
+                return True
+    return False
+
+
+@njit(nogil=True)
+def _blocked(k, px, py, wx, wy, reach, shapes, params, edges):
+    """Whether moving from p along w meets obstacle k within ``reach``."""
+    speed = np.hypot(wx, wy)
+    if speed <= 1e-12:
+        return False
+    ux, uy = wx / speed, wy / speed
+    for a in _BLOCKED_AT:
+        step = a * reach
+        if _dist(px + step * ux, py + step * uy, k, shapes, params, edges)[0] < reach / 3.0:
+            return True
+    return False
+
+
+@njit(nogil=True)
+def _shorter_side(k, px, py, tx, ty, side, verts, vptr):
+    plus, low = -np.inf, np.inf
+    for q in range(vptr[k], vptr[k + 1]):
+        proj = (verts[q, 0] - px) * tx + (verts[q, 1] - py) * ty
+        plus, low = max(plus, proj), min(low, proj)
+    minus = -low
+    if abs(plus - minus) > 1e-9:
+        return 1 if plus < minus else -1
+    return 1 if side >= 0.0 else -1
+
+
+@njit(nogil=True)
+def _escape_vehicle(out, i, src, idx, sigma, rx, ry, p, d, latch, shapes, params, edges, verts, vptr):
+    """``Escape._vehicle``: trigger, follow or release vehicle i's escape from (src, idx)."""
+    tx, ty = -ry, rx
+    wx, wy = out[i, 0], out[i, 1]
+    inward = -(rx * wx + ry * wy)
+    side = tx * wx + ty * wy
+    speed = np.hypot(wx, wy)
+    if latch[i, 0] >= 0:
+        s, corner = latch[i, 2], latch[i, 3]
+        away = -inward > LEAVE * speed and (src == 1 or not _blocked(idx, p[i, 0], p[i, 1], wx, wy, 3.0 * d,
+                                                                     shapes, params, edges))
+        back = (corner == 0 and inward > 0.0 and s * side < -RELEASE * inward
+                and (src == 1 or not _closing(p[i, 0], p[i, 1], np.sign(side) * tx, np.sign(side) * ty, d,
+                                              3.0 * d, shapes, params, edges)))
+        if away or back:
+            latch[i, 0] = -1
+            return
+    elif inward <= 0.0 or sigma >= d:
+        return
+    elif abs(side) < TRIGGER * inward:
+        s = 1 if src == 1 else _shorter_side(idx, p[i, 0], p[i, 1], tx, ty, side, verts, vptr)
+        latch[i, 0], latch[i, 1], latch[i, 2], latch[i, 3] = src, idx, s, 0
+    elif src == 0 and _closing(p[i, 0], p[i, 1], np.sign(side) * tx, np.sign(side) * ty, d, d,
+                               shapes, params, edges):
+        s = -1 if side > 0.0 else 1
+        latch[i, 0], latch[i, 1], latch[i, 2], latch[i, 3] = src, idx, s, 1
+    else:
+        return
+    hold = HOLD * (d - sigma) / d
+    dx, dy = s * tx + hold * rx, s * ty + hold * ry
+    norm = np.hypot(dx, dy)
+    out[i, 0], out[i, 1] = speed * dx / norm, speed * dy / norm
+
+
+@njit(nogil=True)
+def _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr):
+    """``Escape.apply`` on the candidates (rows of ``_candidates``) of a team without failures:
+    ``latch[i] = [source, index, s, corner]``, source −1 for none."""
+    n = p.shape[0]
+    seen = np.zeros(n, np.bool_)
+    for k in range(ints.shape[0]):
+        i, src, idx = ints[k, 0], ints[k, 1], ints[k, 2]
+        if latch[i, 0] >= 0 and (latch[i, 0] != src or latch[i, 1] != idx):
+            continue
+        if latch[i, 0] < 0 and ints[k, 3] != 0:
+            continue
+        seen[i] = True
+        _escape_vehicle(w, i, src, idx, flts[k, 0], flts[k, 1], flts[k, 2], p, d, latch, shapes, params,
+                        edges, verts, vptr)
+    for i in range(n):
+        if latch[i, 0] < 0 or seen[i]:
+            continue
+        src, idx = latch[i, 0], latch[i, 1]
+        if src == 0:
+            sigma, rx, ry = _dist(p[i, 0], p[i, 1], idx, shapes, params, edges)
+        else:
+            dx, dy = p[i, 0] - p[idx, 0], p[i, 1] - p[idx, 1]
+            sigma = np.hypot(dx, dy)
+            if sigma <= 1e-12:
+                latch[i, 0] = -1
+                continue
+            rx, ry = dx / sigma, dy / sigma
+        if sigma > KEEP * d:
+            latch[i, 0] = -1
+            continue
+        _escape_vehicle(w, i, src, idx, sigma, rx, ry, p, d, latch, shapes, params, edges, verts, vptr)
+
+
+# -- the barrier on the bodies (tasks/body_barrier.py) ----------------------------------------------
+@njit(nogil=True)
+def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges):
+    """``BodyBarrier.level`` for a team without failures: w (n, 2) limited to the top speed, then
+    each vehicle's rows met at once; returns the new w and ‖σ̃‖ of the rows applied."""
+    n = p.shape[0]
+    m = shapes.shape[0]
+    fastest = 0.0
+    for i in range(n):
+        speed = np.hypot(w[i, 0], w[i, 1])
+        if speed > max_speed:
+            w[i, 0] *= max_speed / speed
+            w[i, 1] *= max_speed / speed
+        fastest = max(fastest, np.hypot(w[i, 0], w[i, 1]))
+    reach = 2.0 * fastest * period + margin
+    c = p - offsets
+    cap = n * (n - 1 + m)
+    a = np.empty((cap, 2))
+    b = np.empty(cap)
+    sig = np.empty(cap)
+    low = np.empty(cap)
+    vptr = np.zeros(n + 1, np.intp)
+    rows = 0
+    for i in range(n):
+        if avoid_robots and n > 1:
+            lower = 2 * radius + margin
+            for j in range(n):
+                if j == i:
+                    continue
+                dx, dy = c[i, 0] - c[j, 0], c[i, 1] - c[j, 1]
+                s = np.hypot(dx, dy)
+                if not s < 2 * radius + margin + reach:
+                    continue
+                if s <= 1e-12:
+                    a[rows, 0], a[rows, 1] = (-1.0 if i < j else 1.0), 0.0
+                else:
+                    a[rows, 0], a[rows, 1] = dx / s, dy / s
+                sig[rows], low[rows] = s, lower
+                b[rows] = (lower - s) / (2.0 * period)
+                rows += 1
+        for k in range(m):
+            s, nx, ny = _dist(c[i, 0], c[i, 1], k, shapes, params, edges)
+            if not s - radius - margin < reach:
+                continue
+            a[rows, 0], a[rows, 1] = nx, ny
+            sig[rows], low[rows] = s, radius + margin
+            b[rows] = (radius + margin - s) / (1.0 * period)
+            rows += 1
+        vptr[i + 1] = rows
+    a, b, sig, low = a[:rows], b[:rows], sig[:rows], low[:rows]
+    unsure = np.zeros(n, np.bool_)
+    for i in range(n):
+        for k in range(vptr[i], vptr[i + 1]):
+            if a[k, 0] * w[i, 0] + a[k, 1] * w[i, 1] - b[k] < SURELY_FEASIBLE:
+                unsure[i] = True
+    sel = barrier_sets(w, a, b, vptr, unsure, FEASIBLE_TOL)
+    out = barrier_meet(w, a, b, vptr, sel)
+    total = 0.0
+    for k in range(rows):
+        if sel[k]:
+            e = max(0.0, low[k] - sig[k])
+            total += e * e
+    return out, np.sqrt(total)
+
+
+# -- the command check (safety.py) -------------------------------------------------------------------
+@njit(nogil=True)
+def _unsafe(present, wheels, model, check, shapes, params, edges, path, bad):
+    """``SafetyLayer.unsafe`` of a small team: the robots whose predicted body comes too close."""
+    n = present.shape[0]
+    radius, margin, period, avoid_robots, K = check[0], check[1], check[2], check[3] != 0.0, int(check[4])
+    path[0] = present
+    _arcs(present, wheels, wheels, K, K, period / K, model[6], path[1:])
+    m = shapes.shape[0]
+    retreat = max(RETREAT, margin)
+    for i in range(n):
+        bad[i] = False
+    if m:
+        for i in range(n):
+            now, lowest, end = np.inf, np.inf, np.inf
+            for s in range(K + 1):
+                best = np.inf
+                for k in range(m):
+                    best = min(best, _dist(path[s, i, 0], path[s, i, 1], k, shapes, params, edges)[0])
+                if s == 0:
+                    now = best
+                lowest = min(lowest, best)
+                end = best
+            bad[i] = _bad(now, lowest, end, radius, margin, retreat)
+    if avoid_robots and n > 1:
+        travel = 0.0
+        for i in range(n):
+            for s in range(K + 1):
+                travel = max(travel, np.hypot(path[s, i, 0] - path[0, i, 0], path[s, i, 1] - path[0, i, 1]))
+        R = 2 * radius + margin + 2 * travel + RETREAT
+        for i in range(n):
+            for j in range(i + 1, n):
+                if not np.hypot(path[0, i, 0] - path[0, j, 0], path[0, i, 1] - path[0, j, 1]) <= R:
+                    continue
+                now, lowest, end = np.inf, np.inf, np.inf
+                for s in range(K + 1):
+                    dd = np.hypot(path[s, i, 0] - path[s, j, 0], path[s, i, 1] - path[s, j, 1])
+                    if s == 0:
+                        now = dd
+                    lowest = min(lowest, dd)
+                    end = dd
+                if _bad(now, lowest, end, 2 * radius, margin, retreat):
+                    bad[i] = True
+                    bad[j] = True
+
+
+@njit(nogil=True, inline="always")
+def _bad(now, low, end, contact, margin, retreat):
+    if now < contact + 0.5 * margin:
+        return low < now - 1e-12 or end < now + retreat
+    if now < contact + margin:
+        return low < now - 1e-12
+    return low < contact + margin
+
+
+@njit(nogil=True)
+def _check(present, model, units_on, check, shapes, params, edges, wheels, units, v, om):
+    """``SafetyLayer.check``: the command (wheels, units, v, ω, changed in place) with the linear
+    speed of robots about to touch scaled down, ω kept, down to turning in place."""
+    n = present.shape[0]
+    K = int(check[4])
+    path = np.empty((K + 1, n, 3))
+    bad = np.zeros(n, np.bool_)
+    now_bad = np.zeros(n, np.bool_)
+    _unsafe(present, wheels, model, check, shapes, params, edges, path, bad)
+    if not bad.any():
+        return
+    v0, om0 = v.copy(), om.copy()
+    factor = np.ones(n)
+    for f in _SLOWDOWN:
+        for i in range(n):
+            if bad[i]:
+                factor[i] = f
+        for i in range(n):
+            _wheel(i, v0[i] * factor[i], om0[i], model, units_on, wheels, units, v, om)
+        _unsafe(present, wheels, model, check, shapes, params, edges, path, now_bad)
+        if not (now_bad & bad).any():
+            return
+        bad |= now_bad
+    for i in range(n):
+        _wheel(i, v0[i] * (0.0 if bad[i] else factor[i]), om0[i], model, units_on, wheels, units, v, om)
+
+
+@njit(nogil=True)
+def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
+    """The goal levels' errors at points ``q`` (n, 2): ‖σ̃‖ into ``err[L]``, the formation's per
+    robot ‖σ̃_i‖ into ``rerr[L]`` (``with_robots``)."""
+    n = q.shape[0]
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        mx += q[i, 0]
+        my += q[i, 1]
+    mx, my = mx / n, my / n
+    for L in range(L_count):
+        code = codes[L]
+        if code != FOLD_BARYCENTER and code != FOLD_FORMATION:
+            continue
+        if code == FOLD_BARYCENTER:
+            ex, ey = scal[t_index, L, 0] - mx, scal[t_index, L, 1] - my
+            err[L] = np.sqrt(ex * ex + ey * ey)
+            continue
+        total = 0.0
+        for i in range(n):
+            ex = offsets[i, 0] - (q[i, 0] - mx)
+            ey = offsets[i, 1] - (q[i, 1] - my)
+            total += ex * ex + ey * ey
+            if with_robots:
+                rerr[L, i] = np.hypot(ex, ey)
+        err[L] = np.sqrt(total)
+
+
+@njit(nogil=True)
+def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
+         robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
+         wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
+    dt = timing[0]
+    per_control, per_measure, latency, total = int(timing[1]), int(timing[2]), int(timing[3]), int(timing[4])
+    latency_s = timing[5]
+    escape_on, check_on = safe[0] != 0.0, check[5] != 0.0
+    steps = pose.shape[1]
+    n = start.shape[1]
+    L_count = codes.shape[1]
+    true = start[r].copy()
+    meas = np.empty((n, 3))
+    _measure(true, draws[r, 0], scale, noisy, meas)
+    drawn = 1
+    measured_tick = 0
+    tick = 0
+    running = np.zeros((n, 2))
+    pending = np.zeros((n, 2))
+    block = np.empty((max(per_control, 4), n, 3))
+    p = np.empty((n, 2))
+    q = np.empty((n, 2))
+    ahead_poses = np.empty((4, n, 3))
+    units_now = np.zeros((n, 2), np.int64)
+    latch = np.full((n, 4), -1, np.intp)
+    none = np.zeros(1, np.intp)
+    rows = 0
+    for j in range(steps + 1):
+        target = min(j * per_control, total)
+        while tick < target:
+            S = min(per_control, total - tick)
+            _advance(true, running, pending, tick, S, min(latency, S), dt, model[6], traj[r], block)
+            running[:, :] = pending
+            last = (tick + S) // per_measure * per_measure    # the newest measurement of the period
+            if last > tick:
+                _measure(block[last - tick - 1], draws[r, drawn], scale, noisy, meas)
+                drawn += 1
+                measured_tick = last
+            tick += S
+        if j == steps:
+            break
+        s = seg[j]
+        top = tops[s]
+        age_now = (tick - measured_tick) * dt
+        _points(meas, int(model[0]), model[2], p)
+        # where the bodies are when this command takes effect: the measurement moved on by the
+        # command they still run, for its age and the latency (ControlLoop.step)
+        present = meas
+        ahead = age_now + latency_s
+        if j > 0 and ahead > 0.0:
+            _arcs(meas, pending, pending, 4, 4, ahead / 4, model[6], ahead_poses)
+            present = ahead_poses[3]
+        d, lam, speed, advancing = avoid[s, 0], avoid[s, 1], avoid[s, 2], avoid[s, 3] != 0.0
+        w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[s], d, lam, speed, advancing,
+                                   shapes, params, edges, robots[s] != 0, none, none, True, False)
+        oa_level = -1
+        for L in range(top, L_count):
+            if codes[s, L] == FOLD_AVOID:
+                oa_level = L
+        for L in range(top - 1, -1, -1):
+            if codes[s, L] == AVOID_ESCAPE:
+                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, robots[s] != 0, none, none,
+                                                      True)
+                if escape_on:
+                    _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
+                _nest_into(w, ints, flts, cptr, d, lam, speed, advancing, False, True)
+                oa_level = L
+            else:
+                w, level_error = _barrier(w, p, p - present[:, :2], safe[1], safe[2], safe[3], safe[4],
+                                          safe[5] != 0.0, shapes, params, edges)
+                err[r, j, L] = level_error
+        _command(meas, w, model, units_on, pending, units_now, v[r, j], omega[r, j], sat_v[r, j],
+                 sat_w[r, j])
+        if check_on:
+            _check(present, model, units_on, check, shapes, params, edges, pending, units_now, v[r, j],
+                   omega[r, j])
+        pose[r, j] = true
+        measured[r, j] = meas
+        u[r, j] = w
+        wheels[r, j] = pending
+        units[r, j] = units_now
+        age[r, j, :] = age_now
+        _errors(p, j, codes[s], scal, offsets[s], L_count, err[r, j], rerr[r, j], True)
+        _points(true, int(model[0]), model[2], q)
+        _errors(q, j, codes[s], scal, offsets[s], L_count, terr[r, j], trerr[r, j], True)
+        if oa_level >= 0:
+            total_sq = 0.0
+            for k in range(ints.shape[0]):
+                if ints[k, 4] == 0:
+                    continue
+                e = d - flts[k, 0]
+                total_sq += e * e
+                i = ints[k, 0]
+                if not rerr[r, j, oa_level, i] >= e:       # NaN (none yet) or smaller
+                    rerr[r, j, oa_level, i] = e
+                if rows < act.shape[1]:
+                    act[r, rows, 0], act[r, rows, 1], act[r, rows, 2] = j, i, ints[k, 1]
+                    act[r, rows, 3], act[r, rows, 4] = ints[k, 2], ints[k, 3]
+                    act_dist[r, rows] = flts[k, 0]
+                rows += 1
+            err[r, j, oa_level] = np.sqrt(total_sq)
+    act_count[r] = rows
+
+
+@njit(cache=True, nogil=True)
+def run_serial(start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
+               robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
+               wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
+    """Every run ``r`` of the batch, one after the other (the outputs are filled in place)."""
+    for r in range(start.shape[0]):
+        _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
+             robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
+             wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def run_threads(start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
+                robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
+                wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
+    """:func:`run_serial` with the runs on threads."""
+    for r in prange(start.shape[0]):
+        _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
+             robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
+             wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count)

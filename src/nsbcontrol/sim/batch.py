@@ -1,0 +1,314 @@
+"""Batched simulation: the seeds of a mission run together in one compiled loop, each equal to its single run.
+
+:func:`simulate_batch` gives the :class:`~nsbcontrol.sim.engine.SimulationResult` of
+:func:`~nsbcontrol.sim.engine.simulate` for every seed, with the same initial poses, noise, physics,
+controller, log, safety monitor and summary, to rounding (the compiled trigonometry may differ
+from numpy's vectorized one in the last bit). What does not depend on the seed is planned once in
+Python, through the mission's own :class:`~nsbcontrol.sim.controller.MissionController`: the stack
+at every step after its timed events, packed as the compiled fold's arguments
+(:func:`~nsbcontrol.compose.fold_args`). :func:`batch_reason` says why a mission cannot be batched
+(then simulate it run by run): today the batch covers differential-drive robots (no wheel lag)
+in teams of fewer than 32, whose whole stack folds (barycenter, rigid formation, obstacle
+avoidance: the paper's law), measured feedback and timed events that need no positions.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _batch
+from ..compose import fold_args
+from ..errors import NSBError
+from ..mission.build import build_model, initial_poses
+from ..mission.schema import Mission
+from ..obstacles import ObstacleField
+from ..robots.unicycle import Unicycle
+from ..summary import summarize
+from ..tasks import Task
+from ..tasks.obstacle_avoidance import GRID_MIN_ROBOTS, ObstacleAvoidance
+from .controller import MissionController
+from .engine import SimulationResult, _streams
+from .log import Active, LevelLog, Log
+from .loop import monitor_args
+from .metrics import SafetyMonitor
+
+FloatArray = NDArray[np.float64]
+
+_CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
+_SOURCES = ("obstacle", "robot")
+
+
+class NotBatchable(NSBError):
+    """The mission has something the batched simulator does not run (the message says what)."""
+
+
+@dataclass
+class _Plan:
+    """What every seed of a mission shares: the timing, the model and the stack at each step."""
+
+    mission: Mission
+    model: Unicycle
+    ctrl: MissionController
+    steps: int
+    seg: NDArray[np.intp]                   # (J,) the stack of each step
+    tops: NDArray[np.intp]                  # (G,) per stack, how many levels are above the fold
+    codes: NDArray[np.intp]                 # (G, L) per stack, the level codes (highest first)
+    scal: FloatArray                        # (J, L, 7) per step
+    offsets: FloatArray                     # (G, n, 2)
+    avoid: FloatArray                       # (G, 4): d, λ_o, speed, advancing
+    robots: NDArray[np.int64]               # (G,) the obstacle task avoids robots
+    obstacles: tuple[NDArray[np.intp], FloatArray, FloatArray]
+    verts: FloatArray                       # the obstacles' vertices, obstacle k's from vptr[k]
+    vptr: NDArray[np.intp]
+    safe: FloatArray                        # escape on; the barrier's r, margin, period, top speed, robots
+    check: FloatArray                       # the command check's radius, margin, period, robots, samples, on
+    names: list[list[str]]                  # (G, L) the tasks' names
+    levels: dict[str, LevelLog]             # empty records, as the single run makes them
+    values: dict[str, dict[str, FloatArray]]    # the tasks' logged values per step
+    phase: NDArray[np.int64]
+    monitor: tuple[Any, ...]                # the SafetyMonitor's arguments
+    phase_starts: list[tuple[float, str | None]] = field(default_factory=list)
+
+
+def batch_reason(mission: Mission) -> str | None:
+    """Why ``mission`` cannot be simulated in a batch, or None when it can."""
+    try:
+        _plan(mission)
+    except NotBatchable as why:
+        return str(why)
+    return None
+
+
+def _plan(mission: Mission) -> _Plan:
+    model = build_model(mission.robots)
+    n = mission.robots.count
+    c = mission.controller
+    if not isinstance(model, Unicycle) or model.wheel_lag is not None:
+        raise NotBatchable("the batch runs differential-drive robots without a wheel lag")
+    if n >= GRID_MIN_ROBOTS:
+        raise NotBatchable(f"the batch runs teams of fewer than {GRID_MIN_ROBOTS} robots")
+    if mission.sensing.feedback != "measured":
+        raise NotBatchable("the batch runs measured feedback only")
+    if c.decentralized is not None:
+        raise NotBatchable("the batch runs centralized missions only")
+    if c.composition != "nsb" or c.path != "fast":
+        raise NotBatchable("the batch runs the fast NSB composition only")
+    if any(e.when is not None or e.failure is not None for e in mission.events):
+        raise NotBatchable("the batch runs timed events that need no positions (no supervisor, no failure)")
+    ctrl = MissionController(mission, model)
+    if ctrl.scheme is not None:
+        raise NotBatchable(f"the batch runs the NSB law, not the {c.scheme!r} scheme")
+    tm = mission.timing
+    per_control = round(tm.control_period / tm.physics_step)
+    total = round(mission.duration / tm.physics_step)
+    steps = -(-total // per_control)
+    p0 = np.zeros((n, 2))
+    seg = np.zeros(steps, dtype=np.intp)
+    scal_rows: list[FloatArray] = []
+    stacks: list[list[Task]] = []
+    packed: list[tuple[int, list[int], tuple[Any, ...]]] = []
+    phase = np.zeros(steps, dtype=np.int64)
+    phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
+    first = ctrl.stack()
+    monitor = monitor_args(ctrl, model)
+    levels = Log.levels_for(first, steps, n)
+    values = {name: {k: np.full(steps, np.nan) for k in lv.values} for name, lv in levels.items()}
+    avoidance: list[ObstacleAvoidance | None] = []
+    for j in range(steps):
+        t = j * per_control * tm.physics_step
+        due = ctrl.due_events(t)
+        for ev in due:
+            ctrl.apply(ev)
+        if due:
+            phase_starts.append((t, "+".join(ev.kind for ev in due)))
+        phase[j] = len(phase_starts) - 1
+        stack = ctrl.stack()
+        top, args = fold_args(stack, p0, t, ctrl.damping)
+        if not stacks or stack is not stacks[-1]:
+            packed.append((top, _above_the_fold(stack[:top], ctrl), args or ()))
+            stacks.append(stack)
+            avoidance.append(next((k for k in stack if isinstance(k, ObstacleAvoidance)), None))
+        seg[j] = len(stacks) - 1
+        scal_rows.append(np.zeros((len(stack), 7)) if args is None else
+                         np.vstack([np.zeros((top, 7)), args[1]]))
+        for task in stack:
+            for k, value in task.log_values(t).items():
+                if task.name in values and k in values[task.name]:
+                    values[task.name][k][j] = value
+    L = len(first)
+    if any(len(st) != L for st in stacks):
+        raise NotBatchable("the batch runs stacks of one size")
+    field = ObstacleField(ctrl.obstacles)
+    pk = field.packed if ctrl.obstacles else None
+    if ctrl.obstacles and pk is None:
+        raise NotBatchable("the batch runs the built-in obstacle shapes")
+    for oa in avoidance:
+        if oa is not None and tuple(oa.obstacles) != tuple(ctrl.obstacles):
+            raise NotBatchable("the batch runs an obstacle task on the mission's obstacles")
+    codes = np.zeros((len(stacks), L), dtype=np.intp)
+    offsets = np.zeros((len(stacks), n, 2))
+    avoid = np.zeros((len(stacks), 4))
+    robots = np.zeros(len(stacks), dtype=np.int64)
+    for g, ((top, above, args), oa) in enumerate(zip(packed, avoidance, strict=True)):
+        codes[g, :top] = above
+        if args:
+            codes[g, top:] = args[0]
+            if len(args[2]):
+                offsets[g] = args[2]
+        if oa is not None:
+            avoid[g] = (oa.d, oa.lambda_o, oa._speed(ctrl.damping), float(oa.activation == "advancing"))
+            robots[g] = int(oa.avoid_robots)
+    if pk is not None:
+        obstacles = (pk.shapes, pk.params, pk.edges)
+    else:
+        obstacles = (np.zeros((0, 3), dtype=np.intp), np.zeros((0, 7)), np.zeros((1, 6)))
+    verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in ctrl.obstacles]
+    vptr = np.cumsum([0] + [len(x) for x in verts]).astype(np.intp)
+    b, cc = ctrl.barrier, ctrl.command_check
+    safe = np.array([float(ctrl.escape is not None), b.radius if b else 0.0, b.margin if b else 0.0,
+                     b.period if b else 1.0, b.max_speed if b else np.inf, float(bool(b and b.avoid_robots))])
+    check = np.array([cc.radius if cc else 0.0, cc.margin if cc else 0.0, cc.period if cc else 1.0,
+                      float(bool(cc and cc.avoid_robots)), float(cc.samples if cc else 1),
+                      float(cc is not None)])
+    return _Plan(
+        mission, model, ctrl, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
+        np.array(scal_rows), offsets, avoid, robots, obstacles,
+        np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
+        [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
+
+
+def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[int]:
+    """The codes of the levels above the fold: the barrier on top, then the obstacle task with its
+    escape; anything else is not batched."""
+    codes = []
+    for k, task in enumerate(levels):
+        if task is ctrl.barrier and k == 0:
+            codes.append(_batch.BARRIER)
+        elif (type(task) is ObstacleAvoidance and k == len(levels) - 1 and ctrl.escape is not None
+              and task._packed is not None):
+            codes.append(_batch.AVOID_ESCAPE)
+        else:
+            raise NotBatchable(f"task {task.name!r} has no compiled form (the batch runs the stacks "
+                               "whose levels fold, under the safe law's barrier and escape)")
+    return codes
+
+
+def _draw_count(total: int, per_control: int, per_measure: int) -> int:
+    """How many measurements a run draws: the first, then the newest of each period that has one."""
+    count, tick = 1, 0
+    while tick < total:
+        S = min(per_control, total - tick)
+        if (tick + S) // per_measure * per_measure > tick:
+            count += 1
+        tick += S
+    return count
+
+
+def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False) -> list[SimulationResult]:
+    """``simulate(mission.model_copy(update={"seed": s}))`` for every seed ``s``, in one compiled
+    loop (``threads``: the runs on numba's threads). Raises :class:`NotBatchable` when
+    :func:`batch_reason` finds a reason."""
+    wall = time.perf_counter()
+    plan = _plan(mission)
+    model, tm = plan.model, mission.timing
+    n, R, J = mission.robots.count, len(seeds), plan.steps
+    dt = tm.physics_step
+    per_control = round(tm.control_period / dt)
+    per_measure = round(tm.measurement_period / dt)
+    latency = round(tm.command_latency / dt)
+    total = round(mission.duration / dt)
+    noise = mission.sensing.noise
+    D = _draw_count(total, per_control, per_measure)
+    runs = [mission.model_copy(update={"seed": int(s)}) for s in seeds]
+    start = np.empty((R, n, 3))
+    draws = np.zeros((R, D, n, 3))
+    for r, m in enumerate(runs):
+        init_rng, noise_rng, _ = _streams(m, None)
+        start[r] = initial_poses(m, init_rng)
+        # one call draws what the single run draws one measurement at a time, in the same order
+        if noise.kind == "uniform":
+            draws[r] = noise_rng.uniform(-1.0, 1.0, (D, n, 3))
+        elif noise.kind != "none":
+            draws[r] = noise_rng.standard_normal((D, n, 3))
+    scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
+    model_row = np.array([_CONTROLLERS[model.heading_controller], model.heading_gain, model.look_ahead,
+                          model.max_speed, model.max_turn_rate, float(model.saturation == "clip"),
+                          model.wheel_base, model.speed_unit or 0.0, float(model.max_units)])
+    timing = np.array([dt, per_control, per_measure, latency, total, tm.command_latency], dtype=np.float64)
+    L = plan.codes.shape[1]
+    shapes, params, edges = plan.obstacles
+    capacity = J * n * (len(shapes) + n)
+    out = dict(
+        traj=np.empty((R, total, n, 2)), pose=np.empty((R, J, n, 3)), measured=np.empty((R, J, n, 3)),
+        u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)), omega=np.empty((R, J, n)),
+        wheels=np.empty((R, J, n, 2)), units=np.zeros((R, J, n, 2), dtype=np.int64),
+        sat_v=np.zeros((R, J, n), dtype=np.bool_), sat_w=np.zeros((R, J, n), dtype=np.bool_),
+        age=np.empty((R, J, n)), err=np.full((R, J, L), np.nan), rerr=np.full((R, J, L, n), np.nan),
+        terr=np.full((R, J, L), np.nan), trerr=np.full((R, J, L, n), np.nan),
+        act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
+        act_count=np.zeros(R, dtype=np.intp))
+    kernel = _batch.run_threads if threads else _batch.run_serial
+    kernel(start, draws, scale, noise.kind != "none", model_row, model.speed_unit is not None, timing,
+           plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes, params,
+           edges, plan.verts, plan.vptr, plan.safe, plan.check, *out.values())
+    share = (time.perf_counter() - wall) / max(R, 1)
+    return [_result(plan, m, r, start[r], out, time.perf_counter() - share) for r, m in enumerate(runs)]
+
+
+def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[str, NDArray[np.generic]],
+            wall: float) -> SimulationResult:
+    """Run ``r`` of the batch as the single run's result: its log, monitor and summary."""
+    J, n = plan.steps, mission.robots.count
+    T = mission.timing.control_period
+    tick_dt = mission.timing.physics_step
+    per_control = round(T / tick_dt)
+    levels: dict[str, LevelLog] = {}
+    for name, lv in plan.levels.items():
+        levels[name] = LevelLog(lv.kind, lv.set_based, lv.per_robot, lv.error.copy(), lv.robot_error.copy(),
+                                lv.true_error.copy(), lv.true_robot_error.copy(),
+                                {k: v.copy() for k, v in plan.values[name].items()})
+    err, rerr, terr, trerr = out["err"][r], out["rerr"][r], out["terr"][r], out["trerr"][r]
+    for g, names in enumerate(plan.names):
+        rows = np.flatnonzero(plan.seg == g)
+        for L, name in enumerate(names):
+            rec = levels.get(name)
+            if rec is None:
+                continue
+            rec.error[rows] = err[rows, L]
+            if rec.per_robot:
+                rec.robot_error[rows] = rerr[rows, L]
+            if not rec.set_based:
+                rec.true_error[rows] = terr[rows, L]
+                if rec.per_robot:
+                    rec.true_robot_error[rows] = trerr[rows, L]
+    active: list[list[list[Active]]] = [[[] for _ in range(n)] for _ in range(J)]
+    count = int(out["act_count"][r])
+    if count > out["act"].shape[1]:
+        raise NSBError(f"batched run {r}: {count} active obstacle records, room for {out['act'].shape[1]}")
+    records = out["act"][r, :count].tolist()
+    for (j, i, src, idx, order), dist in zip(records, out["act_dist"][r, :count].tolist(), strict=True):
+        active[j][i].append(Active(_SOURCES[src], idx, dist, order))
+    units = out["units"][r] if plan.model.speed_unit is not None else None
+    times = np.asarray(np.arange(J) * per_control * tick_dt, dtype=np.float64)    # ControlLoop.time
+    log = Log(times, out["pose"][r], out["measured"][r], out["u"][r], out["v"][r], out["omega"][r],
+              out["wheels"][r], units, out["sat_v"][r], out["sat_w"][r], np.zeros((J, n), dtype=bool),
+              plan.phase.copy(), active, levels, True, out["age"][r])
+    monitor = SafetyMonitor(*plan.monitor)
+    monitor.observe(0.0, tick_dt, out["traj"][r])
+    summary = summarize(mission, log, monitor.report(), list(plan.phase_starts), [], plan.model.kind,
+                        start, wall)
+    return SimulationResult(mission, log, summary)
+
+
+def warm_up(threads: bool = False) -> None:
+    """Compile the batched loop for the argument types the library passes (or load it from numba's
+    cache): a two-step batch of the shipped paper mission under the safe law."""
+    from ..mission import load_example
+
+    mission = load_example("paper")
+    simulate_batch(mission.model_copy(update={"duration": 0.4, "events": []}), [0], threads)
