@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from nsbcontrol.mission import Mission, example_text, load_example, loads_mission
-from nsbcontrol.sim import simulate
+from nsbcontrol.sim import batch, simulate
 from nsbcontrol.sim.batch import NotBatchable, batch_reason, simulate_batch
 from nsbcontrol.sim.engine import SimulationResult
 from nsbcontrol.studies.runner import metrics_row, run_chunk
@@ -41,13 +41,20 @@ def _differences(a: Any, b: Any, path: str = "", tol: float = TOL) -> list[str]:
     return [] if a == b else [f"{path}: {a!r} vs {b!r}"]
 
 
-def _assert_same_run(batched: SimulationResult, single: SimulationResult, tol: float = TOL) -> None:
+def _assert_same_run(batched: SimulationResult, single: SimulationResult, tol: float = TOL,
+                     top_speed: float | None = None) -> None:
+    """``top_speed`` (point robots): the barrier limits a demand to exactly the top speed, where
+    the saturation flag ‖u‖ > top speed is decided by the last bit; there alone flags may differ."""
     a, b = batched.log, single.log
     for name in ("t", "pose", "measured", "u", "v", "omega", "wheels", "age"):
         x, y = getattr(a, name), getattr(b, name)
         assert x.shape == y.shape and np.allclose(x, y, rtol=0.0, atol=tol, equal_nan=True), name
     for name in ("units", "saturated_v", "saturated_omega", "failed", "phase"):
         x, y = getattr(a, name), getattr(b, name)
+        if name == "saturated_v" and top_speed is not None:
+            at_limit = np.abs(np.hypot(b.u[..., 0], b.u[..., 1]) - top_speed) < TOL
+            assert np.array_equal(x[~at_limit], y[~at_limit]), name
+            continue
         assert (x is None and y is None) or np.array_equal(x, y), name
     assert list(a.levels) == list(b.levels)
     for name, lv in b.levels.items():
@@ -62,15 +69,19 @@ def _assert_same_run(batched: SimulationResult, single: SimulationResult, tol: f
         [[[(x.source, x.index, x.order) for x in cell] for cell in row] for row in b.active]
     assert np.allclose([x.distance for row in a.active for cell in row for x in cell],
                        [x.distance for row in b.active for cell in row for x in cell], rtol=0.0, atol=tol)
-    assert _differences(batched.summary.to_dict(), single.summary.to_dict(), tol=tol) == []
+    mine, theirs = batched.summary.to_dict(), single.summary.to_dict()
+    if top_speed is not None:
+        assert mine.pop("saturations")["samples"] == theirs.pop("saturations")["samples"]
+    assert _differences(mine, theirs, tol=tol) == []
 
 
-def _compare(mission: Mission, seeds: list[int], tol: float = TOL) -> list[SimulationResult]:
+def _compare(mission: Mission, seeds: list[int], tol: float = TOL,
+             top_speed: float | None = None) -> list[SimulationResult]:
     assert batch_reason(mission) is None
     batched = simulate_batch(mission, seeds)
     assert [r.mission.seed for r in batched] == seeds
     for res, seed in zip(batched, seeds, strict=True):
-        _assert_same_run(res, simulate(mission.model_copy(update={"seed": seed}), engine="loop"), tol)
+        _assert_same_run(res, simulate(mission.model_copy(update={"seed": seed}), engine="loop"), tol, top_speed)
     return batched
 
 
@@ -104,6 +115,25 @@ tasks:
     stuck = _compare(_with(mission, law="paper"), [0])[0]     # without the escape it stays trapped
     assert stuck.summary.phases[0].reached_at is None
     assert np.all((stuck.log.pose[:, 0, 0] > 0.2) & (stuck.log.pose[:, 0, 0] < 0.9))
+
+
+def test_a_large_team_of_point_robots_equals_its_single_runs() -> None:
+    """circle_100: point robots, robot neighbours from the cell grid (100 ≥ 32), the barrier's and
+    the command check's pairs and the monitor's large-team path, under the safe law."""
+    mission = load_example("circle_100").model_copy(update={"duration": 12.0})
+    results = _compare(mission, [0, 1], top_speed=0.15)
+    assert sum(len(cell) for r in results for row in r.log.active for cell in row) > 1000
+
+
+def test_a_run_with_more_active_records_than_room_is_run_on_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    mission = load_example("circle_100").model_copy(update={"duration": 6.0})
+    batched = simulate_batch(mission, [2])[0]
+    monkeypatch.setattr(batch, "ACTIVE_ROOM", 0)
+    monkeypatch.setattr(batch, "ACTIVE_SLACK", 0)       # no room at all: the run goes on the loop
+    res = simulate_batch(mission, [2])[0]
+    loop = simulate(mission.model_copy(update={"seed": 2}), engine="loop")
+    assert np.array_equal(res.log.u, loop.log.u) and res.log.active == loop.log.active
+    assert not np.array_equal(batched.log.u, loop.log.u)    # (the batch differs in the last bits)
 
 
 def _variant(**edits: str) -> Mission:
@@ -150,8 +180,9 @@ def test_noise_drawn_at_once_is_the_noise_drawn_one_measurement_at_a_time() -> N
 
 
 @pytest.mark.parametrize(("name", "why"), [
-    ("flocking_50", "fewer than 32 robots"), ("robot_failure", "no failure"),
-    ("decentralized_paper", "centralized"), ("convoy", "no compiled form"), ("patrol", "no supervisor"),
+    ("grid_10000", "up to 512 robots"), ("robot_failure", "no failure"), ("decentralized_paper", "centralized"),
+    ("convoy", "'rigid_formation' has no compiled form"), ("flocking_50", "'migration' has no compiled form"),
+    ("patrol", "no supervisor"),
 ])
 def test_batch_reason_names_what_it_does_not_run(name: str, why: str) -> None:
     reason = batch_reason(load_example(name))

@@ -22,6 +22,7 @@ from ._kernels import (
     FOLD_FORMATION,
     _candidates_serial,
     _fold_with,
+    _neighbours_serial,
     _nest_into,
     _obstacle_distance,
     barrier_meet,
@@ -33,6 +34,8 @@ from .tasks.escape import CLOSING, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
 
 #: Heading controllers, by code (``Unicycle.heading_controller``).
 HEADING, POINT_AHEAD, ROBOTARIUM = 0, 1, 2
+#: Robot models, by code (``model[9]``): a differential drive, a holonomic point.
+UNICYCLE, POINT = 0, 1
 #: Levels above the fold, by code (beside ``_kernels.FOLD_*``): the obstacle task with its trap
 #: escape, and the safe law's barrier.
 AVOID_ESCAPE, BARRIER = 3, 4
@@ -82,10 +85,34 @@ def _arcs(start, first, rest, switch, S, dt, wheel_base, out):
 
 
 @njit(nogil=True)
-def _advance(true, running, pending, k0, S, latency, dt, wheel_base, traj, block):
+def _steps(start, first, rest, switch, S, dt, out):
+    """``PointRobot.integrate`` (``_kernels.point_paths``): velocities ``first`` for the first
+    ``switch`` steps, ``rest`` after, from ``start`` (n, 3), the heading kept, into ``out[:S]``."""
+    for i in range(start.shape[0]):
+        cx, cy = 0.0, 0.0
+        for s in range(S):
+            src = first if s < switch else rest
+            cx = src[i, 0] if s == 0 else cx + src[i, 0]
+            cy = src[i, 1] if s == 0 else cy + src[i, 1]
+            out[s, i, 0] = start[i, 0] + dt * cx
+            out[s, i, 1] = start[i, 1] + dt * cy
+            out[s, i, 2] = start[i, 2]
+
+
+@njit(nogil=True)
+def _integrate(model, start, first, rest, switch, S, dt, out):
+    """The model's ``integrate`` (no lag): poses after each of S steps into ``out[:S]``."""
+    if model[9] == POINT:
+        _steps(start, first, rest, switch, S, dt, out)
+    else:
+        _arcs(start, first, rest, switch, S, dt, model[6], out)
+
+
+@njit(nogil=True)
+def _advance(true, running, pending, k0, S, latency, dt, model, traj, block):
     """Integrate S physics steps from tick ``k0``: ``running`` for the latency, then ``pending``;
     the positions go to ``traj[k0 + s]``, the poses to ``block[s]``; ``true`` becomes the last."""
-    _arcs(true, running, pending, latency, S, dt, wheel_base, block)
+    _integrate(model, true, running, pending, latency, S, dt, block)
     for s in range(S):
         for i in range(true.shape[0]):
             traj[k0 + s, i, 0], traj[k0 + s, i, 1] = block[s, i, 0], block[s, i, 1]
@@ -116,9 +143,20 @@ def _points(poses, controller, look_ahead, out):
 
 @njit(nogil=True)
 def _command(poses, u, model, units_on, out_wheels, out_units, out_v, out_om, sat_v, sat_w):
-    """The unicycle's command: heading controller, saturation, wheels (quantized to units)."""
+    """The model's command: a point's velocity limited to its top speed (direction kept); a
+    unicycle's heading controller, saturation and wheels (quantized to units)."""
     controller, gain, look_ahead = int(model[0]), model[1], model[2]
     max_speed, max_turn, clip = model[3], model[4], model[5] != 0.0
+    if model[9] == POINT:
+        for i in range(poses.shape[0]):
+            ux, uy = u[i, 0], u[i, 1]
+            speed = np.hypot(ux, uy)
+            sat = speed > max_speed
+            scale = max_speed / speed if sat else 1.0
+            out_wheels[i, 0], out_wheels[i, 1] = ux * scale, uy * scale
+            out_v[i], out_om[i] = np.hypot(out_wheels[i, 0], out_wheels[i, 1]), 0.0
+            sat_v[i], sat_w[i] = sat, False
+        return
     for i in range(poses.shape[0]):
         th = poses[i, 2]
         c, s = np.cos(th), np.sin(th)
@@ -346,7 +384,7 @@ def _unsafe(present, wheels, model, check, shapes, params, edges, path, bad):
     n = present.shape[0]
     radius, margin, period, avoid_robots, K = check[0], check[1], check[2], check[3] != 0.0, int(check[4])
     path[0] = present
-    _arcs(present, wheels, wheels, K, K, period / K, model[6], path[1:])
+    _integrate(model, present, wheels, wheels, K, K, period / K, path[1:])
     m = shapes.shape[0]
     retreat = max(RETREAT, margin)
     for i in range(n):
@@ -406,20 +444,31 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
     _unsafe(present, wheels, model, check, shapes, params, edges, path, bad)
     if not bad.any():
         return
-    v0, om0 = v.copy(), om.copy()
+    v0, om0, act0 = v.copy(), om.copy(), wheels.copy()
     factor = np.ones(n)
     for f in _SLOWDOWN:
         for i in range(n):
             if bad[i]:
                 factor[i] = f
         for i in range(n):
-            _wheel(i, v0[i] * factor[i], om0[i], model, units_on, wheels, units, v, om)
+            _slowed(i, factor[i], model, units_on, v0, om0, act0, wheels, units, v, om)
         _unsafe(present, wheels, model, check, shapes, params, edges, path, now_bad)
         if not (now_bad & bad).any():
             return
         bad |= now_bad
     for i in range(n):
-        _wheel(i, v0[i] * (0.0 if bad[i] else factor[i]), om0[i], model, units_on, wheels, units, v, om)
+        _slowed(i, 0.0 if bad[i] else factor[i], model, units_on, v0, om0, act0, wheels, units, v, om)
+
+
+@njit(nogil=True, inline="always")
+def _slowed(i, f, model, units_on, v0, om0, act0, wheels, units, v, om):
+    """``RobotModel.slowed`` for robot i: a point's velocity scaled by ``f``; a unicycle's linear
+    speed scaled, ω kept, re-quantized."""
+    if model[9] == POINT:
+        wheels[i, 0], wheels[i, 1] = act0[i, 0] * f, act0[i, 1] * f
+        v[i], om[i] = v0[i] * f, om0[i]
+    else:
+        _wheel(i, v0[i] * f, om0[i], model, units_on, wheels, units, v, om)
 
 
 @njit(nogil=True)
@@ -457,6 +506,7 @@ def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, code
     dt = timing[0]
     per_control, per_measure, latency, total = int(timing[1]), int(timing[2]), int(timing[3]), int(timing[4])
     latency_s = timing[5]
+    grid_min = int(timing[6])
     escape_on, check_on = safe[0] != 0.0, check[5] != 0.0
     steps = pose.shape[1]
     n = start.shape[1]
@@ -481,7 +531,7 @@ def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, code
         target = min(j * per_control, total)
         while tick < target:
             S = min(per_control, total - tick)
-            _advance(true, running, pending, tick, S, min(latency, S), dt, model[6], traj[r], block)
+            _advance(true, running, pending, tick, S, min(latency, S), dt, model, traj[r], block)
             running[:, :] = pending
             last = (tick + S) // per_measure * per_measure    # the newest measurement of the period
             if last > tick:
@@ -500,19 +550,24 @@ def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, code
         present = meas
         ahead = age_now + latency_s
         if j > 0 and ahead > 0.0:
-            _arcs(meas, pending, pending, 4, 4, ahead / 4, model[6], ahead_poses)
+            _integrate(model, meas, pending, pending, 4, 4, ahead / 4, ahead_poses)
             present = ahead_poses[3]
         d, lam, speed, advancing = avoid[s, 0], avoid[s, 1], avoid[s, 2], avoid[s, 3] != 0.0
+        # robot neighbours as the obstacle task finds them: all pairs, or a cell grid from GRID_MIN_ROBOTS on
+        nbr_ptr, nbr_idx, all_pairs = none, none, True
+        if robots[s] != 0 and n >= grid_min:
+            nbr_ptr, nbr_idx = _neighbours_serial(p, d)
+            all_pairs = False
         w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[s], d, lam, speed, advancing,
-                                   shapes, params, edges, robots[s] != 0, none, none, True, False)
+                                   shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx, all_pairs, False)
         oa_level = -1
         for L in range(top, L_count):
             if codes[s, L] == FOLD_AVOID:
                 oa_level = L
         for L in range(top - 1, -1, -1):
             if codes[s, L] == AVOID_ESCAPE:
-                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, robots[s] != 0, none, none,
-                                                      True)
+                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, robots[s] != 0, nbr_ptr,
+                                                      nbr_idx, all_pairs)
                 if escape_on:
                     _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
                 _nest_into(w, ints, flts, cptr, d, lam, speed, advancing, False, True)

@@ -7,13 +7,15 @@ from numpy's vectorized one in the last bit). What does not depend on the seed i
 Python, through the mission's own :class:`~nsbcontrol.sim.controller.MissionController`: the stack
 at every step after its timed events, packed as the compiled fold's arguments
 (:func:`~nsbcontrol.compose.fold_args`). :func:`batch_reason` says why a mission cannot be batched
-(then simulate it run by run): today the batch covers differential-drive robots (no wheel lag)
-in teams of fewer than 32, whose whole stack folds (barycenter, rigid formation, obstacle
-avoidance: the paper's law), measured feedback and timed events that need no positions.
+(then simulate it run by run): today the batch covers point robots and differential drives (no
+wheel lag) in teams of up to :data:`MAX_ROBOTS`, whose stack folds (barycenter, rigid formation,
+obstacle avoidance: the paper's law) under the safe law's barrier, escape and command check,
+measured feedback and timed events that need no positions.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,22 +25,27 @@ from numpy.typing import NDArray
 
 from .. import _batch
 from ..compose import fold_args
-from ..errors import NSBError
+from ..errors import ArgumentError, NSBError
 from ..mission.build import build_model, initial_poses
 from ..mission.schema import Mission
 from ..obstacles import ObstacleField
+from ..robots.point import PointRobot
 from ..robots.unicycle import Unicycle
 from ..summary import summarize
 from ..tasks import Task
 from ..tasks.obstacle_avoidance import GRID_MIN_ROBOTS, ObstacleAvoidance
 from .controller import MissionController
-from .engine import SimulationResult, _streams
+from .engine import SimulationResult, _streams, simulate_streams
 from .log import Active, LevelLog, Log
 from .loop import monitor_args
-from .metrics import SafetyMonitor
+from .metrics import DENSE_PAIRS_MAX, SafetyMonitor
 
 FloatArray = NDArray[np.float64]
 
+#: Room for active obstacle records per robot and step, on average over a run, and beyond.
+ACTIVE_ROOM, ACTIVE_SLACK = 4, 1024
+#: The largest team the batch runs: its barrier and command check compare every pair of robots.
+MAX_ROBOTS = 512
 _CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
 _SOURCES = ("obstacle", "robot")
 
@@ -52,7 +59,7 @@ class _Plan:
     """What every seed of a mission shares: the timing, the model and the stack at each step."""
 
     mission: Mission
-    model: Unicycle
+    model: Unicycle | PointRobot
     ctrl: MissionController
     steps: int
     seg: NDArray[np.intp]                   # (J,) the stack of each step
@@ -88,10 +95,10 @@ def _plan(mission: Mission) -> _Plan:
     model = build_model(mission.robots)
     n = mission.robots.count
     c = mission.controller
-    if not isinstance(model, Unicycle) or model.wheel_lag is not None:
-        raise NotBatchable("the batch runs differential-drive robots without a wheel lag")
-    if n >= GRID_MIN_ROBOTS:
-        raise NotBatchable(f"the batch runs teams of fewer than {GRID_MIN_ROBOTS} robots")
+    if type(model) is not PointRobot and (not isinstance(model, Unicycle) or model.wheel_lag is not None):
+        raise NotBatchable("the batch runs point robots and differential drives without a wheel lag")
+    if n > MAX_ROBOTS:
+        raise NotBatchable(f"the batch runs teams of up to {MAX_ROBOTS} robots")
     if mission.sensing.feedback != "measured":
         raise NotBatchable("the batch runs measured feedback only")
     if c.decentralized is not None:
@@ -107,7 +114,7 @@ def _plan(mission: Mission) -> _Plan:
     per_control = round(tm.control_period / tm.physics_step)
     total = round(mission.duration / tm.physics_step)
     steps = -(-total // per_control)
-    p0 = np.zeros((n, 2))
+    p0 = np.column_stack([1e3 * np.arange(n), np.zeros(n)])    # far apart: no neighbour lists to make
     seg = np.zeros(steps, dtype=np.intp)
     scal_rows: list[FloatArray] = []
     stacks: list[list[Task]] = []
@@ -184,7 +191,7 @@ def _plan(mission: Mission) -> _Plan:
 
 def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[int]:
     """The codes of the levels above the fold: the barrier on top, then the obstacle task with its
-    escape; anything else is not batched."""
+    escape; anything else is not batched (the lowest such level is named: the fold stopped there)."""
     codes = []
     for k, task in enumerate(levels):
         if task is ctrl.barrier and k == 0:
@@ -193,9 +200,21 @@ def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[int]:
               and task._packed is not None):
             codes.append(_batch.AVOID_ESCAPE)
         else:
-            raise NotBatchable(f"task {task.name!r} has no compiled form (the batch runs the stacks "
-                               "whose levels fold, under the safe law's barrier and escape)")
+            codes.append(-1)
+    if -1 in codes:
+        blocker = levels[len(codes) - 1 - codes[::-1].index(-1)]
+        raise NotBatchable(f"task {blocker.name!r} has no compiled form (the batch runs the stacks "
+                           "whose levels fold, under the safe law's barrier and escape)")
     return codes
+
+
+def _model_row(model: Unicycle | PointRobot) -> FloatArray:
+    """The model's parameters as the kernels read them (``_batch._command``)."""
+    if isinstance(model, PointRobot):
+        return np.array([_batch.HEADING, 0.0, 0.0, model.max_speed, np.inf, 0.0, 0.0, 0.0, 0.0, _batch.POINT])
+    return np.array([_CONTROLLERS[model.heading_controller], model.heading_gain, model.look_ahead,
+                     model.max_speed, model.max_turn_rate, float(model.saturation == "clip"),
+                     model.wheel_base, model.speed_unit or 0.0, float(model.max_units), _batch.UNICYCLE])
 
 
 def _draw_count(total: int, per_control: int, per_measure: int) -> int:
@@ -209,10 +228,12 @@ def _draw_count(total: int, per_control: int, per_measure: int) -> int:
     return count
 
 
-def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False) -> list[SimulationResult]:
+def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
+                   rngs: list[np.random.Generator] | None = None) -> list[SimulationResult]:
     """``simulate(mission.model_copy(update={"seed": s}))`` for every seed ``s``, in one compiled
-    loop (``threads``: the runs on numba's threads). Raises :class:`NotBatchable` when
-    :func:`batch_reason` finds a reason."""
+    loop (``threads``: the runs on numba's threads); ``rngs``: a generator per run instead of its
+    seed's, as ``simulate``'s ``rng``. Raises :class:`NotBatchable` when :func:`batch_reason`
+    finds a reason."""
     wall = time.perf_counter()
     plan = _plan(mission)
     model, tm = plan.model, mission.timing
@@ -227,8 +248,13 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False) ->
     runs = [mission.model_copy(update={"seed": int(s)}) for s in seeds]
     start = np.empty((R, n, 3))
     draws = np.zeros((R, D, n, 3))
+    if rngs is not None and len(rngs) != R:
+        raise ArgumentError("rngs", f"one generator per seed ({R})", f"{len(rngs)}")
+    kept = []
     for r, m in enumerate(runs):
-        init_rng, noise_rng, _ = _streams(m, None)
+        streams = _streams(m, None if rngs is None else rngs[r])
+        kept.append(copy.deepcopy(streams))     # for a run that must go on the loop after all
+        init_rng, noise_rng, _ = streams
         start[r] = initial_poses(m, init_rng)
         # one call draws what the single run draws one measurement at a time, in the same order
         if noise.kind == "uniform":
@@ -236,13 +262,13 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False) ->
         elif noise.kind != "none":
             draws[r] = noise_rng.standard_normal((D, n, 3))
     scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
-    model_row = np.array([_CONTROLLERS[model.heading_controller], model.heading_gain, model.look_ahead,
-                          model.max_speed, model.max_turn_rate, float(model.saturation == "clip"),
-                          model.wheel_base, model.speed_unit or 0.0, float(model.max_units)])
-    timing = np.array([dt, per_control, per_measure, latency, total, tm.command_latency], dtype=np.float64)
+    timing = np.array([dt, per_control, per_measure, latency, total, tm.command_latency, GRID_MIN_ROBOTS],
+                      dtype=np.float64)
     L = plan.codes.shape[1]
     shapes, params, edges = plan.obstacles
-    capacity = J * n * (len(shapes) + n)
+    # room for the active obstacle records: every (robot, step) may hold ACTIVE_ROOM on average
+    # (shipped missions: 0.02-0.9); a run that needs more is run again on the loop
+    capacity = J * n * min(len(shapes) + n - 1, ACTIVE_ROOM) + ACTIVE_SLACK
     out = dict(
         traj=np.empty((R, total, n, 2)), pose=np.empty((R, J, n, 3)), measured=np.empty((R, J, n, 3)),
         u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)), omega=np.empty((R, J, n)),
@@ -253,11 +279,17 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False) ->
         act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
         act_count=np.zeros(R, dtype=np.intp))
     kernel = _batch.run_threads if threads else _batch.run_serial
-    kernel(start, draws, scale, noise.kind != "none", model_row, model.speed_unit is not None, timing,
+    kernel(start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
            plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes, params,
            edges, plan.verts, plan.vptr, plan.safe, plan.check, *out.values())
     share = (time.perf_counter() - wall) / max(R, 1)
-    return [_result(plan, m, r, start[r], out, time.perf_counter() - share) for r, m in enumerate(runs)]
+    results = []
+    for r, m in enumerate(runs):
+        if out["act_count"][r] > capacity:
+            results.append(simulate_streams(m, kept[r]))
+        else:
+            results.append(_result(plan, m, r, start[r], out, time.perf_counter() - share))
+    return results
 
 
 def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[str, NDArray[np.generic]],
@@ -288,18 +320,21 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
                     rec.true_robot_error[rows] = trerr[rows, L]
     active: list[list[list[Active]]] = [[[] for _ in range(n)] for _ in range(J)]
     count = int(out["act_count"][r])
-    if count > out["act"].shape[1]:
-        raise NSBError(f"batched run {r}: {count} active obstacle records, room for {out['act'].shape[1]}")
     records = out["act"][r, :count].tolist()
     for (j, i, src, idx, order), dist in zip(records, out["act_dist"][r, :count].tolist(), strict=True):
         active[j][i].append(Active(_SOURCES[src], idx, dist, order))
-    units = out["units"][r] if plan.model.speed_unit is not None else None
+    units = out["units"][r] if plan.model.has_units else None
     times = np.asarray(np.arange(J) * per_control * tick_dt, dtype=np.float64)    # ControlLoop.time
     log = Log(times, out["pose"][r], out["measured"][r], out["u"][r], out["v"][r], out["omega"][r],
               out["wheels"][r], units, out["sat_v"][r], out["sat_w"][r], np.zeros((J, n), dtype=bool),
               plan.phase.copy(), active, levels, True, out["age"][r])
     monitor = SafetyMonitor(*plan.monitor)
-    monitor.observe(0.0, tick_dt, out["traj"][r])
+    traj = out["traj"][r]
+    if n <= DENSE_PAIRS_MAX:    # fixed pairs: the whole run at once is the loop's period by period
+        monitor.observe(0.0, tick_dt, traj)
+    else:                       # a cell grid per period, as the loop has it
+        for k0 in range(0, len(traj), per_control):
+            monitor.observe(k0 * tick_dt, tick_dt, traj[k0:k0 + per_control])
     summary = summarize(mission, log, monitor.report(), list(plan.phase_starts), [], plan.model.kind,
                         start, wall)
     return SimulationResult(mission, log, summary)

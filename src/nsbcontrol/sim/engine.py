@@ -72,22 +72,19 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
     """Run ``mission``; ``rng`` defaults to ``np.random.default_rng(mission.seed)``.
 
     ``progress(t, duration)`` is called after every control period (once, at the end, for a
-    batched run). ``engine``: ``"loop"`` steps the control loop in Python, the reference (and the
-    only engine for an ``rng`` of your own); ``"batch"`` runs the compiled loop of
+    batched run). ``engine``: ``"loop"`` steps the control loop in Python, the reference;
+    ``"batch"`` runs the compiled loop of
     :mod:`nsbcontrol.sim.batch`, equal to the loop to rounding, and raises
     :class:`~nsbcontrol.sim.batch.NotBatchable` for a mission it does not run; ``"auto"`` the batch
     where it runs the mission, else the loop.
     """
     if engine not in ENGINES:
         raise ArgumentError("engine", f"one of {ENGINES}", repr(engine))
-    if engine == "batch" and rng is not None:
-        raise ArgumentError("rng", "None with engine='batch' (a batched run is seeded by its seed)",
-                            repr(rng))
-    if engine != "loop" and rng is None:
+    if engine != "loop":
         from .batch import NotBatchable, simulate_batch
 
         try:
-            result = simulate_batch(mission, [mission.seed])[0]
+            result = simulate_batch(mission, [mission.seed], rngs=None if rng is None else [rng])[0]
         except NotBatchable:
             if engine == "batch":
                 raise
@@ -95,8 +92,14 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
             if progress is not None:
                 progress(mission.duration, mission.duration)
             return result
+    return simulate_streams(mission, _streams(mission, rng), progress)
+
+
+def simulate_streams(mission: Mission, streams: list[np.random.Generator],
+                     progress: Progress | None = None) -> SimulationResult:
+    """The Python loop of :func:`simulate` on a run's streams [initial poses, noise, network]."""
     wall = time.perf_counter()
-    init_rng, noise_rng, network_rng = _streams(mission, rng)
+    init_rng, noise_rng, network_rng = streams
     model: RobotModel = build_model(mission.robots)
     start = initial_poses(mission, init_rng)
     world = SimulatedRobots(mission, model, start.copy(), noise_rng)
