@@ -200,6 +200,14 @@ def test_threads_give_the_serial_batch() -> None:
         assert _differences(a.summary.to_dict(), b.summary.to_dict()) == []
 
 
+def test_runs_split_into_groups_are_the_same_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    mission = _variant()
+    whole = simulate_batch(mission, [0, 1, 2])
+    monkeypatch.setattr(batch, "MEMORY", 1)         # one run per group
+    for a, b in zip(whole, simulate_batch(mission, [0, 1, 2]), strict=True):
+        assert np.array_equal(a.log.pose, b.log.pose) and a.log.active == b.log.active
+
+
 def test_a_study_chunk_runs_batched_and_falls_back_run_by_run() -> None:
     mission = _variant()
     rows = run_chunk(mission.model_dump(mode="json", exclude_none=True), 0, [4, 5])

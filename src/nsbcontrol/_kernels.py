@@ -296,7 +296,7 @@ def _neighbours(p, r):
     ncy = np.int64((ymax - ymin) / h) + 3
     dense = float(ncx) * float(ncy) <= 4.0 * n + 1024.0
     key = np.empty(n, np.int64)
-    for i in range(n):
+    for i in prange(n):
         key[i] = (np.int64((p[i, 1] - ymin) / h) + 1) * ncx + np.int64((p[i, 0] - xmin) / h) + 1
     if dense:
         cells = ncx * ncy
@@ -313,9 +313,10 @@ def _neighbours(p, r):
     else:
         head = np.zeros(1, np.intp)
         order = np.argsort(key, kind="mergesort")
-    keys = key[order]
+    keys = np.empty(n, np.int64)
     sp = np.empty((n, 2))
-    for s in range(n):
+    for s in prange(n):     # gathers in random order: the memory waits overlap on threads
+        keys[s] = key[order[s]]
         sp[s, 0], sp[s, 1] = p[order[s], 0], p[order[s], 1]
     r2 = r * r
     idx = np.empty(0, np.intp)

@@ -61,10 +61,10 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     return load_mission(path)
 
 
-def _compiled(robots: int, batch: bool = False) -> None:
-    """Load the compiled kernels before a run (``batch``: and the batched simulator's, for a
-    study), saying so when they must be compiled first (once per install; numba caches them), so
-    that the wait is not mistaken for a hang."""
+def _compiled(robots: int, batch: Mission | None = None) -> None:
+    """Load the compiled kernels before a run (and the batched simulator's, when the mission
+    ``batch`` is simulated by it), saying so when they must be compiled first (once per install;
+    numba caches them), so that the wait is not mistaken for a hang."""
     import threading
 
     from . import _kernels
@@ -74,10 +74,11 @@ def _compiled(robots: int, batch: bool = False) -> None:
     note.start()
     try:
         _kernels.warm_up(threads=robots >= _kernels.PARALLEL_MIN)
-        if batch:
+        if batch is not None:
             from .sim import batch as batched
 
-            batched.warm_up()
+            if batched.batch_reason(batch) is None:
+                batched.warm_up()
     finally:
         note.cancel()
 
@@ -116,7 +117,7 @@ def run(
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
-    _compiled(m.robots.count)
+    _compiled(m.robots.count, batch=m)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                   TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
         task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
@@ -211,7 +212,7 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
-    _compiled(m.robots.count, batch=True)      # here, before the workers would compile them side by side
+    _compiled(m.robots.count, batch=m)      # here, before the workers would compile them side by side
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:

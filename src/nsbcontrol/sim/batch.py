@@ -44,6 +44,8 @@ FloatArray = NDArray[np.float64]
 
 #: Room for active obstacle records per robot and step, on average over a run, and beyond.
 ACTIVE_ROOM, ACTIVE_SLACK = 4, 1024
+#: A group of runs holds at most this many bytes of arrays (a study's chunk may be split).
+MEMORY = 256 * 2**20
 #: The largest team the batch runs: its barrier and command check compare every pair of robots.
 MAX_ROBOTS = 512
 _CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
@@ -232,24 +234,52 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
                    rngs: list[np.random.Generator] | None = None) -> list[SimulationResult]:
     """``simulate(mission.model_copy(update={"seed": s}))`` for every seed ``s``, in one compiled
     loop (``threads``: the runs on numba's threads); ``rngs``: a generator per run instead of its
-    seed's, as ``simulate``'s ``rng``. Raises :class:`NotBatchable` when :func:`batch_reason`
-    finds a reason."""
-    wall = time.perf_counter()
+    seed's, as ``simulate``'s ``rng``. The runs go in groups of at most :data:`MEMORY` bytes of
+    arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason."""
     plan = _plan(mission)
-    model, tm = plan.model, mission.timing
-    n, R, J = mission.robots.count, len(seeds), plan.steps
+    if rngs is not None and len(rngs) != len(seeds):
+        raise ArgumentError("rngs", f"one generator per seed ({len(seeds)})", f"{len(rngs)}")
+    group = max(1, int(MEMORY // _bytes_per_run(plan)))
+    results: list[SimulationResult] = []
+    for k in range(0, len(seeds), group):
+        results += _run_group(plan, seeds[k:k + group], threads, None if rngs is None else rngs[k:k + group])
+    return results
+
+
+def _timing(mission: Mission) -> tuple[float, int, int, int, int]:
+    """The physics step (s) and, in physics steps, the control and measurement periods, the
+    command latency and the duration."""
+    tm = mission.timing
     dt = tm.physics_step
-    per_control = round(tm.control_period / dt)
-    per_measure = round(tm.measurement_period / dt)
-    latency = round(tm.command_latency / dt)
-    total = round(mission.duration / dt)
+    return (dt, round(tm.control_period / dt), round(tm.measurement_period / dt),
+            round(tm.command_latency / dt), round(mission.duration / dt))
+
+
+def _capacity(plan: _Plan) -> int:
+    """Room for a run's active obstacle records: ACTIVE_ROOM per robot and step on average
+    (shipped missions: 0.02-0.9); a run that needs more is run again on the loop."""
+    n = plan.mission.robots.count
+    return int(plan.steps * n * min(len(plan.obstacles[0]) + n - 1, ACTIVE_ROOM) + ACTIVE_SLACK)
+
+
+def _bytes_per_run(plan: _Plan) -> int:
+    """The arrays of one run in a group: its trajectory at the physics step, its log, its records."""
+    n, J, L = plan.mission.robots.count, plan.steps, plan.codes.shape[1]
+    total = _timing(plan.mission)[4]
+    return int(8 * (2 * total * n + 17 * J * n + 2 * J * L * (n + 1) + 6 * _capacity(plan)))
+
+
+def _run_group(plan: _Plan, seeds: list[int], threads: bool,
+               rngs: list[np.random.Generator] | None) -> list[SimulationResult]:
+    wall = time.perf_counter()
+    mission, model = plan.mission, plan.model
+    n, R, J = mission.robots.count, len(seeds), plan.steps
+    dt, per_control, per_measure, latency, total = _timing(mission)
     noise = mission.sensing.noise
     D = _draw_count(total, per_control, per_measure)
     runs = [mission.model_copy(update={"seed": int(s)}) for s in seeds]
     start = np.empty((R, n, 3))
     draws = np.zeros((R, D, n, 3))
-    if rngs is not None and len(rngs) != R:
-        raise ArgumentError("rngs", f"one generator per seed ({R})", f"{len(rngs)}")
     kept = []
     for r, m in enumerate(runs):
         streams = _streams(m, None if rngs is None else rngs[r])
@@ -262,13 +292,11 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
         elif noise.kind != "none":
             draws[r] = noise_rng.standard_normal((D, n, 3))
     scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
-    timing = np.array([dt, per_control, per_measure, latency, total, tm.command_latency, GRID_MIN_ROBOTS],
-                      dtype=np.float64)
+    timing = np.array([dt, per_control, per_measure, latency, total, mission.timing.command_latency,
+                       GRID_MIN_ROBOTS], dtype=np.float64)
     L = plan.codes.shape[1]
     shapes, params, edges = plan.obstacles
-    # room for the active obstacle records: every (robot, step) may hold ACTIVE_ROOM on average
-    # (shipped missions: 0.02-0.9); a run that needs more is run again on the loop
-    capacity = J * n * min(len(shapes) + n - 1, ACTIVE_ROOM) + ACTIVE_SLACK
+    capacity = _capacity(plan)
     out = dict(
         traj=np.empty((R, total, n, 2)), pose=np.empty((R, J, n, 3)), measured=np.empty((R, J, n, 3)),
         u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)), omega=np.empty((R, J, n)),
