@@ -25,6 +25,28 @@ def short_run():  # type: ignore[no-untyped-def]
     return simulate(loads_mission(text))
 
 
+def test_active_records_read_as_the_per_step_lists_they_hold() -> None:
+    """The columns of the active obstacle records against their per-(step, robot) lists: the
+    summary's avoidance times summed record by record, the figure's flags, a slice of steps."""
+    text = example_text("circle_100").replace("duration: 60.0", "duration: 8.0")
+    run = simulate(loads_mission(text), engine="loop")
+    log, T = run.log, run.mission.timing.control_period
+    by_hand: dict[tuple[int, str, int], float] = {}
+    for row in log.active:
+        for robot, items in enumerate(row):
+            for a in items:
+                key = (robot, a.source, a.index)
+                by_hand[key] = by_hand.get(key, 0.0) + T
+    assert len(by_hand) > 20
+    assert {(a.robot, a.source, a.index): a.time for a in run.summary.avoidance} == \
+        {k: round(v, 6) for k, v in by_hand.items()}
+    flags = np.array([[any(a.source == "robot" for a in items) for items in row] for row in log.active])
+    assert np.array_equal(log.active.any_of("robot"), flags) and flags.any()
+    assert not log.active.any_of("obstacle").any()           # circle_100 has no obstacles
+    part = log.rows(10, 20).active
+    assert len(part) == 10 and [part[k] for k in range(10)] == [log.active[j] for j in range(10, 20)]
+
+
 def test_log_table_round_trips_through_one_schema(short_run) -> None:  # type: ignore[no-untyped-def]
     table = short_run.log.table()
     present = [c.name for c in COLUMNS if c.name in table.column_names]

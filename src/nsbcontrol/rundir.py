@@ -169,8 +169,7 @@ class RunData:
 
     def avoiding(self, source: str) -> NDArray[np.bool_]:
         """(J, n): robot i had an active obstacle task on ``source`` ("obstacle" or "robot") at step j."""
-        rows = [[any(a.source == source for a in items) for items in row] for row in self.log.active]
-        return np.array(rows, dtype=bool).reshape(len(self.t), self.n)
+        return self.log.active.any_of(source)
 
     def barycenter(self) -> FloatArray:
         """Actual barycenter (J, 2) of the working robots' controlled points."""

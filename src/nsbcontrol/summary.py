@@ -303,13 +303,7 @@ def summarize(mission: Mission, log: Log, safety: dict[str, Any],
             robot_err = np.fmax(robot_err, np.nan_to_num(per, nan=0.0))
     slow = (np.abs(log.v) < m.stall_speed) & (robot_err > m.stall_error) & ~log.failed
     stalls = stall_episodes(times, slow, m.stall_time)
-    avoid: dict[tuple[int, str, int], float] = {}
-    T = mission.timing.control_period
-    for row in log.active:
-        for r, items in enumerate(row):
-            for a in items:
-                key = (r, a.source, a.index)
-                avoid[key] = avoid.get(key, 0.0) + T
+    avoid = log.active.time_by_task(mission.timing.control_period)
 
     def last(x: NDArray[np.float64]) -> float | None:
         return float(x[-1]) if len(x) and np.isfinite(x[-1]) else None

@@ -36,7 +36,7 @@ from ..tasks import Task
 from ..tasks.obstacle_avoidance import GRID_MIN_ROBOTS, ObstacleAvoidance
 from .controller import MissionController
 from .engine import SimulationResult, _streams, simulate_streams
-from .log import Active, LevelLog, Log
+from .log import ActiveRecords, LevelLog, Log
 from .loop import monitor_args
 from .metrics import DENSE_PAIRS_MAX, SafetyMonitor
 
@@ -49,7 +49,6 @@ MEMORY = 256 * 2**20
 #: The largest team the batch runs: its barrier and command check compare every pair of robots.
 MAX_ROBOTS = 512
 _CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
-_SOURCES = ("obstacle", "robot")
 
 
 class NotBatchable(NSBError):
@@ -346,11 +345,12 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
                 rec.true_error[rows] = terr[rows, L]
                 if rec.per_robot:
                     rec.true_robot_error[rows] = trerr[rows, L]
-    active: list[list[list[Active]]] = [[[] for _ in range(n)] for _ in range(J)]
     count = int(out["act_count"][r])
-    records = out["act"][r, :count].tolist()
-    for (j, i, src, idx, order), dist in zip(records, out["act_dist"][r, :count].tolist(), strict=True):
-        active[j][i].append(Active(_SOURCES[src], idx, dist, order))
+    cols = out["act"][r, :count]       # the kernel's records: by step, then robot
+    active = ActiveRecords(J, n, {"step": cols[:, 0].astype(np.int64), "robot": cols[:, 1].astype(np.int64),
+                                  "source": cols[:, 2].astype(np.int8), "index": cols[:, 3].astype(np.int64),
+                                  "distance": out["act_dist"][r, :count].copy(),
+                                  "order": cols[:, 4].astype(np.int64)})
     units = out["units"][r] if plan.model.has_units else None
     times = np.asarray(np.arange(J) * per_control * tick_dt, dtype=np.float64)    # ControlLoop.time
     log = Log(times, out["pose"][r], out["measured"][r], out["u"][r], out["v"][r], out["omega"][r],

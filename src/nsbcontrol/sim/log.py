@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import io
 import json
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -104,6 +105,140 @@ class Active:
     order: int
 
 
+_SOURCES = ("obstacle", "robot")
+
+
+class ActiveRecords:
+    """A run's active obstacle tasks as columns, one record per (step, robot, active task):
+    ``step``, ``robot``, ``source`` (0 "obstacle", 1 "robot"), ``index`` (into the mission's
+    obstacles, or the other robot), ``distance`` σ_o (m) and nesting ``order``, sorted by (step,
+    robot), each cell in the order its tasks were composed.
+
+    ``records[j][i]`` is still the list of :class:`Active` of robot i at step j (made when read);
+    the summary and the figures read the columns. The loop appends a step at a time
+    (:meth:`add`); the batched simulator gives its columns at once.
+    """
+
+    def __init__(self, steps: int, n: int, columns: dict[str, NDArray[Any]] | None = None) -> None:
+        self.steps, self.n = steps, n
+        self._parts: list[tuple[NDArray[Any], ...]] = []
+        self._columns = columns
+
+    _NAMES = ("step", "robot", "source", "index", "distance", "order")
+    _TYPES = (np.int64, np.int64, np.int8, np.int64, np.float64, np.int64)
+
+    def add(self, j: int, robot: NDArray[Any], source: NDArray[Any], index: NDArray[Any],
+            distance: NDArray[Any], order: NDArray[Any]) -> None:
+        """Step ``j``'s records (arrays of one length), in composition order."""
+        if len(robot):
+            self._parts.append((np.full(len(robot), j), robot, source, index, distance, order))
+            self._columns = None
+
+    @property
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """The records' columns, sorted by (step, robot), stably."""
+        if self._columns is None:
+            if self._parts:
+                cols = [np.concatenate([part[k] for part in self._parts]).astype(t)
+                        for k, t in enumerate(self._TYPES)]
+            else:
+                cols = [np.zeros(0, dtype=t) for t in self._TYPES]
+            key = cols[0] * max(self.n, 1) + cols[1]
+            if len(key) > 1 and np.any(np.diff(key) < 0):
+                order = np.argsort(key, kind="stable")
+                cols = [c[order] for c in cols]
+            self._columns = dict(zip(self._NAMES, cols, strict=True))
+            self._parts = [tuple(cols)] if len(cols[0]) else []
+        return self._columns
+
+    def __len__(self) -> int:
+        return self.steps
+
+    def _cells(self) -> NDArray[np.intp]:
+        """Where each (step, robot) cell's records start in the columns ((steps · n + 1,))."""
+        c = self.columns
+        return np.searchsorted(c["step"] * max(self.n, 1) + c["robot"], np.arange(self.steps * self.n + 1))
+
+    def __getitem__(self, j: int) -> list[list[Active]]:
+        if not -self.steps <= j < self.steps:
+            raise IndexError(j)
+        j %= self.steps
+        c, n = self.columns, self.n
+        lo, hi = np.searchsorted(c["step"], [j, j + 1])
+        row: list[list[Active]] = [[] for _ in range(n)]
+        for k in range(lo, hi):
+            row[int(c["robot"][k])].append(Active(_SOURCES[int(c["source"][k])], int(c["index"][k]),
+                                                  float(c["distance"][k]), int(c["order"][k])))
+        return row
+
+    def __iter__(self) -> Iterator[list[list[Active]]]:
+        return (self[j] for j in range(self.steps))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ActiveRecords):
+            return NotImplemented
+        a, b = self.columns, other.columns
+        return (self.steps, self.n) == (other.steps, other.n) and all(np.array_equal(a[k], b[k]) for k in a)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def rows(self, start: int, stop: int | None) -> ActiveRecords:
+        """The records of steps ``start:stop``, renumbered from 0."""
+        lo, hi, _ = slice(start, stop).indices(self.steps)
+        c = self.columns
+        keep = (c["step"] >= lo) & (c["step"] < hi)
+        cols = {k: v[keep] for k, v in c.items()}
+        cols["step"] = cols["step"] - lo
+        return ActiveRecords(max(hi - lo, 0), self.n, cols)
+
+    def time_by_task(self, period: float) -> dict[tuple[int, str, int], float]:
+        """How long (s) each (robot, source, index) had an active task, at ``period`` s a step."""
+        c = self.columns
+        if not len(c["step"]):
+            return {}
+        span = int(c["index"].max()) + 1
+        keys, counts = np.unique((c["robot"] * 2 + c["source"]) * span + c["index"], return_counts=True)
+        return {(int(key // span // 2), _SOURCES[int(key // span % 2)], int(key % span)): float(k) * period
+                for key, k in zip(keys, counts, strict=True)}
+
+    def any_of(self, source: str) -> NDArray[np.bool_]:
+        """(steps, n): robot i had an active task on ``source`` ("obstacle" or "robot") at step j."""
+        out = np.zeros((self.steps, self.n), dtype=bool)
+        c = self.columns
+        mine = c["source"] == _SOURCES.index(source)
+        out[c["step"][mine], c["robot"][mine]] = True
+        return out
+
+    def list_array(self) -> Any:
+        """The records as log.parquet's ``active_obstacles`` column: one list per (step, robot)."""
+        import pyarrow as pa
+
+        c = self.columns
+        names = pa.array(list(_SOURCES), pa.string()).take(c["source"].astype(np.int64))
+        struct = pa.StructArray.from_arrays(
+            [names, pa.array(c["index"].astype(np.int32)), pa.array(c["distance"]),
+             pa.array(c["order"].astype(np.int32))], names=["source", "index", "distance", "order"])
+        offsets: Any = pa.array(self._cells().astype(np.int32))
+        return pa.ListArray.from_arrays(offsets, struct)
+
+    @classmethod
+    def from_list_array(cls, column: Any, steps: int, n: int) -> ActiveRecords:
+        """The inverse of :meth:`list_array` (a log.parquet column of ``steps · n`` rows)."""
+        import pyarrow as pa
+
+        arr: Any = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+        offsets = np.asarray(arr.offsets.to_numpy(), dtype=np.int64)
+        flat = arr.flatten()
+        cell = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+        source = np.asarray(flat.field("source").to_numpy(zero_copy_only=False))
+        return cls(steps, n, {
+            "step": cell // max(n, 1), "robot": cell % max(n, 1),
+            "source": (source == _SOURCES[1]).astype(np.int8),
+            "index": np.asarray(flat.field("index").to_numpy(), dtype=np.int64),
+            "distance": np.asarray(flat.field("distance").to_numpy(), dtype=np.float64),
+            "order": np.asarray(flat.field("order").to_numpy(), dtype=np.int64)})
+
+
 @dataclass
 class LevelLog:
     """One task's record, arrays [step] or [step, robot]; NaN where it does not apply (a failed
@@ -137,7 +272,8 @@ class LevelLog:
 @dataclass
 class Log:
     """Arrays indexed [control step, robot, ...] in SI units; ``levels`` holds each task's record
-    by name (see :class:`LevelLog`); ``active[j][i]`` the active obstacle tasks of robot i at step j."""
+    by name (see :class:`LevelLog`); ``active`` the active obstacle tasks (:class:`ActiveRecords`,
+    columns; ``active[j][i]`` those of robot i at step j)."""
 
     t: FloatArray
     pose: FloatArray
@@ -151,7 +287,7 @@ class Log:
     saturated_omega: NDArray[np.bool_]
     failed: NDArray[np.bool_]
     phase: NDArray[np.int64]
-    active: list[list[list[Active]]]
+    active: ActiveRecords
     levels: dict[str, LevelLog]
     truth: bool = True
     """Whether ``pose`` and the true errors hold true poses (a simulation) or stay NaN (a live run:
@@ -168,7 +304,7 @@ class Log:
                    z((steps, n)), z((steps, n)), z((steps, n, 2)),
                    z((steps, n, 2), dtype=np.int64) if with_units else None,
                    z((steps, n), bool), z((steps, n), bool), z((steps, n), bool), z(steps, dtype=np.int64),
-                   [[[] for _ in range(n)] for _ in range(steps)], dict(levels or {}), truth,
+                   ActiveRecords(steps, n), dict(levels or {}), truth,
                    z((steps, n)), np.full((steps, n), np.nan) if estimates else None)
 
     @staticmethod
@@ -236,10 +372,15 @@ class Log:
                 true_per = task.robot_errors(err, (), n_act)
                 if true_per is not None and rec.per_robot:
                     rec.true_robot_error[j, act] = true_per
-            for a in lv.active:
-                robot = int(act[a.vehicle])
-                index = int(act[a.index]) if a.source == "robot" else a.index
-                self.active[j][robot].append(Active(a.source, index, a.distance, a.order))
+            if lv.active:
+                found = lv.active
+                vehicle = np.fromiter((a.vehicle for a in found), np.int64, len(found))
+                source = np.fromiter((a.source == "robot" for a in found), np.int8, len(found))
+                index = np.fromiter((a.index for a in found), np.int64, len(found))
+                index = np.where(source == 1, act[np.where(source == 1, index, 0)], index)
+                self.active.add(j, act[vehicle], source, index,
+                                np.fromiter((a.distance for a in found), np.float64, len(found)),
+                                np.fromiter((a.order for a in found), np.int64, len(found)))
 
     # -- files ---------------------------------------------------------------------------------
     def table(self, start: int = 0, stop: int | None = None) -> pa.Table:
@@ -289,10 +430,7 @@ class Log:
                 v = np.repeat(np.asarray(data[col.name]), n)
             arrays[col.name] = pa.array(v, mask=np.isnan(v)) if v.dtype.kind == "f" else pa.array(v)
         table = pa.table(arrays)
-        active_type = pa.list_(pa.struct([("source", pa.string()), ("index", pa.int32()),
-                                          ("distance", pa.float64()), ("order", pa.int32())]))
-        flat = [[asdict(a) for a in items] for row in self.active for items in row]
-        table = table.append_column("active_obstacles", pa.array(flat, type=active_type))
+        table = table.append_column("active_obstacles", self.active.list_array())
         return table.replace_schema_metadata({
             TRUTH_KEY: "true" if self.truth else "false", LEVELS_KEY: json.dumps(meta),
             SCHEMA_KEY: LOG_SCHEMA_VERSION})
@@ -326,9 +464,7 @@ class Log:
                 col(f"true_robot_error.{name}") if truth and m["per_robot"] and not m["set_based"]
                 else nan2.copy(),
                 {k: steps(f"value.{name}.{k}") for k in m["values"]})
-        raw: list[Any] = table.column("active_obstacles").to_pylist()
-        active = [[[Active(a["source"], a["index"], a["distance"], a["order"]) for a in raw[j * n + i]]
-                   for i in range(n)] for j in range(J)]
+        active = ActiveRecords.from_list_array(table.column("active_obstacles"), J, n)
         return cls(steps("t"), np.stack([col("x"), col("y"), col("theta")], axis=2),
                    np.stack([col("x_measured"), col("y_measured"), col("theta_measured")], axis=2),
                    np.stack([col("u_x"), col("u_y")], axis=2), col("v"), col("omega"),
@@ -351,7 +487,7 @@ class Log:
         r = slice(start, stop)
         return Log(self.t[r], self.pose[r], self.measured[r], self.u[r], self.v[r], self.omega[r],
                    self.wheels[r], None if self.units is None else self.units[r], self.saturated_v[r],
-                   self.saturated_omega[r], self.failed[r], self.phase[r], self.active[r],
+                   self.saturated_omega[r], self.failed[r], self.phase[r], self.active.rows(start, stop),
                    {k: lv.rows(r) for k, lv in self.levels.items()}, self.truth,
                    None if self.age is None else self.age[r],
                    None if self.estimate_error is None else self.estimate_error[r])
