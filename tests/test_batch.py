@@ -5,6 +5,7 @@ other models, noises, latencies and events; studies use it and fall back to sing
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -220,3 +221,23 @@ def test_a_study_chunk_runs_batched_and_falls_back_run_by_run() -> None:
     short = failing.model_copy(update={"duration": 31.0})
     rows = run_chunk(short.model_dump(mode="json", exclude_none=True), 0, [0])
     assert rows[0]["simulator"] == "single" and rows[0]["error"] is None
+
+
+def test_nsb_run_takes_the_engine(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from .test_missions import nsb_here
+
+    text = example_text("paper").replace("duration: 100.0", "duration: 6.0").replace("at: 50.0", "at: 3.0")
+    path = tmp_path / "short.yaml"
+    path.write_text(text)
+    quiet = ("--quiet", "--no-report", "--no-mcap")
+    for engine in ("loop", "auto"):
+        code, _, err = nsb_here(capsys, "run", str(path), "--engine", engine, "--out", str(tmp_path / engine), *quiet)
+        assert code == 0, err
+        again = simulate(loads_mission(text), engine="loop" if engine == "loop" else "batch")
+        assert pq.read_table(tmp_path / engine / "log.parquet").equals(again.log.table())
+    code, _, err = nsb_here(capsys, "run", str(path), "--engine", "fast", *quiet)
+    assert code == 2 and "--engine: expected one of auto, loop, batch" in err and "Traceback" not in err
+    code, _, err = nsb_here(capsys, "run", "robot_failure", "--engine", "batch", *quiet)
+    assert code == 2 and "no failure" in err and len(err.strip().splitlines()) == 1

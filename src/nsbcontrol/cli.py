@@ -104,25 +104,32 @@ def run(
     mcap: Annotated[bool, typer.Option(help="Write log.mcap (ROS 2, for Foxglove, ros2 bag).")] = True,
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
+    engine: Annotated[str, typer.Option(
+        help="Simulator: auto (the batched engine where it runs the mission, else the loop), loop "
+             "(the Python control loop, the reference the live runner shares) or batch.")] = "auto",
     plugin: PluginOption = None,
     set_: SetOption = None,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
     from .rundir import default_run_dir, render, write_run
     from .sim import simulate
+    from .sim.engine import ENGINES
 
     if video not in ("gif", "mp4"):
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
+    if engine not in ENGINES:
+        raise NSBError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
     m = _with_sets(_mission(mission, plugin), set_)
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
-    _compiled(m.robots.count, batch=m)
+    _compiled(m.robots.count, batch=None if engine == "loop" else m)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                   TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
         task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
         result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
-                                                                  t=f"{t:6.1f} / {total:g} s"))
+                                                                  t=f"{t:6.1f} / {total:g} s"),
+                          engine=engine)  # type: ignore[arg-type]
     write_run(result, folder)
     render(folder, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
            speed=speed)
