@@ -1,14 +1,16 @@
 """The batched simulator's compiled loop: many runs of one mission advanced together, no Python per step.
 
-One run here is what :func:`nsbcontrol.sim.simulate` does for a mission of differential-drive
-robots whose whole stack folds (:func:`nsbcontrol.compose.fold_args`), step for step in the same
-order of operations: the multi-rate world of :class:`~nsbcontrol.sim.world.SimulatedRobots`
-(commands held after the latency, exact arcs at the physics step, the newest measurement of a
-period with its pre-drawn noise), the controller step of :class:`~nsbcontrol.sim.loop.ControlLoop`
-(the steered points, the fold of :mod:`nsbcontrol._kernels`, the heading controller, saturation and
-wheel units of :class:`~nsbcontrol.robots.unicycle.Unicycle`) and what its log records. The parts
-of the plan that do not depend on the run (the stack at every step after its timed events, packed
-by :mod:`nsbcontrol.sim.batch`) come in as arrays; runs go on threads (``run_threads``).
+One run here is what :func:`nsbcontrol.sim.simulate`'s Python loop does for a mission of point
+robots or differential drives whose stack folds (:func:`nsbcontrol.compose.fold_args`) under the
+safe law's layers, step for step in the same order of operations: the multi-rate world of
+:class:`~nsbcontrol.sim.world.SimulatedRobots` (commands held after the latency, exact arcs at the
+physics step, the newest measurement of a period with its pre-drawn noise), the controller step of
+:class:`~nsbcontrol.sim.loop.ControlLoop` (the bodies predicted for when the command acts, the
+steered points, the fold of :mod:`nsbcontrol._kernels`, the obstacle task's trap escape and
+nesting, the barrier on the bodies, the model's command, saturation and wheel units, the command
+check) and what its log records. The parts of the plan that do not depend on the run (the stack
+at every step after its timed events, packed by :mod:`nsbcontrol.sim.batch`) come in as arrays;
+runs go on threads with ``run_threads``.
 """
 
 from __future__ import annotations
@@ -500,9 +502,12 @@ def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
 
 
 @njit(nogil=True)
-def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
-         robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
-         wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
+def _run(r, inputs, outputs):
+    """Run ``r``: ``inputs`` and ``outputs`` are the tuples :func:`run_serial` documents."""
+    (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid, robots,
+     shapes, params, edges, verts, vptr, safe, check) = inputs
+    (traj, pose, measured, u, v, omega, wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act,
+     act_dist, act_count) = outputs
     dt = timing[0]
     per_control, per_measure, latency, total = int(timing[1]), int(timing[2]), int(timing[3]), int(timing[4])
     latency_s = timing[5]
@@ -610,22 +615,25 @@ def _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, code
 
 
 @njit(cache=True, nogil=True)
-def run_serial(start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
-               robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
-               wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
-    """Every run ``r`` of the batch, one after the other (the outputs are filled in place)."""
-    for r in range(start.shape[0]):
-        _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
-             robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
-             wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count)
+def run_serial(inputs, outputs):
+    """Every run ``r`` of the batch, one after the other, filling ``outputs`` in place.
+
+    ``inputs`` = (start poses (R, n, 3), noise draws (R, D, n, 3), noise scale (3,), noisy, model
+    row, wheel units on, timing, each step's stack (J,), per stack the levels above the fold (G,),
+    level codes (G, L), per step the fold scalars (J, L, 7), per stack the formation offsets
+    (G, n, 2), the obstacle task (G, 4) and whether it avoids robots (G,), the packed obstacles
+    (shapes, params, edges), their vertices and pointers, the safe law's barrier and command check);
+    ``outputs`` = (trajectory (R, S, n, 2), the log's pose, measured, u, v, ω, wheels, units,
+    saturation flags and age, the level errors (R, J, L) and per robot (R, J, L, n) on the measured
+    and the true points, the active records (R, capacity, 5), their distances and counts (R,)),
+    as :func:`nsbcontrol.sim.batch.simulate_batch` makes them.
+    """
+    for r in range(inputs[0].shape[0]):
+        _run(r, inputs, outputs)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def run_threads(start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
-                robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
-                wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count):
+def run_threads(inputs, outputs):
     """:func:`run_serial` with the runs on threads."""
-    for r in prange(start.shape[0]):
-        _run(r, start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid,
-             robots, shapes, params, edges, verts, vptr, safe, check, traj, pose, measured, u, v, omega,
-             wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act, act_dist, act_count)
+    for r in prange(inputs[0].shape[0]):
+        _run(r, inputs, outputs)

@@ -306,9 +306,9 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
         act_count=np.zeros(R, dtype=np.intp))
     kernel = _batch.run_threads if threads else _batch.run_serial
-    kernel(start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
-           plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes, params,
-           edges, plan.verts, plan.vptr, plan.safe, plan.check, *out.values())
+    kernel((start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
+            plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes, params,
+            edges, plan.verts, plan.vptr, plan.safe, plan.check), tuple(out.values()))
     share = (time.perf_counter() - wall) / max(R, 1)
     results = []
     for r, m in enumerate(runs):
