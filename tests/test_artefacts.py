@@ -92,6 +92,11 @@ def test_reached_at_and_stall_episodes_closed_cases() -> None:
     eps = stall_episodes(t, slow, 2.0)
     assert [(e.robot, e.start, e.duration) for e in eps] == [(0, 0.5, 2.5)]
     assert stall_episodes(t, slow, 0.5)[1].duration == 1.0
+    edge = np.zeros((10, 3), bool)
+    edge[0:2, 2] = edge[8:10, 2] = True     # from the first step, and to the last
+    edge[3:6, 0] = True
+    assert [(e.robot, e.start, e.duration) for e in stall_episodes(t, edge, 0.9)] == \
+        [(0, 1.5, 1.5), (2, 0.0, 1.0), (2, 4.0, 1.0)]
 
 
 def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:

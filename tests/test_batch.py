@@ -118,10 +118,13 @@ tasks:
     assert np.all((stuck.log.pose[:, 0, 0] > 0.2) & (stuck.log.pose[:, 0, 0] < 0.9))
 
 
-def test_a_large_team_of_point_robots_equals_its_single_runs() -> None:
+def test_a_large_team_of_point_robots_equals_its_single_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     """circle_100: point robots, robot neighbours from the cell grid (100 ≥ 32), the barrier's and
-    the command check's pairs and the monitor's large-team path, under the safe law."""
+    the command check's pairs from it too (100 ≥ 64) and the monitor's large-team path, under the
+    safe law; the kernel stopped every 7 periods for the monitor, as a 10 000-robot team is."""
     mission = load_example("circle_100").model_copy(update={"duration": 12.0})
+    monkeypatch.setattr(batch, "TRAJECTORY_BYTES", 16 * 100 * 40 * 7)
+    assert batch._segment(batch._plan(mission)) == 7
     results = _compare(mission, [0, 1], top_speed=0.15)
     assert sum(len(cell) for r in results for row in r.log.active for cell in row) > 1000
 
@@ -181,7 +184,7 @@ def test_noise_drawn_at_once_is_the_noise_drawn_one_measurement_at_a_time() -> N
 
 
 @pytest.mark.parametrize(("name", "why"), [
-    ("grid_10000", "up to 512 robots"), ("robot_failure", "no failure"), ("decentralized_paper", "centralized"),
+    ("robot_failure", "no failure"), ("decentralized_paper", "centralized"),
     ("convoy", "'rigid_formation' has no compiled form"), ("flocking_50", "'migration' has no compiled form"),
     ("patrol", "no supervisor"),
 ])
@@ -190,6 +193,12 @@ def test_batch_reason_names_what_it_does_not_run(name: str, why: str) -> None:
     assert reason is not None and why in reason
     with pytest.raises(NotBatchable, match=why):
         simulate_batch(load_example(name), [0])
+
+
+def test_a_team_beyond_the_largest_is_not_batched() -> None:
+    grid = load_example("grid_10000")
+    huge = grid.model_copy(update={"robots": grid.robots.model_copy(update={"count": batch.MAX_ROBOTS + 1})})
+    assert f"up to {batch.MAX_ROBOTS} robots" in (batch_reason(huge) or "")
 
 
 def test_threads_give_the_serial_batch() -> None:

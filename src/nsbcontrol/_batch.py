@@ -45,6 +45,7 @@ AVOID_ESCAPE, BARRIER = 3, 4
 _CLOSING_AT = np.linspace(0.1, 1.0, 10)
 _BLOCKED_AT = np.linspace(0.05, 1.0, 12)
 _SLOWDOWN = np.array(SLOWDOWN)
+_NONE = np.zeros(1, np.intp)
 
 
 @njit(nogil=True, inline="always")
@@ -316,7 +317,7 @@ def _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr):
 
 # -- the barrier on the bodies (tasks/body_barrier.py) ----------------------------------------------
 @njit(nogil=True)
-def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges):
+def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges, grid_min):
     """``BodyBarrier.level`` for a team without failures: w (n, 2) limited to the top speed, then
     each vehicle's rows met at once; returns the new w and ‖σ̃‖ of the rows applied."""
     n = p.shape[0]
@@ -330,7 +331,13 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
         fastest = max(fastest, np.hypot(w[i, 0], w[i, 1]))
     reach = 2.0 * fastest * period + margin
     c = p - offsets
-    cap = n * (n - 1 + m)
+    robot_reach = 2 * radius + margin + reach
+    pairs = avoid_robots and n > 1
+    # the other bodies within reach, as BodyBarrier._robot_pairs finds them: all pairs of a small
+    # team, a cell grid's lists (ascending) from GRID_MIN_PAIRS robots on
+    grid = pairs and n >= grid_min
+    nbr_ptr, nbr_idx = _neighbours_serial(c, robot_reach) if grid else (_NONE, _NONE)
+    cap = n * m + (len(nbr_idx) if grid else (n * (n - 1) if pairs else 0))
     a = np.empty((cap, 2))
     b = np.empty(cap)
     sig = np.empty(cap)
@@ -338,14 +345,16 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
     vptr = np.zeros(n + 1, np.intp)
     rows = 0
     for i in range(n):
-        if avoid_robots and n > 1:
+        if pairs:
             lower = 2 * radius + margin
-            for j in range(n):
+            lo, hi = (nbr_ptr[i], nbr_ptr[i + 1]) if grid else (0, n)
+            for q in range(lo, hi):
+                j = nbr_idx[q] if grid else q
                 if j == i:
                     continue
                 dx, dy = c[i, 0] - c[j, 0], c[i, 1] - c[j, 1]
                 s = np.hypot(dx, dy)
-                if not s < 2 * radius + margin + reach:
+                if not s < robot_reach:
                     continue
                 if s <= 1e-12:
                     a[rows, 0], a[rows, 1] = (-1.0 if i < j else 1.0), 0.0
@@ -381,37 +390,49 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
 
 # -- the command check (safety.py) -------------------------------------------------------------------
 @njit(nogil=True)
-def _unsafe(present, wheels, model, check, shapes, params, edges, path, bad):
-    """``SafetyLayer.unsafe`` of a small team: the robots whose predicted body comes too close."""
+def _unsafe(present, wheels, model, check, shapes, params, edges, path, bad, grid_min):
+    """``SafetyLayer.unsafe``: the robots whose predicted body comes too close. A robot whose path
+    cannot bring it within reach of an obstacle is judged by its present distance, as the large
+    team's check does (exactly: it cannot be unsafe); robot pairs come from a cell grid from
+    ``grid_min`` robots on, as ``close_pairs`` gives them."""
     n = present.shape[0]
     radius, margin, period, avoid_robots, K = check[0], check[1], check[2], check[3] != 0.0, int(check[4])
     path[0] = present
     _integrate(model, present, wheels, wheels, K, K, period / K, path[1:])
     m = shapes.shape[0]
     retreat = max(RETREAT, margin)
+    travel = np.zeros(n)
     for i in range(n):
         bad[i] = False
+        for s in range(K + 1):
+            travel[i] = max(travel[i], np.hypot(path[s, i, 0] - path[0, i, 0], path[s, i, 1] - path[0, i, 1]))
     if m:
         for i in range(n):
-            now, lowest, end = np.inf, np.inf, np.inf
-            for s in range(K + 1):
+            now = np.inf
+            for k in range(m):
+                now = min(now, _dist(path[0, i, 0], path[0, i, 1], k, shapes, params, edges)[0])
+            if not now < radius + margin + travel[i] + 1e-9:
+                continue
+            lowest, end = now, now
+            for s in range(1, K + 1):
                 best = np.inf
                 for k in range(m):
                     best = min(best, _dist(path[s, i, 0], path[s, i, 1], k, shapes, params, edges)[0])
-                if s == 0:
-                    now = best
                 lowest = min(lowest, best)
                 end = best
             bad[i] = _bad(now, lowest, end, radius, margin, retreat)
     if avoid_robots and n > 1:
-        travel = 0.0
+        R = 2 * radius + margin + 2 * travel.max() + RETREAT
+        grid = n >= grid_min
+        nbr_ptr, nbr_idx = _neighbours_serial(path[0, :, :2].copy(), R) if grid else (_NONE, _NONE)
         for i in range(n):
-            for s in range(K + 1):
-                travel = max(travel, np.hypot(path[s, i, 0] - path[0, i, 0], path[s, i, 1] - path[0, i, 1]))
-        R = 2 * radius + margin + 2 * travel + RETREAT
-        for i in range(n):
-            for j in range(i + 1, n):
-                if not np.hypot(path[0, i, 0] - path[0, j, 0], path[0, i, 1] - path[0, j, 1]) <= R:
+            lo, hi = (nbr_ptr[i], nbr_ptr[i + 1]) if grid else (i + 1, n)
+            for q in range(lo, hi):
+                j = nbr_idx[q] if grid else q
+                if j <= i:
+                    continue
+                if not grid and not np.hypot(path[0, i, 0] - path[0, j, 0],
+                                             path[0, i, 1] - path[0, j, 1]) <= R:
                     continue
                 now, lowest, end = np.inf, np.inf, np.inf
                 for s in range(K + 1):
@@ -435,7 +456,7 @@ def _bad(now, low, end, contact, margin, retreat):
 
 
 @njit(nogil=True)
-def _check(present, model, units_on, check, shapes, params, edges, wheels, units, v, om):
+def _check(present, model, units_on, check, shapes, params, edges, wheels, units, v, om, grid_min):
     """``SafetyLayer.check``: the command (wheels, units, v, ω, changed in place) with the linear
     speed of robots about to touch scaled down, ω kept, down to turning in place."""
     n = present.shape[0]
@@ -443,7 +464,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
     path = np.empty((K + 1, n, 3))
     bad = np.zeros(n, np.bool_)
     now_bad = np.zeros(n, np.bool_)
-    _unsafe(present, wheels, model, check, shapes, params, edges, path, bad)
+    _unsafe(present, wheels, model, check, shapes, params, edges, path, bad, grid_min)
     if not bad.any():
         return
     v0, om0, act0 = v.copy(), om.copy(), wheels.copy()
@@ -454,7 +475,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
                 factor[i] = f
         for i in range(n):
             _slowed(i, factor[i], model, units_on, v0, om0, act0, wheels, units, v, om)
-        _unsafe(present, wheels, model, check, shapes, params, edges, path, now_bad)
+        _unsafe(present, wheels, model, check, shapes, params, edges, path, now_bad, grid_min)
         if not (now_bad & bad).any():
             return
         bad |= now_bad
@@ -502,41 +523,47 @@ def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
 
 
 @njit(nogil=True)
-def _run(r, inputs, outputs):
-    """Run ``r``: ``inputs`` and ``outputs`` are the tuples :func:`run_serial` documents."""
+def _run(r, inputs, outputs, state, j0, j1):
+    """Control steps ``j0:j1`` of run ``r`` (then, when ``j1`` is the last, the rest of the
+    physics): ``inputs``, ``outputs`` and ``state`` are the tuples :func:`run_serial` documents."""
     (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid, robots,
      shapes, params, edges, verts, vptr, safe, check) = inputs
     (traj, pose, measured, u, v, omega, wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act,
      act_dist, act_count) = outputs
+    true, meas, running, pending, latch, counters = (state[0][r], state[1][r], state[2][r], state[3][r],
+                                                     state[4][r], state[5][r])
     dt = timing[0]
     per_control, per_measure, latency, total = int(timing[1]), int(timing[2]), int(timing[3]), int(timing[4])
     latency_s = timing[5]
-    grid_min = int(timing[6])
+    grid_min, pair_grid = int(timing[6]), int(timing[7])
     escape_on, check_on = safe[0] != 0.0, check[5] != 0.0
     steps = pose.shape[1]
     n = start.shape[1]
     L_count = codes.shape[1]
-    true = start[r].copy()
-    meas = np.empty((n, 3))
-    _measure(true, draws[r, 0], scale, noisy, meas)
-    drawn = 1
-    measured_tick = 0
-    tick = 0
-    running = np.zeros((n, 2))
-    pending = np.zeros((n, 2))
+    if j0 == 0:     # the world at time zero: the first measurement, nothing running, no latch
+        true[:, :] = start[r]
+        _measure(true, draws[r, 0], scale, noisy, meas)
+        running[:, :] = 0.0
+        pending[:, :] = 0.0
+        latch[:, :] = -1
+        counters[0], counters[1], counters[2] = 0, 0, 1
+    tick, measured_tick, drawn = counters[0], counters[1], counters[2]
+    counters[3] = tick          # this call's trajectory starts here
     block = np.empty((max(per_control, 4), n, 3))
     p = np.empty((n, 2))
     q = np.empty((n, 2))
     ahead_poses = np.empty((4, n, 3))
     units_now = np.zeros((n, 2), np.int64)
-    latch = np.full((n, 4), -1, np.intp)
     none = np.zeros(1, np.intp)
     rows = 0
-    for j in range(steps + 1):
+    for j in range(j0, j1 + 1):
+        if j == j1 and j1 < steps:
+            break               # the next call integrates up to step j1
         target = min(j * per_control, total)
         while tick < target:
             S = min(per_control, total - tick)
-            _advance(true, running, pending, tick, S, min(latency, S), dt, model, traj[r], block)
+            _advance(true, running, pending, tick - counters[3], S, min(latency, S), dt, model, traj[r],
+                     block)
             running[:, :] = pending
             last = (tick + S) // per_measure * per_measure    # the newest measurement of the period
             if last > tick:
@@ -579,13 +606,13 @@ def _run(r, inputs, outputs):
                 oa_level = L
             else:
                 w, level_error = _barrier(w, p, p - present[:, :2], safe[1], safe[2], safe[3], safe[4],
-                                          safe[5] != 0.0, shapes, params, edges)
+                                          safe[5] != 0.0, shapes, params, edges, pair_grid)
                 err[r, j, L] = level_error
         _command(meas, w, model, units_on, pending, units_now, v[r, j], omega[r, j], sat_v[r, j],
                  sat_w[r, j])
         if check_on:
             _check(present, model, units_on, check, shapes, params, edges, pending, units_now, v[r, j],
-                   omega[r, j])
+                   omega[r, j], pair_grid)
         pose[r, j] = true
         measured[r, j] = meas
         u[r, j] = w
@@ -612,28 +639,33 @@ def _run(r, inputs, outputs):
                 rows += 1
             err[r, j, oa_level] = np.sqrt(total_sq)
     act_count[r] = rows
+    counters[0], counters[1], counters[2] = tick, measured_tick, drawn
 
 
 @njit(cache=True, nogil=True)
-def run_serial(inputs, outputs):
-    """Every run ``r`` of the batch, one after the other, filling ``outputs`` in place.
+def run_serial(inputs, outputs, state, j0, j1):
+    """Control steps ``j0:j1`` of every run ``r`` of the batch, one after the other, filling
+    ``outputs`` and carrying ``state`` in place (call it with consecutive ranges from 0; the last
+    range also integrates the physics to the end).
 
     ``inputs`` = (start poses (R, n, 3), noise draws (R, D, n, 3), noise scale (3,), noisy, model
     row, wheel units on, timing, each step's stack (J,), per stack the levels above the fold (G,),
     level codes (G, L), per step the fold scalars (J, L, 7), per stack the formation offsets
     (G, n, 2), the obstacle task (G, 4) and whether it avoids robots (G,), the packed obstacles
     (shapes, params, edges), their vertices and pointers, the safe law's barrier and command check);
-    ``outputs`` = (trajectory (R, S, n, 2), the log's pose, measured, u, v, ω, wheels, units,
-    saturation flags and age, the level errors (R, J, L) and per robot (R, J, L, n) on the measured
-    and the true points, the active records (R, capacity, 5), their distances and counts (R,)),
-    as :func:`nsbcontrol.sim.batch.simulate_batch` makes them.
+    ``outputs`` = (this call's trajectory (R, ticks, n, 2), the log's pose, measured, u, v, ω,
+    wheels, units, saturation flags and age, the level errors (R, J, L) and per robot (R, J, L, n) on
+    the measured and the true points, this call's active records (R, room, 5), their distances and
+    counts (R,)); ``state`` = (true and measured poses (R, n, 3), the running and the pending
+    command (R, n, 2), the escape's latches (R, n, 4), counters (R, 4): tick, measurement tick,
+    draws used, this call's first tick), as :func:`nsbcontrol.sim.batch.simulate_batch` makes them.
     """
     for r in range(inputs[0].shape[0]):
-        _run(r, inputs, outputs)
+        _run(r, inputs, outputs, state, j0, j1)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def run_threads(inputs, outputs):
+def run_threads(inputs, outputs, state, j0, j1):
     """:func:`run_serial` with the runs on threads."""
     for r in prange(inputs[0].shape[0]):
-        _run(r, inputs, outputs)
+        _run(r, inputs, outputs, state, j0, j1)

@@ -258,17 +258,16 @@ def reached_at(times: NDArray[np.float64], ok: NDArray[np.bool_]) -> float | Non
 
 def stall_episodes(times: NDArray[np.float64], slow: NDArray[np.bool_], min_time: float) -> list[Stall]:
     """Episodes (robot, start, duration) where ``slow`` (J, n) holds for longer than ``min_time``."""
-    out = []
     J, n = slow.shape
     dt = float(times[1] - times[0]) if J > 1 else 0.0
-    for r in range(n):
-        s = slow[:, r]
-        edges = np.diff(np.r_[0, s.astype(np.int8), 0])
-        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-            duration = (b - a) * dt
-            if duration > min_time:
-                out.append(Stall(r, float(times[a]), duration))
-    return out
+    # every robot's runs of slow steps at once: its rising and falling edges, robot by robot
+    padded = np.zeros((n, J + 2), dtype=np.int8)
+    padded[:, 1:-1] = slow.T
+    edges = np.diff(padded, axis=1)
+    (robot, a), (_, b) = np.nonzero(edges == 1), np.nonzero(edges == -1)
+    duration = (b - a) * dt
+    return [Stall(int(r), float(times[k]), float(d)) for r, k, d in zip(robot, a, duration, strict=True)
+            if d > min_time]
 
 
 def summarize(mission: Mission, log: Log, safety: dict[str, Any],

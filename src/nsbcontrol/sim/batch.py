@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _batch
+from .._kernels import GRID_MIN_PAIRS
 from ..compose import fold_args
 from ..errors import ArgumentError, NSBError
 from ..mission.build import build_model, initial_poses
@@ -46,8 +47,11 @@ FloatArray = NDArray[np.float64]
 ACTIVE_ROOM, ACTIVE_SLACK = 4, 1024
 #: A group of runs holds at most this many bytes of arrays (a study's chunk may be split).
 MEMORY = 256 * 2**20
-#: The largest team the batch runs: its barrier and command check compare every pair of robots.
-MAX_ROBOTS = 512
+#: A large team's trajectory buffer: the kernel stops this often for the monitor to read it.
+TRAJECTORY_BYTES = 64 * 2**20
+#: The largest team the batch runs (its pairs come from cell grids; the log of a larger one would
+#: hold gigabytes).
+MAX_ROBOTS = 20_000
 _CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
 
 
@@ -254,18 +258,29 @@ def _timing(mission: Mission) -> tuple[float, int, int, int, int]:
             round(tm.command_latency / dt), round(mission.duration / dt))
 
 
-def _capacity(plan: _Plan) -> int:
-    """Room for a run's active obstacle records: ACTIVE_ROOM per robot and step on average
-    (shipped missions: 0.02-0.9); a run that needs more is run again on the loop."""
+def _segment(plan: _Plan) -> int:
+    """Control steps per kernel call: the whole run for a small team (its monitor sees the run at
+    once), else enough periods for a trajectory buffer of about TRAJECTORY_BYTES (the monitor of a
+    large team sees it period by period, as the loop feeds it)."""
     n = plan.mission.robots.count
-    return int(plan.steps * n * min(len(plan.obstacles[0]) + n - 1, ACTIVE_ROOM) + ACTIVE_SLACK)
+    if n <= DENSE_PAIRS_MAX:
+        return plan.steps
+    per_control = _timing(plan.mission)[1]
+    return max(1, min(plan.steps, TRAJECTORY_BYTES // (16 * n * per_control)))
+
+
+def _capacity(plan: _Plan) -> int:
+    """Room for a run's active obstacle records in one kernel call: ACTIVE_ROOM per robot and step
+    on average (shipped missions: 0.02-0.9); a run that needs more is run again on the loop."""
+    n = plan.mission.robots.count
+    return int(_segment(plan) * n * min(len(plan.obstacles[0]) + n - 1, ACTIVE_ROOM) + ACTIVE_SLACK)
 
 
 def _bytes_per_run(plan: _Plan) -> int:
-    """The arrays of one run in a group: its trajectory at the physics step, its log, its records."""
+    """The arrays of one run in a group: its trajectory buffer, its log, its records."""
     n, J, L = plan.mission.robots.count, plan.steps, plan.codes.shape[1]
-    total = _timing(plan.mission)[4]
-    return int(8 * (2 * total * n + 17 * J * n + 2 * J * L * (n + 1) + 6 * _capacity(plan)))
+    ticks = (_segment(plan) + 1) * _timing(plan.mission)[1]
+    return int(8 * (2 * ticks * n + 17 * J * n + 2 * J * L * (n + 1) + 6 * _capacity(plan)))
 
 
 def _run_group(plan: _Plan, seeds: list[int], threads: bool,
@@ -292,35 +307,66 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
             draws[r] = noise_rng.standard_normal((D, n, 3))
     scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
     timing = np.array([dt, per_control, per_measure, latency, total, mission.timing.command_latency,
-                       GRID_MIN_ROBOTS], dtype=np.float64)
+                       GRID_MIN_ROBOTS, GRID_MIN_PAIRS], dtype=np.float64)
     L = plan.codes.shape[1]
     shapes, params, edges = plan.obstacles
-    capacity = _capacity(plan)
+    capacity, segment = _capacity(plan), _segment(plan)
     out = dict(
-        traj=np.empty((R, total, n, 2)), pose=np.empty((R, J, n, 3)), measured=np.empty((R, J, n, 3)),
-        u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)), omega=np.empty((R, J, n)),
-        wheels=np.empty((R, J, n, 2)), units=np.zeros((R, J, n, 2), dtype=np.int64),
+        traj=np.empty((R, (segment + 1) * per_control, n, 2)), pose=np.empty((R, J, n, 3)),
+        measured=np.empty((R, J, n, 3)), u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)),
+        omega=np.empty((R, J, n)), wheels=np.empty((R, J, n, 2)),
+        units=np.zeros((R, J, n, 2), dtype=np.int64),
         sat_v=np.zeros((R, J, n), dtype=np.bool_), sat_w=np.zeros((R, J, n), dtype=np.bool_),
         age=np.empty((R, J, n)), err=np.full((R, J, L), np.nan), rerr=np.full((R, J, L, n), np.nan),
         terr=np.full((R, J, L), np.nan), trerr=np.full((R, J, L, n), np.nan),
         act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
         act_count=np.zeros(R, dtype=np.intp))
+    state = (np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
+             np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
+    inputs = (start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
+              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes,
+              params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
     kernel = _batch.run_threads if threads else _batch.run_serial
-    kernel((start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
-            plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes, params,
-            edges, plan.verts, plan.vptr, plan.safe, plan.check), tuple(out.values()))
+    monitors = [SafetyMonitor(*plan.monitor) for _ in range(R)]
+    active = [ActiveRecords(J, n) for _ in range(R)]
+    overflow = np.zeros(R, dtype=bool)
+    for j0 in range(0, J, segment):
+        kernel(inputs, tuple(out.values()), state, j0, min(j0 + segment, J))
+        for r in range(R):
+            first, now = int(state[5][r, 3]), int(state[5][r, 0])
+            _observe(monitors[r], out["traj"][r, :now - first], first, dt, per_control)
+            count = int(out["act_count"][r])
+            overflow[r] |= count > capacity
+            if not overflow[r] and count:
+                cols = out["act"][r, :count]       # by step, then robot
+                active[r].add_columns(cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3],
+                                      out["act_dist"][r, :count], cols[:, 4])
     share = (time.perf_counter() - wall) / max(R, 1)
     results = []
     for r, m in enumerate(runs):
-        if out["act_count"][r] > capacity:
+        if overflow[r]:
             results.append(simulate_streams(m, kept[r]))
         else:
-            results.append(_result(plan, m, r, start[r], out, time.perf_counter() - share))
+            results.append(_result(plan, m, r, start[r], out, monitors[r], active[r],
+                                   time.perf_counter() - share))
     return results
 
 
+def _observe(monitor: SafetyMonitor, traj: FloatArray, first: int, dt: float, per_control: int) -> None:
+    """The trajectory from tick ``first`` on: a small team's at once (its fixed pairs make this the
+    loop's period-by-period report), a large team's a control period at a time, as the loop feeds
+    it (its cell grid of pairs is made per block)."""
+    if not len(traj):
+        return
+    if traj.shape[1] <= DENSE_PAIRS_MAX:
+        monitor.observe(first * dt, dt, traj)
+        return
+    for k in range(0, len(traj), per_control):
+        monitor.observe((first + k) * dt, dt, traj[k:k + per_control])
+
+
 def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[str, NDArray[np.generic]],
-            wall: float) -> SimulationResult:
+            monitor: SafetyMonitor, active: ActiveRecords, wall: float) -> SimulationResult:
     """Run ``r`` of the batch as the single run's result: its log, monitor and summary."""
     J, n = plan.steps, mission.robots.count
     T = mission.timing.control_period
@@ -345,24 +391,11 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
                 rec.true_error[rows] = terr[rows, L]
                 if rec.per_robot:
                     rec.true_robot_error[rows] = trerr[rows, L]
-    count = int(out["act_count"][r])
-    cols = out["act"][r, :count]       # the kernel's records: by step, then robot
-    active = ActiveRecords(J, n, {"step": cols[:, 0].astype(np.int64), "robot": cols[:, 1].astype(np.int64),
-                                  "source": cols[:, 2].astype(np.int8), "index": cols[:, 3].astype(np.int64),
-                                  "distance": out["act_dist"][r, :count].copy(),
-                                  "order": cols[:, 4].astype(np.int64)})
     units = out["units"][r] if plan.model.has_units else None
     times = np.asarray(np.arange(J) * per_control * tick_dt, dtype=np.float64)    # ControlLoop.time
     log = Log(times, out["pose"][r], out["measured"][r], out["u"][r], out["v"][r], out["omega"][r],
               out["wheels"][r], units, out["sat_v"][r], out["sat_w"][r], np.zeros((J, n), dtype=bool),
               plan.phase.copy(), active, levels, True, out["age"][r])
-    monitor = SafetyMonitor(*plan.monitor)
-    traj = out["traj"][r]
-    if n <= DENSE_PAIRS_MAX:    # fixed pairs: the whole run at once is the loop's period by period
-        monitor.observe(0.0, tick_dt, traj)
-    else:                       # a cell grid per period, as the loop has it
-        for k0 in range(0, len(traj), per_control):
-            monitor.observe(k0 * tick_dt, tick_dt, traj[k0:k0 + per_control])
     summary = summarize(mission, log, monitor.report(), list(plan.phase_starts), [], plan.model.kind,
                         start, wall)
     return SimulationResult(mission, log, summary)

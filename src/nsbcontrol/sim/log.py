@@ -134,6 +134,13 @@ class ActiveRecords:
             self._parts.append((np.full(len(robot), j), robot, source, index, distance, order))
             self._columns = None
 
+    def add_columns(self, step: NDArray[Any], robot: NDArray[Any], source: NDArray[Any], index: NDArray[Any],
+                    distance: NDArray[Any], order: NDArray[Any]) -> None:
+        """Records of several steps at once (copied), in (step, robot) order."""
+        if len(step):
+            self._parts.append(tuple(np.array(c) for c in (step, robot, source, index, distance, order)))
+            self._columns = None
+
     @property
     def columns(self) -> dict[str, NDArray[Any]]:
         """The records' columns, sorted by (step, robot), stably."""
