@@ -38,14 +38,14 @@ def wall(repeats: int, compiled: bool, engine: Engine = "auto") -> float:
     return statistics.median(times)
 
 
-def mission_wall(name: str, repeats: int) -> tuple[float, float]:
+def mission_wall(name: str, repeats: int, engine: Engine = "auto") -> tuple[float, float]:
     """Median wall time of simulate() on a shipped mission, and its simulated duration."""
     mission = load_example(name)
-    simulate(mission)
+    simulate(mission.model_copy(update={"duration": 1.0, "events": []}), engine=engine)    # warm-up
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        simulate(mission)
+        simulate(mission, engine=engine)
         times.append(time.perf_counter() - t0)
     return statistics.median(times), mission.duration
 
@@ -78,8 +78,11 @@ def main() -> None:
     for label, w in (("default (batch)", fast), ("loop", loop), ("loop, numpy obstacles", numpy)):
         print(f"{label:>22} {w:9.4f} {duration / w:16.0f}× {w / fast:16.1f}×")
     for name in ["circle_100"] + (["grid_10000"] if args.large else []):
-        w, duration = mission_wall(name, args.repeats if name == "circle_100" else 1)
-        print(f"{name}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time")
+        repeats = args.repeats if name == "circle_100" else 1
+        w, duration = mission_wall(name, repeats)
+        w_loop, _ = mission_wall(name, repeats, engine="loop")
+        print(f"{name}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time "
+              f"(loop: {w_loop:.2f} s, {duration / w_loop:.1f}×; loop / default {w_loop / w:.1f}×)")
     cli = startup(args.repeats)
     print(f"nsb run paper (new process, no report): {cli:.2f} s, of which simulate() {fast:.2f} s: "
           f"start-up and files {cli - fast:.2f} s")
