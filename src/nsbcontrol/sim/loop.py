@@ -28,7 +28,7 @@ FloatArray = NDArray[np.float64]
 
 def monitor_args(ctrl: MissionController, model: RobotModel) -> tuple[Any, ...]:
     """The :class:`SafetyMonitor` of a mission whose controller is ``ctrl``, as its arguments: the
-    safety distance and robots of its stack's obstacle-avoidance task (now: call it at the start)."""
+    safety distance and robots of its stack's obstacle-avoidance task (as it stands: call it at the start)."""
     oa = next((t for t in ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
     return (ctrl.obstacles, ctrl.n, model.body_radius, oa.d if oa else None,
             ctrl.mission.metrics.intrusion_tolerance, bool(oa and oa.avoid_robots))
