@@ -137,6 +137,9 @@ def test_a_run_with_more_active_records_than_room_is_run_on_the_loop(monkeypatch
     res = simulate_batch(mission, [2])[0]
     loop = simulate(mission.model_copy(update={"seed": 2}), engine="loop")
     assert np.array_equal(res.log.u, loop.log.u) and res.log.active == loop.log.active
+    assert (res.engine, batched.engine) == ("loop", "batch")
+    row = run_chunk(mission.model_dump(mode="json", exclude_none=True), 0, [2])[0]
+    assert row["simulator"] == "single"                  # and a study's row says so
     assert not np.array_equal(batched.log.u, loop.log.u)    # (the batch differs in the last bits)
 
 

@@ -398,7 +398,7 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
               plan.phase.copy(), active, levels, True, out["age"][r])
     summary = summarize(mission, log, monitor.report(), list(plan.phase_starts), [], plan.model.kind,
                         start, wall)
-    return SimulationResult(mission, log, summary)
+    return SimulationResult(mission, log, summary, "batch")
 
 
 def warm_up(threads: bool = False) -> None:

@@ -38,12 +38,14 @@ class SimulationResult:
     """A finished run: the mission, the control-rate log and the summary (metrics).
 
     In a notebook it shows its verdict, summary and paths inline; :meth:`to_pandas` gives the log
-    as a DataFrame (one row per robot per control step, the columns of log.parquet).
+    as a DataFrame (one row per robot per control step, the columns of log.parquet). ``engine``
+    says which simulator made it: "loop" or "batch".
     """
 
     mission: Mission
     log: Log
     summary: RunSummary
+    engine: str = "loop"
 
     def to_pandas(self) -> Any:
         """The log as a pandas DataFrame (needs pandas)."""

@@ -98,7 +98,7 @@ def _failure_positions(result: SimulationResult, ok: bool) -> tuple[list[float],
 def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[dict[str, Any]]:
     """Simulate ``mission`` (plain data, as validated by the schema) at each seed; one row per run:
     ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised),
-    ``simulator`` ("batch" when the seeds ran together in the batched simulator, "single"),
+    ``simulator`` ("batch" when the run went in the batched simulator, "single" on the loop),
     ``wall_time`` (s; a batch's share per run) and ``wall_per_step`` (s per control step)."""
     base = parse_mission(mission, "study")
     steps = max(round(base.duration / base.timing.control_period), 1)
@@ -110,7 +110,8 @@ def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[d
     if batch is not None:
         each = (time.perf_counter() - t0) / max(len(seeds), 1)
         return [{"variant": variant, "seed": int(res.mission.seed), **metrics_row(res), "error": None,
-                 "simulator": "batch", "wall_time": each, "wall_per_step": each / steps} for res in batch]
+                 "simulator": "single" if res.engine == "loop" else "batch", "wall_time": each,
+                 "wall_per_step": each / steps} for res in batch]
     rows = []
     for seed in seeds:
         t0 = time.perf_counter()
