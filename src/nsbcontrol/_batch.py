@@ -29,10 +29,11 @@ from ._kernels import (
     _obstacle_distance,
     barrier_meet,
     barrier_sets,
+    point_paths,
 )
 from .safety import RETREAT, SLOWDOWN
 from .tasks.body_barrier import FEASIBLE_TOL, SURELY_FEASIBLE
-from .tasks.escape import CLOSING, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
+from .tasks.escape import BLOCKED_AT, CLOSING, CLOSING_AT, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
 
 #: Heading controllers, by code (``Unicycle.heading_controller``).
 HEADING, POINT_AHEAD, ROBOTARIUM = 0, 1, 2
@@ -41,9 +42,6 @@ UNICYCLE, POINT = 0, 1
 #: Levels above the fold, by code (beside ``_kernels.FOLD_*``): the obstacle task with its trap
 #: escape, and the safe law's barrier.
 AVOID_ESCAPE, BARRIER = 3, 4
-#: The escape's look-ahead samples (``tasks.escape._closing`` and ``_blocked``).
-_CLOSING_AT = np.linspace(0.1, 1.0, 10)
-_BLOCKED_AT = np.linspace(0.05, 1.0, 12)
 _SLOWDOWN = np.array(SLOWDOWN)
 _NONE = np.zeros(1, np.intp)
 
@@ -88,25 +86,13 @@ def _arcs(start, first, rest, switch, S, dt, wheel_base, out):
 
 
 @njit(nogil=True)
-def _steps(start, first, rest, switch, S, dt, out):
-    """``PointRobot.integrate`` (``_kernels.point_paths``): velocities ``first`` for the first
-    ``switch`` steps, ``rest`` after, from ``start`` (n, 3), the heading kept, into ``out[:S]``."""
-    for i in range(start.shape[0]):
-        cx, cy = 0.0, 0.0
-        for s in range(S):
-            src = first if s < switch else rest
-            cx = src[i, 0] if s == 0 else cx + src[i, 0]
-            cy = src[i, 1] if s == 0 else cy + src[i, 1]
-            out[s, i, 0] = start[i, 0] + dt * cx
-            out[s, i, 1] = start[i, 1] + dt * cy
-            out[s, i, 2] = start[i, 2]
-
-
-@njit(nogil=True)
 def _integrate(model, start, first, rest, switch, S, dt, out):
     """The model's ``integrate`` (no lag): poses after each of S steps into ``out[:S]``."""
     if model[9] == POINT:
-        _steps(start, first, rest, switch, S, dt, out)
+        block = np.empty((S, start.shape[0], 2))
+        for k in range(S):
+            block[k] = first if k < switch else rest
+        out[:S] = point_paths(start, block, dt)[0]
     else:
         _arcs(start, first, rest, switch, S, dt, model[6], out)
 
@@ -213,7 +199,7 @@ def _closing(px, py, dx, dy, d, reach, shapes, params, edges):
     """Whether sliding from p along the unit (dx, dy) for ``reach`` closes on an obstacle."""
     for k in range(shapes.shape[0]):
         now = min(_dist(px, py, k, shapes, params, edges)[0], d)
-        for a in _CLOSING_AT:
+        for a in CLOSING_AT:
             step = a * reach
             if _dist(px + step * dx, py + step * dy, k, shapes, params, edges)[0] < now - CLOSING:
                 return True
@@ -227,7 +213,7 @@ def _blocked(k, px, py, wx, wy, reach, shapes, params, edges):
     if speed <= 1e-12:
         return False
     ux, uy = wx / speed, wy / speed
-    for a in _BLOCKED_AT:
+    for a in BLOCKED_AT:
         step = a * reach
         if _dist(px + step * ux, py + step * uy, k, shapes, params, edges)[0] < reach / 3.0:
             return True

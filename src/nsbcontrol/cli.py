@@ -61,10 +61,10 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     return load_mission(path)
 
 
-def _compiled(robots: int, batch: Mission | None = None) -> None:
-    """Load the compiled kernels before a run (and the batched simulator's, when the mission
-    ``batch`` is simulated by it), saying so when they must be compiled first (once per install;
-    numba caches them), so that the wait is not mistaken for a hang."""
+def _compiled(m: Mission, batched: bool = False) -> None:
+    """Load the compiled kernels before a run of ``m`` (``batched``: and the batched simulator's,
+    when it runs ``m``), saying so when they must be compiled first (once per install; numba caches
+    them), so that the wait is not mistaken for a hang."""
     import threading
 
     from . import _kernels
@@ -73,12 +73,12 @@ def _compiled(robots: int, batch: Mission | None = None) -> None:
         "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
     note.start()
     try:
-        _kernels.warm_up(threads=robots >= _kernels.PARALLEL_MIN)
-        if batch is not None:
-            from .sim import batch as batched
+        _kernels.warm_up(threads=m.robots.count >= _kernels.PARALLEL_MIN)
+        if batched:
+            from .sim import batch
 
-            if batched.batch_reason(batch) is None:
-                batched.warm_up()
+            if batch.batch_reason(m) is None:
+                batch.warm_up()
     finally:
         note.cancel()
 
@@ -123,7 +123,7 @@ def run(
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
-    _compiled(m.robots.count, batch=None if engine == "loop" else m)
+    _compiled(m, batched=engine != "loop")
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                   TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
         task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
@@ -219,7 +219,7 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
-    _compiled(m.robots.count, batch=m)      # here, before the workers would compile them side by side
+    _compiled(m, batched=True)      # here, before the workers would compile them side by side
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:
@@ -406,7 +406,7 @@ def live(
         raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
                        "after `-- --ros-args`")
     folder = out if out is not None else default_run_dir(f"{m.name}-live")
-    _compiled(m.robots.count)      # before any robot is connected: no compile inside the loop
+    _compiled(m)      # before any robot is connected: no compile inside the loop
     io: RobotIO
     if cfg.ros2:
         from .io.ros2 import Ros2Robots

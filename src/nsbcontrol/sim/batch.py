@@ -65,7 +65,6 @@ class _Plan:
 
     mission: Mission
     model: Unicycle | PointRobot
-    ctrl: MissionController
     steps: int
     seg: NDArray[np.intp]                   # (J,) the stack of each step
     tops: NDArray[np.intp]                  # (G,) per stack, how many levels are above the fold
@@ -115,9 +114,7 @@ def _plan(mission: Mission) -> _Plan:
     ctrl = MissionController(mission, model)
     if ctrl.scheme is not None:
         raise NotBatchable(f"the batch runs the NSB law, not the {c.scheme!r} scheme")
-    tm = mission.timing
-    per_control = round(tm.control_period / tm.physics_step)
-    total = round(mission.duration / tm.physics_step)
+    dt, per_control, _, _, total = _timing(mission)
     steps = -(-total // per_control)
     p0 = np.column_stack([1e3 * np.arange(n), np.zeros(n)])    # far apart: no neighbour lists to make
     seg = np.zeros(steps, dtype=np.intp)
@@ -132,7 +129,7 @@ def _plan(mission: Mission) -> _Plan:
     values = {name: {k: np.full(steps, np.nan) for k in lv.values} for name, lv in levels.items()}
     avoidance: list[ObstacleAvoidance | None] = []
     for j in range(steps):
-        t = j * per_control * tm.physics_step
+        t = j * per_control * dt
         due = ctrl.due_events(t)
         for ev in due:
             ctrl.apply(ev)
@@ -159,9 +156,6 @@ def _plan(mission: Mission) -> _Plan:
     pk = field.packed if ctrl.obstacles else None
     if ctrl.obstacles and pk is None:
         raise NotBatchable("the batch runs the built-in obstacle shapes")
-    for oa in avoidance:
-        if oa is not None and tuple(oa.obstacles) != tuple(ctrl.obstacles):
-            raise NotBatchable("the batch runs an obstacle task on the mission's obstacles")
     codes = np.zeros((len(stacks), L), dtype=np.intp)
     offsets = np.zeros((len(stacks), n, 2))
     avoid = np.zeros((len(stacks), 4))
@@ -188,7 +182,7 @@ def _plan(mission: Mission) -> _Plan:
                       float(bool(cc and cc.avoid_robots)), float(cc.samples if cc else 1),
                       float(cc is not None)])
     return _Plan(
-        mission, model, ctrl, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
+        mission, model, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
         np.array(scal_rows), offsets, avoid, robots, obstacles,
         np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
         [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
@@ -369,9 +363,7 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
             monitor: SafetyMonitor, active: ActiveRecords, wall: float) -> SimulationResult:
     """Run ``r`` of the batch as the single run's result: its log, monitor and summary."""
     J, n = plan.steps, mission.robots.count
-    T = mission.timing.control_period
-    tick_dt = mission.timing.physics_step
-    per_control = round(T / tick_dt)
+    tick_dt, per_control = _timing(mission)[:2]
     levels: dict[str, LevelLog] = {}
     for name, lv in plan.levels.items():
         levels[name] = LevelLog(lv.kind, lv.set_based, lv.per_robot, lv.error.copy(), lv.robot_error.copy(),

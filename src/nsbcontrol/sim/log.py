@@ -116,13 +116,15 @@ class ActiveRecords:
 
     ``records[j][i]`` is still the list of :class:`Active` of robot i at step j (made when read);
     the summary and the figures read the columns. The loop appends a step at a time
-    (:meth:`add`); the batched simulator gives its columns at once.
+    (:meth:`add`); the batched simulator a kernel call's steps at a time (:meth:`add_columns`).
     """
 
     def __init__(self, steps: int, n: int, columns: dict[str, NDArray[Any]] | None = None) -> None:
         self.steps, self.n = steps, n
         self._parts: list[tuple[NDArray[Any], ...]] = []
-        self._columns = columns
+        self._columns: dict[str, NDArray[Any]] | None = None
+        if columns is not None:
+            self.add_columns(*(columns[k] for k in self._NAMES))
 
     _NAMES = ("step", "robot", "source", "index", "distance", "order")
     _TYPES = (np.int64, np.int64, np.int8, np.int64, np.float64, np.int64)
@@ -130,9 +132,7 @@ class ActiveRecords:
     def add(self, j: int, robot: NDArray[Any], source: NDArray[Any], index: NDArray[Any],
             distance: NDArray[Any], order: NDArray[Any]) -> None:
         """Step ``j``'s records (arrays of one length), in composition order."""
-        if len(robot):
-            self._parts.append((np.full(len(robot), j), robot, source, index, distance, order))
-            self._columns = None
+        self.add_columns(np.full(len(robot), j), robot, source, index, distance, order)
 
     def add_columns(self, step: NDArray[Any], robot: NDArray[Any], source: NDArray[Any], index: NDArray[Any],
                     distance: NDArray[Any], order: NDArray[Any]) -> None:

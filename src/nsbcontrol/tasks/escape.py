@@ -53,6 +53,10 @@ KEEP = 2.0
 HOLD = 1.0
 #: A slide counts as running into a corner when it closes on an obstacle by more than this, m.
 CLOSING = 0.005
+#: Where the look-aheads sample their way, as fractions of their reach: a slide (``_closing``) and
+#: the way out of a pocket (``_blocked``).
+CLOSING_AT = np.linspace(0.1, 1.0, 10)
+BLOCKED_AT = np.linspace(0.05, 1.0, 12)
 
 
 @dataclass
@@ -182,7 +186,7 @@ def _closing(obstacles: tuple[Obstacle, ...], p: FloatArray, direction: FloatArr
              reach: float | None = None) -> bool:
     """Whether moving from ``p`` along the unit ``direction`` for ``reach`` (default d) brings
     ``p`` closer to some obstacle than it is now (and than d): the slide runs into a concave corner."""
-    ahead = p + np.outer(np.linspace(0.1, 1.0, 10) * (d if reach is None else reach), direction)
+    ahead = p + np.outer(CLOSING_AT * (d if reach is None else reach), direction)
     for ob in obstacles:
         now = min(float(ob.distance(p[None, :]).distance[0]), d)
         if (ob.distance(ahead).distance < now - CLOSING).any():
@@ -196,7 +200,7 @@ def _blocked(obstacle: Obstacle, p: FloatArray, w: FloatArray, reach: float) -> 
     speed = float(np.hypot(w[0], w[1]))
     if speed <= 1e-12:
         return False
-    ahead = p + np.outer(np.linspace(0.05, 1.0, 12) * reach, w / speed)
+    ahead = p + np.outer(BLOCKED_AT * reach, w / speed)
     return bool((obstacle.distance(ahead).distance < reach / 3.0).any())
 
 
