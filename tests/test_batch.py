@@ -253,3 +253,41 @@ def test_nsb_run_takes_the_engine(capsys: pytest.CaptureFixture[str], tmp_path: 
     assert code == 2 and "--engine: expected one of auto, loop, batch" in err and "Traceback" not in err
     code, _, err = nsb_here(capsys, "run", "robot_failure", "--engine", "batch", *quiet)
     assert code == 2 and "no failure" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("n", "point"), [(12, True), (12, False), (90, True), (90, False)])
+def test_the_compiled_command_check_equals_the_safety_layer_when_it_slows_robots_down(n: int, point: bool) -> None:
+    """A crowd packed around obstacles, every robot driven at its top speed towards the middle: the
+    check slows many robots down over several rounds (a re-check looks again only at the slowed
+    robots and their pairs). Its commands equal ``SafetyLayer.check``'s, all pairs (12 robots) and
+    from the cell grid (90)."""
+    from nsbcontrol import _batch
+    from nsbcontrol.obstacles import Circle, ObstacleField, Segment
+    from nsbcontrol.robots import PointRobot, khepera2
+    from nsbcontrol.safety import SafetyLayer
+
+    rng = np.random.default_rng(n)
+    model = PointRobot(body_radius=0.04, max_speed=0.3) if point else khepera2()
+    obstacles = (Circle((0.0, 0.0), 0.1), Segment((-0.6, 0.5), (0.6, 0.5)))
+    layer = SafetyLayer(obstacles, model, period=0.2, margin=0.016, samples=8)
+    side = 0.15 * np.sqrt(n)
+    xy = rng.uniform(-side, side, (n, 2))
+    xy = xy[np.hypot(xy[:, 0], xy[:, 1]) > 0.2]
+    heading = np.arctan2(-xy[:, 1], -xy[:, 0]) + rng.uniform(-0.3, 0.3, len(xy))     # facing the middle
+    poses = np.column_stack([xy, heading])
+    u = -poses[:, :2] / np.hypot(poses[:, 0], poses[:, 1])[:, None] * 0.5
+    cmd = model.command(poses, u)
+    first = layer.unsafe(poses, cmd)
+    assert first.sum() >= 3                        # something to slow down
+    want = layer.check(poses, cmd)
+    packed = ObstacleField(obstacles).packed
+    assert packed is not None
+    wheels, v, om = cmd.actuators.copy(), cmd.v.copy(), cmd.omega.copy()
+    units = np.zeros((len(poses), 2), dtype=np.int64) if cmd.units is None else cmd.units.copy()
+    check = np.array([layer.radius, layer.margin, layer.period, 1.0, 8.0, 1.0])
+    _batch._check(poses, batch._model_row(model), model.has_units, check, packed.shapes, packed.params,
+                  packed.edges, wheels, units, v, om, 64)
+    assert np.array_equal(wheels, want.actuators) and np.array_equal(v, want.v)
+    assert not np.array_equal(want.actuators, cmd.actuators)     # it did slow robots down
+    if want.units is not None:
+        assert np.array_equal(units, want.units)

@@ -29,7 +29,6 @@ from ._kernels import (
     _obstacle_distance,
     barrier_meet,
     barrier_sets,
-    point_paths,
 )
 from .safety import RETREAT, SLOWDOWN
 from .tasks.body_barrier import FEASIBLE_TOL, SURELY_FEASIBLE
@@ -86,13 +85,30 @@ def _arcs(start, first, rest, switch, S, dt, wheel_base, out):
 
 
 @njit(nogil=True)
+def _steps(start, first, rest, switch, S, dt, out, traj, k0, keep):
+    """``point_paths`` without its speeds or temporaries: the poses after each of S steps into
+    ``out[:S]`` (and, with ``keep``, the positions into ``traj[k0 + s]``), the same sums."""
+    n = start.shape[0]
+    cx, cy = np.empty(n), np.empty(n)
+    for s in range(S):
+        src = first if s < switch else rest
+        for i in range(n):
+            if s == 0:
+                cx[i], cy[i] = src[i, 0], src[i, 1]
+            else:
+                cx[i] += src[i, 0]
+                cy[i] += src[i, 1]
+            x, y = start[i, 0] + dt * cx[i], start[i, 1] + dt * cy[i]
+            out[s, i, 0], out[s, i, 1], out[s, i, 2] = x, y, start[i, 2]
+            if keep:
+                traj[k0 + s, i, 0], traj[k0 + s, i, 1] = x, y
+
+
+@njit(nogil=True)
 def _integrate(model, start, first, rest, switch, S, dt, out):
     """The model's ``integrate`` (no lag): poses after each of S steps into ``out[:S]``."""
     if model[9] == POINT:
-        block = np.empty((S, start.shape[0], 2))
-        for k in range(S):
-            block[k] = first if k < switch else rest
-        out[:S] = point_paths(start, block, dt)[0]
+        _steps(start, first, rest, switch, S, dt, out, out, 0, False)
     else:
         _arcs(start, first, rest, switch, S, dt, model[6], out)
 
@@ -101,6 +117,10 @@ def _integrate(model, start, first, rest, switch, S, dt, out):
 def _advance(true, running, pending, k0, S, latency, dt, model, traj, block):
     """Integrate S physics steps from tick ``k0``: ``running`` for the latency, then ``pending``;
     the positions go to ``traj[k0 + s]``, the poses to ``block[s]``; ``true`` becomes the last."""
+    if model[9] == POINT:       # most of a large team's step: one pass, no copy
+        _steps(true, running, pending, latency, S, dt, block, traj, k0, True)
+        true[:, :] = block[S - 1]
+        return
     _integrate(model, true, running, pending, latency, S, dt, block)
     for s in range(S):
         for i in range(true.shape[0]):
@@ -376,60 +396,85 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
 
 # -- the command check (safety.py) -------------------------------------------------------------------
 @njit(nogil=True)
-def _unsafe(present, wheels, model, check, shapes, params, edges, path, bad, grid_min):
+def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, bad, grid_min, focus,
+            everyone, nbr_ptr, nbr_idx):
     """``SafetyLayer.unsafe``: the robots whose predicted body comes too close. A robot whose path
     cannot bring it within reach of an obstacle is judged by its present distance, as the large
     team's check does (exactly: it cannot be unsafe); robot pairs come from a cell grid from
-    ``grid_min`` robots on, as ``close_pairs`` gives them."""
+    ``grid_min`` robots on, as ``close_pairs`` gives them.
+
+    A verdict depends on the paths it is about alone, so after a slow-down only the robots in
+    ``focus`` (the slowed ones, the rest keep their paths and were not unsafe) and their pairs
+    are judged again, and only their samples ``rp`` (n, K + 1, 2) and ``travel`` (n,) are made anew;
+    ``everyone`` judges everybody and makes the neighbour lists, which are returned for the
+    re-checks (their radius bounds the faster paths they were made for)."""
     n = present.shape[0]
     radius, margin, period, avoid_robots, K = check[0], check[1], check[2], check[3] != 0.0, int(check[4])
     path[0] = present
     _integrate(model, present, wheels, wheels, K, K, period / K, path[1:])
     m = shapes.shape[0]
     retreat = max(RETREAT, margin)
-    travel = np.zeros(n)
+    # each robot's samples side by side: the pair loop below reads two robots' whole paths, which
+    # in the (K + 1, n) layout are K + 1 cache misses each
+    for s in range(K + 1):
+        for i in range(n):
+            if everyone or focus[i]:
+                rp[i, s, 0], rp[i, s, 1] = path[s, i, 0], path[s, i, 1]
+    # the farthest sample from the first (hypot, ~13 ns, only on the farthest: it bounds a search)
     for i in range(n):
         bad[i] = False
-        for s in range(K + 1):
-            travel[i] = max(travel[i], np.hypot(path[s, i, 0] - path[0, i, 0], path[s, i, 1] - path[0, i, 1]))
+        if not (everyone or focus[i]):
+            continue
+        far, fx, fy = 0.0, 0.0, 0.0
+        for s in range(1, K + 1):
+            dx, dy = rp[i, s, 0] - rp[i, 0, 0], rp[i, s, 1] - rp[i, 0, 1]
+            if dx * dx + dy * dy > far:
+                far, fx, fy = dx * dx + dy * dy, dx, dy
+        travel[i] = np.hypot(fx, fy)
     if m:
         for i in range(n):
+            if not everyone and not focus[i]:
+                continue
             now = np.inf
             for k in range(m):
-                now = min(now, _dist(path[0, i, 0], path[0, i, 1], k, shapes, params, edges)[0])
+                now = min(now, _dist(rp[i, 0, 0], rp[i, 0, 1], k, shapes, params, edges)[0])
             if not now < radius + margin + travel[i] + 1e-9:
                 continue
             lowest, end = now, now
             for s in range(1, K + 1):
                 best = np.inf
                 for k in range(m):
-                    best = min(best, _dist(path[s, i, 0], path[s, i, 1], k, shapes, params, edges)[0])
+                    best = min(best, _dist(rp[i, s, 0], rp[i, s, 1], k, shapes, params, edges)[0])
                 lowest = min(lowest, best)
                 end = best
             bad[i] = _bad(now, lowest, end, radius, margin, retreat)
     if avoid_robots and n > 1:
         R = 2 * radius + margin + 2 * travel.max() + RETREAT
         grid = n >= grid_min
-        nbr_ptr, nbr_idx = _neighbours_serial(path[0, :, :2].copy(), R) if grid else (_NONE, _NONE)
+        if grid and everyone:
+            nbr_ptr, nbr_idx = _neighbours_serial(path[0, :, :2].copy(), R)
         for i in range(n):
             lo, hi = (nbr_ptr[i], nbr_ptr[i + 1]) if grid else (i + 1, n)
             for q in range(lo, hi):
                 j = nbr_idx[q] if grid else q
-                if j <= i:
+                if j <= i or not (everyone or focus[i] or focus[j]):
                     continue
-                if not grid and not np.hypot(path[0, i, 0] - path[0, j, 0],
-                                             path[0, i, 1] - path[0, j, 1]) <= R:
+                now = np.hypot(rp[i, 0, 0] - rp[j, 0, 0], rp[i, 0, 1] - rp[j, 0, 1])
+                if not grid and not now <= R:
                     continue
-                now, lowest, end = np.inf, np.inf, np.inf
-                for s in range(K + 1):
-                    dd = np.hypot(path[s, i, 0] - path[s, j, 0], path[s, i, 1] - path[s, j, 1])
-                    if s == 0:
-                        now = dd
+                # beyond the margin with room for both paths: the pair cannot come within it
+                # (its lowest distance is at least now − both travels), so it is not unsafe
+                if not now < 2 * radius + margin + travel[i] + travel[j] + 1e-9:
+                    continue
+                lowest, end = now, now
+                for s in range(1, K + 1):
+                    dd = np.hypot(rp[i, s, 0] - rp[j, s, 0], rp[i, s, 1] - rp[j, s, 1])
                     lowest = min(lowest, dd)
                     end = dd
                 if _bad(now, lowest, end, 2 * radius, margin, retreat):
                     bad[i] = True
                     bad[j] = True
+    return nbr_ptr, nbr_idx
 
 
 @njit(nogil=True, inline="always")
@@ -448,9 +493,12 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
     n = present.shape[0]
     K = int(check[4])
     path = np.empty((K + 1, n, 3))
+    rp = np.empty((n, K + 1, 2))
+    travel = np.zeros(n)
     bad = np.zeros(n, np.bool_)
     now_bad = np.zeros(n, np.bool_)
-    _unsafe(present, wheels, model, check, shapes, params, edges, path, bad, grid_min)
+    nbr_ptr, nbr_idx = _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, bad,
+                               grid_min, bad, True, _NONE, _NONE)
     if not bad.any():
         return
     v0, om0, act0 = v.copy(), om.copy(), wheels.copy()
@@ -461,7 +509,8 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
                 factor[i] = f
         for i in range(n):
             _slowed(i, factor[i], model, units_on, v0, om0, act0, wheels, units, v, om)
-        _unsafe(present, wheels, model, check, shapes, params, edges, path, now_bad, grid_min)
+        _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, now_bad, grid_min,
+                bad, False, nbr_ptr, nbr_idx)
         if not (now_bad & bad).any():
             return
         bad |= now_bad

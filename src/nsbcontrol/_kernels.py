@@ -271,6 +271,13 @@ def _near(fill, sp, keys, head, dense, ncx, r2, order, ptr, idx):
                 b -= 1
 
 
+#: A counting sort over a dense grid of up to this many cells per robot (and DENSE_CELLS_MAX in
+#: all) beats sorting the cell keys: at 6 cells a robot (10 000 robots scattered over 50 x 50 m,
+#: cells of 0.2 m) the dense grid takes 0.56 ms, the sort 5.3 ms; at 22 (10^5 robots), 26 ms
+#: against 60 ms (bench_nsb_velocity.py --neighbours measures the shipped layouts).
+DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
+
+
 @njit(inline="always")
 def _neighbours(p, r):
     """CSR lists (``ptr`` (n + 1,), ``idx``) of every robot's neighbours within ``r`` (m)
@@ -294,7 +301,8 @@ def _neighbours(p, r):
     # one empty cell of padding on every side: the cells next to any robot exist
     ncx = np.int64((xmax - xmin) / h) + 3
     ncy = np.int64((ymax - ymin) / h) + 3
-    dense = float(ncx) * float(ncy) <= 4.0 * n + 1024.0
+    many = float(ncx) * float(ncy)
+    dense = many <= DENSE_CELLS * n + 1024.0 and many <= DENSE_CELLS_MAX
     key = np.empty(n, np.int64)
     for i in prange(n):
         key[i] = (np.int64((p[i, 1] - ymin) / h) + 1) * ncx + np.int64((p[i, 0] - xmin) / h) + 1
@@ -387,6 +395,54 @@ def pairs_from_lists(ptr, idx):
             if idx[q] > i:
                 out[c, 0], out[c, 1] = i, idx[q]
                 c += 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def block_travel(xy):
+    """The farthest any position of a block ``xy`` (S, n, 2) gets from its first sample (m): numpy's
+    ``sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max())``, without its (S, n, 2) temporaries."""
+    far = 0.0
+    for s in range(1, xy.shape[0]):
+        for i in range(xy.shape[1]):
+            dx, dy = xy[s, i, 0] - xy[0, i, 0], xy[s, i, 1] - xy[0, i, 1]
+            far = max(far, dx * dx + dy * dy)
+    return np.sqrt(far)
+
+
+@njit(cache=True, nogil=True)
+def pair_block(xy, pairs, below):
+    """One pass over a block ``xy`` (S, n, 2) for the pairs (P, 2): the closest sample (s, k) by
+    squared distance (the first in (s, k) order, as numpy's argmin of the (S, P) distances) and
+    which pairs come closer than ``below`` at some sample (by squared distance with a relative
+    margin of 1e-9: a superset of those whose distance is < below, to be decided exactly on them)."""
+    S, P = xy.shape[0], pairs.shape[0]
+    lim = below * below * (1.0 + 1e-9)
+    best, bs, bk = np.inf, -1, -1
+    close = np.zeros(P, np.bool_)
+    for s in range(S):          # one sample's positions at a time: they stay in cache
+        for k in range(P):
+            i, j = pairs[k, 0], pairs[k, 1]
+            dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
+            q = dx * dx + dy * dy
+            if q < best:
+                best, bs, bk = q, s, k
+            if q < lim:
+                close[k] = True
+    return bs, bk, close
+
+
+@njit(cache=True, nogil=True)
+def pair_distances(xy, pairs):
+    """The distances (S, P) of the pairs (P, 2) at every sample of ``xy`` (S, n, 2), as
+    sqrt(dx² + dy²) (np.hypot costs ~13 ns here: it is a large team's monitor's whole step)."""
+    S, P = xy.shape[0], pairs.shape[0]
+    out = np.empty((S, P))
+    for s in range(S):
+        for k in range(P):
+            i, j = pairs[k, 0], pairs[k, 1]
+            dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
+            out[s, k] = np.sqrt(dx * dx + dy * dy)
     return out
 
 

@@ -106,7 +106,7 @@ class SafetyMonitor:
         n = xy.shape[1]
         # the farthest any robot moves from the block's first sample: what a large team's pairs
         # and obstacle pairs are found with (one pass, shared)
-        travel = (float(np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max()))
+        travel = (float(_kernels.block_travel(np.ascontiguousarray(xy, dtype=np.float64)))
                   if (n > 1 and self._pairs is None) or (self.obstacles and not self.all_obstacle_pairs)
                   else 0.0)
         if n > 1 and self._pairs is not None:
@@ -149,13 +149,17 @@ class SafetyMonitor:
         """A block of a large team: the pairs that can come within reach during the block, from one
         cell grid at its first sample grown by twice the farthest ``travel`` in it."""
         reach = max(2 * self.r, self.d or 0.0)
+        xy = np.ascontiguousarray(xy, dtype=np.float64)
         pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
-        gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
-        dist = np.hypot(gap[..., 0], gap[..., 1])                              # (S, P)
         closest, pair, t = np.inf, (-1, -1), t0
-        if pairs.size and dist.min() <= reach:      # then the closest pair is among these
-            at, k = (int(x) for x in np.unravel_index(int(np.argmin(dist)), dist.shape))
-            closest, pair, t = float(dist[at, k]), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
+        # one compiled pass finds the closest sample and the pairs that may hold anything; only
+        # those are measured as the episodes count them (a pair that holds nothing in a block adds
+        # nothing to them, and ends no episode that its absence would not end)
+        watch = max(2 * self.r, self.d - self.tol if self.avoid_robots and self.d is not None else 0.0)
+        at, k, close = _kernels.pair_block(xy, pairs, watch) if pairs.size else (-1, -1, None)
+        near = np.hypot(*(xy[at, pairs[k, 0]] - xy[at, pairs[k, 1]])) if k >= 0 else np.inf
+        if near <= reach:      # then the closest pair is among these
+            closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
         else:                                        # everybody far apart: ask a tree per sample
             for at in range(xy.shape[0]):
                 dd, nn = (np.asarray(a) for a in cKDTree(xy[at]).query(xy[at], k=2))
@@ -165,7 +169,8 @@ class SafetyMonitor:
                     closest, pair, t = float(dd[k, 1]), (a, b), t0 + (at + 1) * dt
         if closest < self.min_robot[0]:
             self.min_robot = (closest, pair, t)
-        self._robot_blocks(t0, dt, pairs, dist)
+        watched = pairs if close is None else np.ascontiguousarray(pairs[close])
+        self._robot_blocks(t0, dt, watched, _kernels.pair_distances(xy, watched))
 
     def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
         """The robot pairs' contacts and intrusions of a block (their depths made only if any)."""
