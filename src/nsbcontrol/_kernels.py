@@ -84,6 +84,7 @@ def _vehicles(fill, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
     reference-count round trip on every array argument at each call, several times the work."""
     n = p.shape[0]
     m = shapes.shape[0]
+    d2 = d * d
     for i in prange(n):
         first = vptr[i] if fill else 0
         c = first
@@ -107,7 +108,10 @@ def _vehicles(fill, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
                 if j == i:
                     continue
                 dx, dy = px - p[j, 0], py - p[j, 1]
-                s = np.sqrt(dx * dx + dy * dy)
+                q2 = dx * dx + dy * dy
+                if q2 > d2:         # no root for those beyond d (sqrt(q2) < d implies q2 <= d²)
+                    continue
+                s = np.sqrt(q2)
                 if s < d:
                     if fill:
                         if s > 1e-12:
@@ -753,10 +757,17 @@ def warm_up(threads: bool = False) -> None:
         ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
         dist(p, shapes, params, edges, False)
         fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
+    # a run's safety monitor measures a block of every physics step at once: thousands of points
+    # however small the team, so the threaded distances always
+    _distances_threads(p, shapes, params, edges, False)
     nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
     point_paths(np.zeros((2, 3)), np.zeros((1, 2, 2)), 0.1)
     rows_a, rows_b, vptr2 = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]), np.zeros(3), np.array([0, 3, 3])
     chosen = barrier_sets(w, rows_a, rows_b, vptr2, np.ones(2, dtype=np.bool_), 1e-10)
     barrier_meet(w, rows_a, rows_b, vptr2, chosen)
     pairs_from_lists(ptr, idx)
+    block = np.zeros((2, 2, 2))         # a large team's monitor
+    block_travel(block)
+    pair_block(block, ptr.reshape(-1, 1)[:0].repeat(2, axis=1), 0.1)
+    pair_distances(block, np.zeros((1, 2), dtype=np.intp))
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)
