@@ -93,3 +93,56 @@ def test_bad_arguments_raise_project_errors(call, match: str) -> None:  # type: 
     with pytest.raises(NSBError, match=match) as info:
         call()
     assert isinstance(info.value, ArgumentError | CompositionError | TaskDefinitionError)
+
+
+def test_keep_heap_takes_only_a_byte_count() -> None:
+    from nsbcontrol.heap import keep_heap
+
+    for bad in (-1, 2**31, 1.5, True, "64M"):
+        with pytest.raises(ArgumentError, match="pad"):
+            keep_heap(bad)  # type: ignore[arg-type]
+
+
+_FAULTS = """
+import resource, sys
+import numpy as np
+from nsbcontrol import formations, nsb_velocity
+from nsbcontrol.heap import keep_heap
+from nsbcontrol.obstacles import Segment
+from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation
+
+n = 30000
+p = np.random.default_rng(0).uniform(0, 0.25 * n ** 0.5, (n, 2))
+stack = [ObstacleAvoidance([Segment((0.45, 1.0), (0.75, 1.0))], 0.16, 0.5, avoid_robots=True),
+         Barycenter((0.8, 1.5)), RigidFormation(formations.line(n, 0.3, -0.4))]
+
+def faults():
+    for _ in range(3):
+        nsb_velocity(stack, p)
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(10):
+        nsb_velocity(stack, p)
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 10
+
+before = faults()
+took = keep_heap()
+print(before, took, faults())
+"""
+
+
+def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
+    """In a new process: the steps of 30 000 robots fault pages in at every call while the
+    allocator returns their memory; once the heap is kept, they reuse it (no fresh pages)."""
+    import platform
+    import subprocess
+    import sys
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        pytest.skip("keep_heap acts on glibc's allocator")
+    out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, check=True,
+                         timeout=300).stdout.split()
+    before, took, after = float(out[0]), out[1] == "True", float(out[2])
+    assert took
+    if before < 50:
+        pytest.skip(f"this allocator keeps the step's memory already ({before:.0f} faults a call)")
+    assert after < 0.02 * before, (before, after)

@@ -482,6 +482,9 @@ def examples(name: Annotated[str | None, typer.Argument(help="Print this shipped
 
 def main() -> None:
     """Entry point of the ``nsb`` console script: NSB errors become one line and exit code 2."""
+    from .heap import keep_heap
+
+    keep_heap()     # this process is ours: large steps reuse their freed memory
     try:
         app()   # standalone mode: usage errors print their message and exit 2
     except NSBError as exc:

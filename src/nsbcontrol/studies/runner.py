@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..heap import keep_heap
 from ..mission import Mission, parse_mission
 from ..sim import simulate
 from ..sim.batch import simulate_batch
@@ -100,6 +101,7 @@ def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[d
     ``variant``, ``seed``, the metrics, ``error`` (None, or the exception of a run that raised),
     ``simulator`` ("batch" when the run went in the batched simulator, "single" on the loop),
     ``wall_time`` (s; a batch's share per run) and ``wall_per_step`` (s per control step)."""
+    keep_heap()         # a worker process is the study's own (a no-op after its first chunk)
     base = parse_mission(mission, "study")
     steps = max(round(base.duration / base.timing.control_period), 1)
     t0 = time.perf_counter()

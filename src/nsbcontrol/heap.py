@@ -1,0 +1,44 @@
+"""Keep freed memory in the heap, so that large steps do not fault in fresh pages at every call.
+
+A control step of a large team allocates tens of megabytes of temporaries (the cell grid, the
+candidates, the velocities) and frees them again; glibc hands that memory back to the system as
+soon as it is freed, and the next step pays the kernel for zeroing it page by page. On this
+project's 2-core bench machine that is about a third of ``nsb_velocity`` at 10⁵ robots (14 ms
+against 10 ms) and a fifth of the 10 000-robot simulation (``bench/`` measures both ways).
+
+:func:`keep_heap` asks glibc to keep a cushion of freed memory at the top of its heap
+(``mallopt(M_TOP_PAD)``). It changes the allocator of the whole process, so the library never
+calls it on import: the ``nsb`` command line, the study workers and the benchmarks do, and a
+program that embeds the controller may. Elsewhere than on glibc it does nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import functools
+
+from .errors import ArgumentError
+
+#: glibc's mallopt parameter for the padding kept at the top of the heap (malloc.h).
+_M_TOP_PAD = -2
+#: The cushion: a little over the temporaries of one 10⁵-robot step.
+TOP_PAD = 64 * 2**20
+
+
+@functools.cache
+def keep_heap(pad: int = TOP_PAD) -> bool:
+    """Keep ``pad`` bytes of freed memory in the heap (once per process and value); returns whether
+    the allocator took it (False off glibc). The memory stays the process's: its resident size
+    can stay up to ``pad`` above what it uses."""
+    if isinstance(pad, bool) or not isinstance(pad, int) or not 0 <= pad < 2**31:
+        raise ArgumentError("pad", "a number of bytes from 0 to 2**31 - 1", repr(pad))
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        mallopt = ctypes.CDLL(name).mallopt
+    except (OSError, AttributeError):      # not glibc (musl, macOS, Windows)
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return bool(mallopt(_M_TOP_PAD, int(pad)))
