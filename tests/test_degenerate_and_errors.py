@@ -98,7 +98,7 @@ def test_bad_arguments_raise_project_errors(call, match: str) -> None:  # type: 
 def test_keep_heap_takes_only_a_byte_count() -> None:
     from nsbcontrol.heap import keep_heap
 
-    for bad in (-1, 2**31, 1.5, True, "64M"):
+    for bad in (-1, 2**30, 1.5, True, "64M"):
         with pytest.raises(ArgumentError, match="pad"):
             keep_heap(bad)  # type: ignore[arg-type]
 
@@ -124,6 +124,10 @@ def faults():
         nsb_velocity(stack, p)
     return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 10
 
+import ctypes, ctypes.util
+mallopt = ctypes.CDLL(ctypes.util.find_library("c")).mallopt
+mallopt(-3, 128 * 1024)     # glibc's defaults, fixed: M_MMAP_THRESHOLD and M_TRIM_THRESHOLD of
+mallopt(-1, 128 * 1024)     # 128 kB, whatever the imports and the compiler allocated before
 before = faults()
 took = keep_heap()
 print(before, took, faults())
@@ -131,8 +135,9 @@ print(before, took, faults())
 
 
 def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
-    """In a new process: the steps of 30 000 robots fault pages in at every call while the
-    allocator returns their memory; once the heap is kept, they reuse it (no fresh pages)."""
+    """In a new process: the steps of 30 000 robots fault pages in at every call under glibc's
+    default thresholds (which return their memory at once); once the heap is kept, they reuse it
+    (no fresh pages)."""
     import platform
     import subprocess
     import sys
@@ -142,7 +147,5 @@ def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
     out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, check=True,
                          timeout=300).stdout.split()
     before, took, after = float(out[0]), out[1] == "True", float(out[2])
-    assert took
-    if before < 50:
-        pytest.skip(f"this allocator keeps the step's memory already ({before:.0f} faults a call)")
+    assert took and before > 100, before        # ~1 500 here: ~6 MB faulted in a call
     assert after < 0.02 * before, (before, after)

@@ -766,8 +766,8 @@ def warm_up(threads: bool = False) -> None:
     chosen = barrier_sets(w, rows_a, rows_b, vptr2, np.ones(2, dtype=np.bool_), 1e-10)
     barrier_meet(w, rows_a, rows_b, vptr2, chosen)
     pairs_from_lists(ptr, idx)
-    block = np.zeros((2, 2, 2))         # a large team's monitor
+    block, pair = np.zeros((2, 2, 2)), np.zeros((1, 2), dtype=np.intp)     # a large team's monitor
     block_travel(block)
-    pair_block(block, ptr.reshape(-1, 1)[:0].repeat(2, axis=1), 0.1)
-    pair_distances(block, np.zeros((1, 2), dtype=np.intp))
+    pair_block(block, pair, 0.1)
+    pair_distances(block, pair)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)
