@@ -130,6 +130,31 @@ def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:
     assert r["intrusions"]["robot_obstacle"]["total_time"] == pytest.approx((gap < 0.15).sum() * dt)
 
 
+def test_the_monitors_block_kernels_against_numpy() -> None:
+    """The large-team monitor's compiled passes: the closest sample and pair (numpy's argmin of the
+    (S, P) distances), the pairs that may come within a distance (every pair that does, none that
+    stays beyond it by more than the margin), the distances and a block's farthest travel."""
+    from nsbcontrol import _kernels
+
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(0, 1.0, (12, 40, 2))
+    pairs = np.stack(np.triu_indices(40, 1), axis=1).astype(np.intp)
+    gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
+    dist = np.hypot(gap[..., 0], gap[..., 1])                                  # (S, P)
+    at, k, close = _kernels.pair_block(xy, pairs, 0.1)
+    assert (at, k) == np.unravel_index(int(np.argmin(dist)), dist.shape)
+    within = (dist < 0.1).any(axis=0)
+    assert within.any() and not within.all()
+    assert np.array_equal(close, within)            # random distances: none within the 1e-9 margin
+    np.testing.assert_allclose(_kernels.pair_distances(xy, pairs), dist, rtol=1e-15, atol=0.0)
+    assert _kernels.block_travel(xy) == np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max())
+    edge = np.zeros((2, 2, 2))
+    edge[:, 1, 0] = 0.1             # a pair exactly at the distance: not closer, but kept for the exact test
+    assert _kernels.pair_block(edge, pairs[:1], 0.1)[2][0]
+    none = _kernels.pair_block(xy, pairs[:0], 0.1)
+    assert none[:2] == (-1, -1) and len(none[2]) == 0
+
+
 @pytest.mark.parametrize("spread", [1.2, 400.0])
 def test_safety_monitor_large_team_path_equals_dense(spread: float) -> None:
     """The large-team path (pairs from a cell grid once per block) reports what the all-pairs path
