@@ -87,7 +87,7 @@ def _compare(mission: Mission, seeds: list[int], tol: float = TOL,
 
 
 @pytest.mark.parametrize(("name", "law"), [("paper", "safe"), ("paper", "paper"), ("narrow_passage", "safe"),
-                                           ("square_to_line", "safe")])
+                                           ("square_to_line", "safe"), ("convoy", "safe")])
 def test_batched_runs_equal_their_single_runs(name: str, law: str) -> None:
     results = _compare(_with(load_example(name), law=law), [0, 3])
     if name == "paper":     # the paper's law touches in some runs, the safe one never: both are compared
@@ -188,7 +188,7 @@ def test_noise_drawn_at_once_is_the_noise_drawn_one_measurement_at_a_time() -> N
 
 @pytest.mark.parametrize(("name", "why"), [
     ("robot_failure", "no failure"), ("decentralized_paper", "centralized"),
-    ("convoy", "'rigid_formation' has no compiled form"), ("flocking_50", "'migration' has no compiled form"),
+    ("sweep", "'heading_sector' has no compiled form"), ("flocking_50", "'migration' has no compiled form"),
     ("patrol", "no supervisor"),
 ])
 def test_batch_reason_names_what_it_does_not_run(name: str, why: str) -> None:

@@ -319,7 +319,7 @@ def test_vehicle_rank_equals_matrix_rank() -> None:
 def test_fused_fold_equals_level_by_level(threads: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """nsb_velocity folds the lowest levels that have a fold op in one compiled pass; compose()
     (which reports every level) applies them one by one: the two agree for any order of the
-    paper's tasks, vector gains, a moving target, damping, and on threads."""
+    paper's tasks, vector gains, a moving target, a turning formation, damping, and on threads."""
     import nsbcontrol._kernels as kernels
 
     if threads:
@@ -331,6 +331,11 @@ def test_fused_fold_equals_level_by_level(threads: bool, monkeypatch: pytest.Mon
             stack[1] = Barycenter(lambda t: np.array([np.cos(t), 0.5 * t]),
                                   gain=rng.uniform(0.2, 2.0, 2),
                                   target_rate=lambda t: np.array([-np.sin(t), 0.5]))
+        if rng.random() < 0.4 and len(p) > 1:     # a turning shape: a spin, or a heading of t
+            offsets, gain = formations.polygon(len(p), radius=0.3), float(rng.uniform(0.2, 2.0))
+            stack[2] = (RigidFormation(offsets, gain=gain, rotation_rate=float(rng.uniform(-1, 1)))
+                        if rng.random() < 0.5 else
+                        RigidFormation(offsets, gain=gain, orientation=lambda t: (np.sin(t), np.cos(t))))
         order = rng.permutation(3)
         stack = [stack[i] for i in order] + ([Barycenter((0.1, 0.2))] if k % 7 == 0 else [])
         damping = DAMPINGS[k % 3]

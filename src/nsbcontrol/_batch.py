@@ -561,8 +561,8 @@ def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
 def _run(r, inputs, outputs, state, j0, j1):
     """Control steps ``j0:j1`` of run ``r`` (then, when ``j1`` is the last, the rest of the
     physics): ``inputs``, ``outputs`` and ``state`` are the tuples :func:`run_serial` documents."""
-    (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, avoid, robots,
-     shapes, params, edges, verts, vptr, safe, check) = inputs
+    (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, off_rows, avoid,
+     robots, shapes, params, edges, verts, vptr, safe, check) = inputs
     (traj, pose, measured, u, v, omega, wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act,
      act_dist, act_count) = outputs
     true, meas, running, pending, latch, counters = (state[0][r], state[1][r], state[2][r], state[3][r],
@@ -625,8 +625,9 @@ def _run(r, inputs, outputs, state, j0, j1):
         if robots[s] != 0 and n >= grid_min:
             nbr_ptr, nbr_idx = _neighbours_serial(p, d)
             all_pairs = False
-        w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[s], d, lam, speed, advancing,
-                                   shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx, all_pairs, False)
+        w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam, speed,
+                                   advancing, shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx,
+                                   all_pairs, False)
         oa_level = -1
         for L in range(top, L_count):
             if codes[s, L] == FOLD_AVOID:
@@ -654,9 +655,9 @@ def _run(r, inputs, outputs, state, j0, j1):
         wheels[r, j] = pending
         units[r, j] = units_now
         age[r, j, :] = age_now
-        _errors(p, j, codes[s], scal, offsets[s], L_count, err[r, j], rerr[r, j], True)
+        _errors(p, j, codes[s], scal, offsets[off_rows[j, 1]], L_count, err[r, j], rerr[r, j], True)
         _points(true, int(model[0]), model[2], q)
-        _errors(q, j, codes[s], scal, offsets[s], L_count, terr[r, j], trerr[r, j], True)
+        _errors(q, j, codes[s], scal, offsets[off_rows[j, 1]], L_count, terr[r, j], trerr[r, j], True)
         if oa_level >= 0:
             total_sq = 0.0
             for k in range(ints.shape[0]):
@@ -685,8 +686,9 @@ def run_serial(inputs, outputs, state, j0, j1):
 
     ``inputs`` = (start poses (R, n, 3), noise draws (R, D, n, 3), noise scale (3,), noisy, model
     row, wheel units on, timing, each step's stack (J,), per stack the levels above the fold (G,),
-    level codes (G, L), per step the fold scalars (J, L, 7), per stack the formation offsets
-    (G, n, 2), the obstacle task (G, 4) and whether it avoids robots (G,), the packed obstacles
+    level codes (G, L), per step the fold scalars (J, L, 7), the formation offsets (per stack, then
+    two per step of a turning formation) and per step the rows the fold and the errors read (J, 2),
+    per stack the obstacle task (G, 4) and whether it avoids robots (G,), the packed obstacles
     (shapes, params, edges), their vertices and pointers, the safe law's barrier and command check);
     ``outputs`` = (this call's trajectory (R, ticks, n, 2), the log's pose, measured, u, v, ω,
     wheels, units, saturation flags and age, the level errors (R, J, L) and per robot (R, J, L, n) on

@@ -9,8 +9,8 @@ at every step after its timed events, packed as the compiled fold's arguments
 (:func:`~nsbcontrol.compose.fold_args`). :func:`batch_reason` says why a mission cannot be batched
 (then simulate it run by run): today the batch covers point robots and differential drives (no
 wheel lag) in teams of up to :data:`MAX_ROBOTS`, whose stack folds (barycenter, rigid formation,
-obstacle avoidance: the paper's law) under the safe law's barrier, escape and command check,
-measured feedback and timed events that need no positions.
+turning or not, obstacle avoidance: the paper's law) under the safe law's barrier, escape and
+command check, measured feedback and timed events that need no positions.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from ..robots.unicycle import Unicycle
 from ..summary import summarize
 from ..tasks import Task
 from ..tasks.obstacle_avoidance import GRID_MIN_ROBOTS, ObstacleAvoidance
+from ..tasks.rigid_formation import RigidFormation
 from .controller import MissionController
 from .engine import SimulationResult, _streams, simulate_streams
 from .log import ActiveRecords, LevelLog, Log
@@ -70,7 +71,8 @@ class _Plan:
     tops: NDArray[np.intp]                  # (G,) per stack, how many levels are above the fold
     codes: NDArray[np.intp]                 # (G, L) per stack, the level codes (highest first)
     scal: FloatArray                        # (J, L, 7) per step
-    offsets: FloatArray                     # (G, n, 2)
+    offsets: FloatArray                     # (G + 2 turning steps, n, 2): the formation's offsets
+    rows: NDArray[np.intp]                  # (J, 2) the rows of offsets the fold and the errors read
     avoid: FloatArray                       # (G, 4): d, λ_o, speed, advancing
     robots: NDArray[np.int64]               # (G,) the obstacle task avoids robots
     obstacles: tuple[NDArray[np.intp], FloatArray, FloatArray]
@@ -128,6 +130,9 @@ def _plan(mission: Mission) -> _Plan:
     levels = Log.levels_for(first, steps, n)
     values = {name: {k: np.full(steps, np.nan) for k in lv.values} for name, lv in levels.items()}
     avoidance: list[ObstacleAvoidance | None] = []
+    # a turning formation (align_with_path, a spin) has offsets of its own at every step: the
+    # fold's (σ_f,d + σ̇_f,d / λ, its op's) and the errors' (σ_f,d)
+    turning: list[tuple[int, FloatArray, FloatArray]] = []
     for j in range(steps):
         t = j * per_control * dt
         due = ctrl.due_events(t)
@@ -143,6 +148,10 @@ def _plan(mission: Mission) -> _Plan:
             stacks.append(stack)
             avoidance.append(next((k for k in stack if isinstance(k, ObstacleAvoidance)), None))
         seg[j] = len(stacks) - 1
+        spin = next((k for k in stack[top:] if isinstance(k, RigidFormation) and k.orientation is not None),
+                    None)
+        if spin is not None and args is not None:
+            turning.append((j, args[2], spin.desired(t).sigma_d.reshape(-1, 2)))
         scal_rows.append(np.zeros((len(stack), 7)) if args is None else
                          np.vstack([np.zeros((top, 7)), args[1]]))
         for task in stack:
@@ -157,7 +166,11 @@ def _plan(mission: Mission) -> _Plan:
     if ctrl.obstacles and pk is None:
         raise NotBatchable("the batch runs the built-in obstacle shapes")
     codes = np.zeros((len(stacks), L), dtype=np.intp)
-    offsets = np.zeros((len(stacks), n, 2))
+    offsets = np.zeros((len(stacks) + 2 * len(turning), n, 2))
+    rows = np.repeat(seg[:, None], 2, axis=1)
+    for q, (j, fold_offsets, sigma_d) in enumerate(turning):
+        row = len(stacks) + 2 * q
+        offsets[row], offsets[row + 1], rows[j] = fold_offsets, sigma_d, (row, row + 1)
     avoid = np.zeros((len(stacks), 4))
     robots = np.zeros(len(stacks), dtype=np.int64)
     for g, ((top, above, args), oa) in enumerate(zip(packed, avoidance, strict=True)):
@@ -183,7 +196,7 @@ def _plan(mission: Mission) -> _Plan:
                       float(cc is not None)])
     return _Plan(
         mission, model, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
-        np.array(scal_rows), offsets, avoid, robots, obstacles,
+        np.array(scal_rows), offsets, rows, avoid, robots, obstacles,
         np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
         [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
 
@@ -318,8 +331,8 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
     state = (np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
              np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
     inputs = (start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
-              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.avoid, plan.robots, shapes,
-              params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
+              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.rows, plan.avoid, plan.robots,
+              shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
     kernel = _batch.run_threads if threads else _batch.run_serial
     monitors = [SafetyMonitor(*plan.monitor) for _ in range(R)]
     active = [ActiveRecords(J, n) for _ in range(R)]

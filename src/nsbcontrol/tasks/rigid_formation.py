@@ -266,12 +266,21 @@ class RigidFormation(Task):
         return 2 * len(p) - 2
 
     def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
-        if not self._scalar_gain or self.orientation is not None:    # the numpy level
+        if not self._scalar_gain:       # a gain per robot: the numpy level
             return None
+        lam = float(self._lambda2)
+        if self.orientation is not None:
+            if lam == 0.0:
+                return None
+            # the fold's formation is w_i = g (o_i − (p_i − p̄)) + w̄ with g = λ f; a turning shape
+            # adds its rate: f (σ̇_f,d + λ (σ_f,d − σ_f)) = g ((σ_f,d + σ̇_f,d / λ) − σ_f)
+            sd, rate = self._rotated(t)
+            return FoldOp(_kernels.FOLD_FORMATION,
+                          (lam * (1.0 if damping is None else float(damping.factor(1.0))),),
+                          np.ascontiguousarray(sd + rate / lam))
         if damping is None:
             return self._plain_op       # the same op every step
-        return FoldOp(_kernels.FOLD_FORMATION, (float(self._lambda2) * float(damping.factor(1.0)),),
-                      self._fold_offsets)
+        return FoldOp(_kernels.FOLD_FORMATION, (lam * float(damping.factor(1.0)),), self._fold_offsets)
 
     def robot_errors(self, sigma_tilde: FloatArray, active: tuple[ActiveObstacle, ...],
                      n: int) -> FloatArray:
