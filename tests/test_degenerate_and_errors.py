@@ -147,5 +147,5 @@ def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
     out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, check=True,
                          timeout=300).stdout.split()
     before, took, after = float(out[0]), out[1] == "True", float(out[2])
-    assert took and before > 100, before        # ~1 500 here: ~6 MB faulted in a call
+    assert took and before > 100, before        # ~850 here: ~3.4 MB faulted in a call
     assert after < 0.02 * before, (before, after)

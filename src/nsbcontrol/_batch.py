@@ -627,7 +627,7 @@ def _run(r, inputs, outputs, state, j0, j1):
             all_pairs = False
         w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam, speed,
                                    advancing, shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx,
-                                   all_pairs, False)
+                                   all_pairs, False, True)
         oa_level = -1
         for L in range(top, L_count):
             if codes[s, L] == FOLD_AVOID:

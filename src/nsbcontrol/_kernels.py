@@ -647,6 +647,77 @@ def point_paths(poses, actuators, dt):
 
 
 FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
+#: The fold's obstacle level without kept candidates works through the vehicles in chunks of at
+#: least NEST_CHUNK_MIN vehicles, at most NEST_CHUNKS of them, each with its own small buffer
+#: (threads take chunks; a small team is one chunk, one buffer).
+NEST_CHUNKS, NEST_CHUNK_MIN = 64, 512
+
+
+@njit(nogil=True, inline="always")
+def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
+                    all_pairs):
+    """The obstacle level of eq. (6) on ``w`` (n, 2) in place, its candidates not kept: each
+    vehicle's candidates found into its chunk's buffers, sorted and nested at once. The same
+    candidates, order and arithmetic as :func:`_candidates` then :func:`_nest_into`, so the same
+    bits, without their (c, 5) and (c, 3) arrays or a counting pass (``nsb_velocity`` at 10⁵
+    robots allocated 8 MB a call for them)."""
+    n = p.shape[0]
+    m = shapes.shape[0]
+    d2 = d * d
+    chunks = min(NEST_CHUNKS, max(1, n // NEST_CHUNK_MIN))
+    for c in prange(chunks):
+        cap = 16
+        cand = np.empty((cap, 4))       # distance, tie key (exact in a float), r̂x, r̂y
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            lo = 0 if all_pairs else nbr_ptr[i]
+            hi = n if all_pairs else nbr_ptr[i + 1]
+            room = m + (hi - lo if avoid_robots else 0)
+            if room > cap:
+                cap = max(room, 2 * cap)
+                cand = np.empty((cap, 4))
+            cnt = 0
+            px, py = p[i, 0], p[i, 1]
+            for k in range(m):
+                if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
+                        or py > params[k, 6] + d):
+                    continue
+                sig, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
+                                                 params[k, 2], shapes[k, 1], shapes[k, 2], edges)
+                if sig < d:
+                    cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
+                    cnt += 1
+            if avoid_robots:
+                for q in range(lo, hi):
+                    j = q if all_pairs else nbr_idx[q]
+                    if j == i:
+                        continue
+                    dx, dy = px - p[j, 0], py - p[j, 1]
+                    q2 = dx * dx + dy * dy
+                    if q2 > d2:
+                        continue
+                    sig = np.sqrt(q2)
+                    if sig < d:
+                        if sig > 1e-12:
+                            nx, ny = dx / sig, dy / sig
+                        else:
+                            nx, ny = (-1.0 if i < j else 1.0), 0.0
+                        cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
+                        cnt += 1
+            for a in range(1, cnt):         # by (distance, tie key), as _vehicles sorts
+                b = a
+                while b > 0 and _before(cand[b, 0], cand[b, 1], cand[b - 1, 0], cand[b - 1, 1]):
+                    for col in range(4):
+                        cand[b, col], cand[b - 1, col] = cand[b - 1, col], cand[b, col]
+                    b -= 1
+            for q in range(cnt - 1, -1, -1):    # farthest first, as _nest_into
+                nx, ny = cand[q, 2], cand[q, 3]
+                radial = w[i, 0] * nx + w[i, 1] * ny
+                err = d - cand[q, 0]
+                if advancing and radial >= lam * err:
+                    continue
+                gap = speed * err - radial
+                w[i, 0] += gap * nx
+                w[i, 1] += gap * ny
 
 
 @njit(nogil=True, inline="always")
@@ -661,7 +732,7 @@ def _mean(a):
 
 @njit(inline="always")
 def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
-               nbr_ptr, nbr_idx, all_pairs, threads):
+               nbr_ptr, nbr_idx, all_pairs, threads, keep):
     """Eq. (6) over levels ``codes`` (highest first), lowest first from w = 0, in one pass each:
 
     * barycenter, ``scal[L] = [σd_x, σd_y, σ̇d_x, σ̇d_y, λ_x, λ_y, damping factor]``:
@@ -670,8 +741,8 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
       ``w_i ← g (offset_i − (p_i − mean p)) + mean w``;
     * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
 
-    Returns w (n, 2) and the obstacle level's candidates (ints, floats, their active flags set;
-    empty without one), which the batched simulator logs.
+    Returns w (n, 2) and, with ``keep``, the obstacle level's candidates (ints, floats, their
+    active flags set; empty without one or without ``keep``), which the batched simulator logs.
     """
     n = p.shape[0]
     mx, my = _mean(p)
@@ -680,6 +751,10 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
     flts = np.empty((0, 3))
     for L in range(codes.shape[0] - 1, -1, -1):
         code = codes[L]
+        if code == FOLD_AVOID and not keep:
+            _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
+                            nbr_idx, all_pairs)
+            continue
         if code == FOLD_AVOID:
             if threads:
                 ints, flts, vptr = _candidates_threads(p, d, shapes, params, edges, avoid_robots,
@@ -710,7 +785,7 @@ def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edg
           nbr_ptr, nbr_idx, all_pairs, threads):
     """:func:`_fold_with`'s w (n, 2)."""
     return _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                      avoid_robots, nbr_ptr, nbr_idx, all_pairs, threads)[0]
+                      avoid_robots, nbr_ptr, nbr_idx, all_pairs, threads, False)[0]
 
 
 @njit(cache=True, nogil=True)
