@@ -1,10 +1,11 @@
 """Keep freed memory in the heap, so that large steps do not fault in fresh pages at every call.
 
-A control step of a large team allocates tens of megabytes of temporaries (the cell grid, the
-candidates, the velocities) and frees them again; glibc hands that memory back to the system as
-soon as it is freed, and the next step pays the kernel for zeroing it page by page. On this
-project's 2-core bench machine that is about a third of ``nsb_velocity`` at 10⁵ robots (14 ms
-against 10 ms) and a fifth of the 10 000-robot simulation (``bench/`` measures both ways).
+A control step of a large team allocates megabytes of temporaries (the cell grids, the barrier's
+rows, the command check's paths) and frees them again; glibc hands that memory back to the system
+as soon as it is freed, and the next step pays the kernel for zeroing it page by page. On this
+project's 2-core bench machine that was a third of ``nsb_velocity`` at 10⁵ robots until its fold
+stopped allocating the candidates, and it is about a sixth of the 10 000-robot simulation
+(``bench/`` measures both ways, ``--default-heap``).
 
 :func:`keep_heap` asks glibc to serve blocks of up to ``pad`` bytes from its heap rather than
 from fresh mappings, and to keep up to twice that of freed memory in the heap
