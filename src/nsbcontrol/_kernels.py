@@ -687,6 +687,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
                     cnt += 1
             if avoid_robots:
+                # _vehicles' robot loop, written out again: the same lines as shared inlined
+                # helpers cost 1.7-2 µs a call at 200 robots (20.6 -> 22.5 µs, measured)
                 for q in range(lo, hi):
                     j = q if all_pairs else nbr_idx[q]
                     if j == i:
