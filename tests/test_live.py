@@ -438,10 +438,13 @@ def test_replies_later_than_the_deadline_are_reported_and_halt(delay: float, dea
     """Replies that take longer (within the links' 0.3 s timeout) than the deadline — 150 ms against
     half the period, or a Bluetooth-like 45 ms against a tenth of it: every robot is late every
     period; after max_late periods the run halts saying so, the summary counts them, and the stops
-    (answered, if late) are confirmed."""
+    (answered, if late) are confirmed. The poses may be 10 periods old here: this is about replies,
+    and late in a long test session a pause of the test process (0.35 s once in five full runs)
+    could halt it for a stale pose first (the watchdog tests hold that limit)."""
     rig = Rig(link_delay=delay)
     try:
-        runner = LiveRunner(rig.mission, rig.io(timeout=0.3), rig.config(reply_deadline=deadline),
+        runner = LiveRunner(rig.mission, rig.io(timeout=0.3),
+                            rig.config(reply_deadline=deadline, stale_periods=10.0),
                             Path(tempfile.mkdtemp()) / "run")
         s = runner.run(duration=10.0)
     finally:
