@@ -39,11 +39,11 @@ from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+import heap_option
 import numpy as np
 from scipy.spatial import cKDTree
 
 from nsbcontrol import _kernels, formations, nsb_velocity
-from nsbcontrol.heap import keep_heap
 from nsbcontrol.obstacles import Segment
 from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
 
@@ -218,12 +218,9 @@ def main() -> None:
                     help="sizes of the table beside IR-SIM and the Robotarium (none: skip it)")
     ap.add_argument("--plot", type=Path, default=None,
                     help="write the scaling plot (time per robot against n, fast and numpy) here")
-    ap.add_argument("--default-heap", action="store_true",
-                    help="leave glibc's heap as it is (by default the heap is kept, as `nsb` keeps it)")
+    heap_option.add(ap)
     args = ap.parse_args()
-    kept = not args.default_heap and keep_heap()
-    print("heap: " + ("kept (nsbcontrol.heap.keep_heap, as nsb and its study workers run)" if kept else
-                      "the allocator's default (freed memory goes back to the system)"))
+    heap_option.apply(args)
     rng = np.random.default_rng(2024)
     if args.neighbours:
         neighbours(args.sizes, args.budget, rng)

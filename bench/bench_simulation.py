@@ -20,7 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from nsbcontrol.heap import keep_heap
+import heap_option
+
 from nsbcontrol.mission import load_example
 from nsbcontrol.sim import simulate
 from nsbcontrol.sim.engine import Engine
@@ -69,12 +70,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--large", action="store_true", help="also grid_10000 (about a minute a run)")
-    ap.add_argument("--default-heap", action="store_true",
-                    help="leave glibc's heap as it is (by default the heap is kept, as `nsb` keeps it)")
+    heap_option.add(ap)
     args = ap.parse_args()
-    kept = not args.default_heap and keep_heap()
-    print("heap: " + ("kept (nsbcontrol.heap.keep_heap, as nsb and its study workers run)" if kept else
-                      "the allocator's default (freed memory goes back to the system)"))
+    heap_option.apply(args)
     duration = load_example("paper").duration
     fast = wall(args.repeats, compiled=True)
     loop = wall(args.repeats, compiled=True, engine="loop")

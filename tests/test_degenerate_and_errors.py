@@ -137,13 +137,16 @@ print(before, took, faults())
 def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
     """In a new process: the steps of 30 000 robots fault pages in at every call under glibc's
     default thresholds (which return their memory at once); once the heap is kept, they reuse it
-    (no fresh pages)."""
+    (no fresh pages). Off glibc, keep_heap says it did nothing."""
     import platform
     import subprocess
     import sys
 
+    from nsbcontrol.heap import keep_heap
+
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
-        pytest.skip("keep_heap acts on glibc's allocator")
+        assert keep_heap() is False
+        return
     out = subprocess.run([sys.executable, "-c", _FAULTS], capture_output=True, text=True, check=True,
                          timeout=300).stdout.split()
     before, took, after = float(out[0]), out[1] == "True", float(out[2])

@@ -72,7 +72,7 @@ class _Plan:
     codes: NDArray[np.intp]                 # (G, L) per stack, the level codes (highest first)
     scal: FloatArray                        # (J, L, 7) per step
     offsets: FloatArray                     # (G + 2 turning steps, n, 2): the formation's offsets
-    rows: NDArray[np.intp]                  # (J, 2) the rows of offsets the fold and the errors read
+    off_rows: NDArray[np.intp]              # (J, 2) the rows of offsets the fold and the errors read
     avoid: FloatArray                       # (G, 4): d, λ_o, speed, advancing
     robots: NDArray[np.int64]               # (G,) the obstacle task avoids robots
     obstacles: tuple[NDArray[np.intp], FloatArray, FloatArray]
@@ -167,10 +167,10 @@ def _plan(mission: Mission) -> _Plan:
         raise NotBatchable("the batch runs the built-in obstacle shapes")
     codes = np.zeros((len(stacks), L), dtype=np.intp)
     offsets = np.zeros((len(stacks) + 2 * len(turning), n, 2))
-    rows = np.repeat(seg[:, None], 2, axis=1)
+    off_rows = np.repeat(seg[:, None], 2, axis=1)
     for q, (j, fold_offsets, sigma_d) in enumerate(turning):
         row = len(stacks) + 2 * q
-        offsets[row], offsets[row + 1], rows[j] = fold_offsets, sigma_d, (row, row + 1)
+        offsets[row], offsets[row + 1], off_rows[j] = fold_offsets, sigma_d, (row, row + 1)
     avoid = np.zeros((len(stacks), 4))
     robots = np.zeros(len(stacks), dtype=np.int64)
     for g, ((top, above, args), oa) in enumerate(zip(packed, avoidance, strict=True)):
@@ -196,7 +196,7 @@ def _plan(mission: Mission) -> _Plan:
                       float(cc is not None)])
     return _Plan(
         mission, model, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
-        np.array(scal_rows), offsets, rows, avoid, robots, obstacles,
+        np.array(scal_rows), offsets, off_rows, avoid, robots, obstacles,
         np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
         [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
 
@@ -331,8 +331,8 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
     state = (np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
              np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
     inputs = (start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
-              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.rows, plan.avoid, plan.robots,
-              shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
+              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.off_rows, plan.avoid,
+              plan.robots, shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
     kernel = _batch.run_threads if threads else _batch.run_serial
     monitors = [SafetyMonitor(*plan.monitor) for _ in range(R)]
     active = [ActiveRecords(J, n) for _ in range(R)]
