@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -393,3 +394,109 @@ def test_repeated_calls_reuse_checks_and_ops_but_never_skip_a_change() -> None:
     np.testing.assert_array_equal(nsb_velocity(stack, p), first)        # undamped again: the same
     moving = [stack[0], Barycenter(lambda t: [0.8 + t, 1.5], 1.0), stack[2]]
     assert not np.allclose(nsb_velocity(moving, p, t=1.0), nsb_velocity(moving, p, t=0.0))
+
+
+def _layouts(rng: np.random.Generator) -> list[tuple[str, np.ndarray, float]]:
+    """Teams that stress the fold's cell grid: crowded, spread past the dense grid, robots
+    coincident or exactly d apart, a crowd in one cell, and a span of 2^24 cells and more."""
+    d = 0.16
+    crowd = rng.uniform(0, 3, (300, 2))
+    crowd[7] = crowd[3]                              # coincident
+    crowd[9] = crowd[8] + [d, 0.0]                   # exactly d apart: not a candidate
+    crowd[11] = crowd[10] + [np.nextafter(d, 0.0), 0.0]      # just inside
+    spread = rng.uniform(-1e4, 1e4, (400, 2))
+    spread[:40] = rng.uniform(0, 0.4, (40, 2))        # a cluster in a team too spread for the dense grid
+    heap = np.vstack([rng.uniform(0, 0.02, (60, 2)), rng.uniform(0, 2, (100, 2))])   # 60 in a cell
+    wide = rng.uniform(0, 1.0, (80, 2))
+    wide[0] = [-9e8, 5e8]                              # 1e9 m across, cells of d capped at 2^24
+    return [("crowd", crowd, d), ("spread", spread, d), ("heap", heap, d), ("wide", wide, d),
+            ("tiny d", rng.uniform(0, 1, (50, 2)), 1e-9)]
+
+
+@pytest.mark.parametrize("threads", [False, True])
+def test_the_folds_own_grid_equals_the_listed_neighbours_bit_for_bit(
+        threads: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fold reads robot neighbours off its own cell grid; the level-by-level path nests the
+    candidates of the neighbour lists (or of every pair). On the layouts that stress the grid the
+    obstacle level gives the same bits, from w = 0 and on top of the lower levels."""
+    import nsbcontrol._kernels as kernels
+    from nsbcontrol.compose import fold_args
+
+    if threads:
+        monkeypatch.setattr(kernels, "PARALLEL_MIN", 0)
+    rng = np.random.default_rng(31)
+    for name, p, d in _layouts(rng):
+        n = len(p)
+        oa = ObstacleAvoidance([Segment((0.2, 0.2), (1.0, 1.5)), Point((0.5, 0.1))], safety_distance=d,
+                               gain=0.7, avoid_robots=True)
+        stack = [oa, Barycenter((0.5, 0.5), 1.0), RigidFormation(formations.polygon(n, radius=1.0), 1.0)]
+        for levels in (stack[:1], stack):
+            top, args = fold_args(levels, p, 0.0, None)
+            assert top == 0 and args is not None
+            w = kernels.fold(p, *args)
+            below = kernels.fold(p, *fold_args(levels[1:], p, 0.0, None)[1]) if len(levels) > 1 \
+                else np.zeros((n, 2))
+            ptr, idx = kernels.neighbours(p, d)
+            pk = oa._packed
+            ints, _, listed = kernels.avoid(p, below, d, oa.lambda_o, 0.7, True, pk.shapes, pk.params,
+                                            pk.edges, True, ptr, idx, False)
+            _, _, every = kernels.avoid(p, below, d, oa.lambda_o, 0.7, True, pk.shapes, pk.params,
+                                        pk.edges, True, ptr, idx, True) if n <= 400 else (0, 0, listed)
+            assert (ints[:, 1] == 1).sum() > 0 or name in ("wide", "tiny d"), name
+            np.testing.assert_array_equal(w, listed, err_msg=name)
+            np.testing.assert_array_equal(w, every, err_msg=name)
+
+
+def test_the_control_step_equals_the_checked_path() -> None:
+    """A repeated nsb_velocity call (same stack, same team size) takes one compiled dispatch with
+    no Python checks; it gives what compose() gives level by level, for teams of 1 to 300 robots
+    (all pairs and the grid), moving targets and turning formations; and a call it does not
+    cover (another team size, damping, a list of lists) takes the checked path."""
+    import importlib
+
+    compose_mod = importlib.import_module("nsbcontrol.compose")
+    rng = np.random.default_rng(32)
+    hot = 0
+    for k in range(40):
+        n = int(rng.choice([1, 5, 31, 32, 120, 300]))
+        stack, p = random_case(rng, n=n)
+        if k % 4 == 1:
+            stack[1] = Barycenter(lambda t: np.array([np.cos(t), 0.5 * t]), gain=1.0,
+                                  target_rate=lambda t: np.array([-np.sin(t), 0.5]))
+        if k % 4 == 2 and n > 1:
+            stack[2] = RigidFormation(formations.polygon(n, radius=0.3), gain=0.8, rotation_rate=0.4)
+        t = float(rng.uniform(0, 5))
+        first = nsb_velocity(stack, p, t)
+        step = compose_mod._control_step(stack, p, t)
+        expected = compose(stack, p, t).velocity
+        if step is not None:
+            hot += 1
+            np.testing.assert_array_equal(step, first)
+            np.testing.assert_array_equal(nsb_velocity(stack, p, t), first)
+        np.testing.assert_allclose(first, expected, atol=1e-12, rtol=0)
+        assert compose_mod._control_step(stack, p.tolist(), t) is None
+        assert compose_mod._control_step(stack, p.astype(np.float32), t) is None
+        assert compose_mod._control_step(stack, np.asfortranarray(np.vstack([p, p])), t) is None
+        np.testing.assert_allclose(nsb_velocity(stack, p.tolist(), t), expected, atol=1e-12, rtol=0)
+    assert hot >= 25, "the compact random stacks must take the control step"
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 2e9])
+def test_the_control_step_reports_a_bad_position_as_the_checked_path_does(bad: float) -> None:
+    """The control step checks nothing in Python: a NaN, an infinity or a coordinate beyond
+    POSITION_LIMIT found by its kernel sends the call to the checked path, which names it."""
+    from nsbcontrol._validate import POSITION_LIMIT
+    from nsbcontrol.errors import ArgumentError
+
+    rng = np.random.default_rng(33)
+    for n in (5, 200):
+        stack, p = random_case(rng, n=n)
+        nsb_velocity(stack, p)
+        q = p.copy()
+        q[n - 2, 1] = bad
+        expected = "finite values" if not np.isfinite(bad) else f"coordinates within ±{POSITION_LIMIT:g} m"
+        with pytest.raises(ArgumentError, match=re.escape(f"positions: expected {expected}") +
+                           rf".*index \({n - 2}, 1\)"):
+            nsb_velocity(stack, q)
+        q[n - 2, 1] = POSITION_LIMIT                 # at the limit: composed
+        assert np.isfinite(nsb_velocity(stack, q)).all()

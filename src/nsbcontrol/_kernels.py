@@ -15,6 +15,8 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from ._validate import POSITION_LIMIT
+
 Array = NDArray[Any]
 
 # obstacle kinds in the packed representation
@@ -283,38 +285,43 @@ DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
 
 
 @njit(inline="always")
-def _neighbours(p, r):
-    """CSR lists (``ptr`` (n + 1,), ``idx``) of every robot's neighbours within ``r`` (m)
-    (distance ≤ r, both directions of a pair, each list ascending), from a grid of cells of side r: a robot's
-    neighbours lie in its own cell or the 8 around it. O(n + pairs).
+def _sorted_cells(p, r):
+    """The robots sorted by cell of a grid of side ``r`` (m), row by row: ``order`` (sorted slot ->
+    robot), the sorted positions ``sp``, their cell ``keys``, the dense grid's ``head`` (cell ->
+    first slot; one entry when not ``dense``), the grid's width ``ncx`` and the most robots in
+    one cell. The three cells of a row next to a robot are then one run of slots.
 
-    The robots are sorted by cell, row by row (a counting sort over a dense grid; a sort of the
-    cell keys when the robots are too spread out for one), so that the three cells of a row next
-    to a robot are one contiguous run of the sorted positions, and the robots are visited in
-    that order: the memory a robot's search touches is mostly what its predecessor touched.
+    A counting sort over a dense grid; a sort of the cell keys when the robots are too spread
+    out for one. Each cell's robots keep ascending index order (the sort is stable).
     """
     n = p.shape[0]
-    ptr = np.zeros(n + 1, np.intp)
-    if n == 0:
-        return ptr, np.empty(0, np.intp)
     h = r if r > 0.0 else 1.0
     xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
     for i in range(n):
         xmin, xmax = min(xmin, p[i, 0]), max(xmax, p[i, 0])
         ymin, ymax = min(ymin, p[i, 1]), max(ymax, p[i, 1])
+    # cells a hair (1 ppm) wider than r, at most 2^24 along a side: the keys take a product
+    # (cheaper than a division) and, rounded either way (< 1e-8 of a cell), still put robots
+    # within r in the same or next cells. Finite positions (POSITION_LIMIT) keep the spans finite.
+    inv = (1.0 - 1e-6) / h
+    wide = max(xmax - xmin, ymax - ymin)
+    if wide * inv > 2.0**24:
+        inv = 2.0**24 / wide
     # one empty cell of padding on every side: the cells next to any robot exist
-    ncx = np.int64((xmax - xmin) / h) + 3
-    ncy = np.int64((ymax - ymin) / h) + 3
+    ncx = np.int64((xmax - xmin) * inv) + 3
+    ncy = np.int64((ymax - ymin) * inv) + 3
     many = float(ncx) * float(ncy)
     dense = many <= DENSE_CELLS * n + 1024.0 and many <= DENSE_CELLS_MAX
     key = np.empty(n, np.int64)
     for i in prange(n):
-        key[i] = (np.int64((p[i, 1] - ymin) / h) + 1) * ncx + np.int64((p[i, 0] - xmin) / h) + 1
+        key[i] = (np.int64((p[i, 1] - ymin) * inv) + 1) * ncx + np.int64((p[i, 0] - xmin) * inv) + 1
+    most = 0        # the most robots in one cell
     if dense:
         cells = ncx * ncy
         head = np.zeros(cells + 1, np.intp)
         for i in range(n):
             head[key[i] + 1] += 1
+            most = max(most, head[key[i] + 1])
         for c in range(cells):
             head[c + 1] += head[c]
         fill = head[:-1].copy()
@@ -330,6 +337,28 @@ def _neighbours(p, r):
     for s in prange(n):     # gathers in random order: the memory waits overlap on threads
         keys[s] = key[order[s]]
         sp[s, 0], sp[s, 1] = p[order[s], 0], p[order[s], 1]
+    if not dense:
+        run = 0
+        for s in range(n):
+            run = run + 1 if s > 0 and keys[s] == keys[s - 1] else 1
+            most = max(most, run)
+    return order, sp, keys, head, dense, ncx, most
+
+
+@njit(inline="always")
+def _neighbours(p, r):
+    """CSR lists (``ptr`` (n + 1,), ``idx``) of every robot's neighbours within ``r`` (m)
+    (distance ≤ r, both directions of a pair, each list ascending), from a grid of cells of side r: a robot's
+    neighbours lie in its own cell or the 8 around it. O(n + pairs).
+
+    The robots are visited in cell order (:func:`_sorted_cells`): the memory a robot's search
+    touches is mostly what its predecessor touched.
+    """
+    n = p.shape[0]
+    ptr = np.zeros(n + 1, np.intp)
+    if n == 0:
+        return ptr, np.empty(0, np.intp)
+    order, sp, keys, head, dense, ncx, _ = _sorted_cells(p, r)
     r2 = r * r
     idx = np.empty(0, np.intp)
     _near(False, sp, keys, head, dense, ncx, r2, order, ptr, idx)
@@ -654,29 +683,35 @@ NEST_CHUNKS, NEST_CHUNK_MIN = 64, 512
 
 
 @njit(nogil=True, inline="always")
-def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
-                    all_pairs):
+def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
     """The obstacle level of eq. (6) on ``w`` (n, 2) in place, its candidates not kept: each
-    vehicle's candidates found into its chunk's buffers, sorted and nested at once. The same
+    vehicle's candidates found into its chunk's buffer, sorted and nested at once. The same
     candidates, order and arithmetic as :func:`_candidates` then :func:`_nest_into`, so the same
     bits, without their (c, 5) and (c, 3) arrays or a counting pass (``nsb_velocity`` at 10⁵
-    robots allocated 8 MB a call for them)."""
+    robots allocated 8 MB a call for them).
+
+    Robot neighbours come straight off the cell grid of :func:`_sorted_cells`, the vehicles
+    visited in cell order, with no lists: against lists then nesting, 11.7 -> 7.4 µs at 200
+    robots, 1.2-1.3x at 10⁴-10⁵ on threads. A vehicle's candidates are sorted by (distance, tie
+    key), a total order, so where they were found does not change them.
+    """
     n = p.shape[0]
     m = shapes.shape[0]
+    if n == 0:
+        return
     d2 = d * d
+    if avoid_robots:
+        order, sp, keys, head, dense, ncx, most = _sorted_cells(p, d)
+    else:
+        order, sp, keys, head, dense, ncx, most = _NO_SLOTS, p, _NO_KEYS, _NO_SLOTS, False, 0, 0
+    cap = m + 9 * most          # a vehicle's candidates: the obstacles and its 9 cells' robots
     chunks = min(NEST_CHUNKS, max(1, n // NEST_CHUNK_MIN))
     for c in prange(chunks):
-        cap = 16
         cand = np.empty((cap, 4))       # distance, tie key (exact in a float), r̂x, r̂y
-        for i in range(c * n // chunks, (c + 1) * n // chunks):
-            lo = 0 if all_pairs else nbr_ptr[i]
-            hi = n if all_pairs else nbr_ptr[i + 1]
-            room = m + (hi - lo if avoid_robots else 0)
-            if room > cap:
-                cap = max(room, 2 * cap)
-                cand = np.empty((cap, 4))
+        for s in range(c * n // chunks, (c + 1) * n // chunks):
+            i = order[s] if avoid_robots else s
             cnt = 0
-            px, py = p[i, 0], p[i, 1]
+            px, py = sp[s, 0], sp[s, 1]
             for k in range(m):
                 if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
                         or py > params[k, 6] + d):
@@ -687,24 +722,30 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
                     cnt += 1
             if avoid_robots:
-                # _vehicles' robot loop, written out again: the same lines as shared inlined
-                # helpers cost 1.7-2 µs a call at 200 robots (20.6 -> 22.5 µs, measured)
-                for q in range(lo, hi):
-                    j = q if all_pairs else nbr_idx[q]
-                    if j == i:
-                        continue
-                    dx, dy = px - p[j, 0], py - p[j, 1]
-                    q2 = dx * dx + dy * dy
-                    if q2 > d2:
-                        continue
-                    sig = np.sqrt(q2)
-                    if sig < d:
-                        if sig > 1e-12:
-                            nx, ny = dx / sig, dy / sig
-                        else:
-                            nx, ny = (-1.0 if i < j else 1.0), 0.0
-                        cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
-                        cnt += 1
+                # _vehicles' robot loop, written out again over the grid's runs: shared inlined
+                # helpers measured slower (1.7-2 µs a call at 200 robots)
+                for row in range(-1, 2):
+                    key = keys[s] + row * ncx
+                    if dense:
+                        lo, hi = head[key - 1], head[key + 2]
+                    else:
+                        lo, hi = np.searchsorted(keys, key - 1), np.searchsorted(keys, key + 2)
+                    for q in range(lo, hi):
+                        if q == s:
+                            continue
+                        dx, dy = px - sp[q, 0], py - sp[q, 1]
+                        q2 = dx * dx + dy * dy
+                        if q2 > d2:
+                            continue
+                        sig = np.sqrt(q2)
+                        if sig < d:
+                            j = order[q]
+                            if sig > 1e-12:
+                                nx, ny = dx / sig, dy / sig
+                            else:
+                                nx, ny = (-1.0 if i < j else 1.0), 0.0
+                            cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
+                            cnt += 1
             for a in range(1, cnt):         # by (distance, tie key), as _vehicles sorts
                 b = a
                 while b > 0 and _before(cand[b, 0], cand[b, 1], cand[b - 1, 0], cand[b - 1, 1]):
@@ -720,6 +761,10 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                 gap = speed * err - radial
                 w[i, 0] += gap * nx
                 w[i, 1] += gap * ny
+
+
+_NO_SLOTS = np.zeros(0, dtype=np.intp)
+_NO_KEYS = np.zeros(0, dtype=np.int64)
 
 
 @njit(nogil=True, inline="always")
@@ -744,18 +789,24 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
     * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
 
     Returns w (n, 2) and, with ``keep``, the obstacle level's candidates (ints, floats, their
-    active flags set; empty without one or without ``keep``), which the batched simulator logs.
+    active flags set; empty without one or without ``keep``), which the batched simulator logs;
+    without ``keep``, w has no rows when a coordinate of p is not finite or beyond POSITION_LIMIT.
     """
     n = p.shape[0]
-    mx, my = _mean(p)
-    w = np.zeros((n, 2))
     ints = np.empty((0, 5), np.intp)
     flts = np.empty((0, 3))
+    if not keep:
+        # unchecked positions (the hot path of nsb_velocity): none NaN, infinite or beyond
+        # POSITION_LIMIT, or no rows, for the caller to check them (a grid of NaN has no cells)
+        for i in range(n):
+            if not (abs(p[i, 0]) <= POSITION_LIMIT and abs(p[i, 1]) <= POSITION_LIMIT):
+                return np.empty((0, 2)), ints, flts
+    mx, my = _mean(p)
+    w = np.zeros((n, 2))
     for L in range(codes.shape[0] - 1, -1, -1):
         code = codes[L]
         if code == FOLD_AVOID and not keep:
-            _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
-                            nbr_idx, all_pairs)
+            _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots)
             continue
         if code == FOLD_AVOID:
             if threads:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -40,17 +39,29 @@ def finite(arr: FloatArray, name: str, err: type[ArgumentError] = ArgumentError)
     return arr
 
 
+#: The largest coordinate a position may have, m (a million km): the controller's cell grids and
+#: squared distances stay far from overflow and their rounding far below their margins.
+POSITION_LIMIT = 1e9
+
+
 def positions(value: ArrayLike, name: str = "positions") -> FloatArray:
-    """Robot positions as a finite ``(n, 2)`` float array, n >= 1."""
+    """Robot positions as a finite ``(n, 2)`` float array, n >= 1, coordinates within
+    ±:data:`POSITION_LIMIT` m."""
     if (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.ndim == 2
             and value.shape[1] == 2 and value.shape[0] >= 1
-            and math.isfinite(value.sum())):
-        return value   # the control loop's case, checked in one reduction (NaN/inf propagate)
+            and value.min() >= -POSITION_LIMIT and value.max() <= POSITION_LIMIT):
+        return value   # the control loop's case, in two reductions (NaN fails the comparisons)
     arr = as_float_array(value, name)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
         raise ArgumentError(name, "an array of shape (n, 2) with n >= 1 (one row [x, y] per robot, m)",
                             describe(arr))
-    return finite(arr, name)
+    finite(arr, name)
+    far = np.argwhere(np.abs(arr) > POSITION_LIMIT)
+    if len(far):
+        where = tuple(int(i) for i in far[0])
+        raise ArgumentError(name, f"coordinates within ±{POSITION_LIMIT:g} m",
+                            f"{arr[where]!r} at index {where}")
+    return arr
 
 
 def point(value: ArrayLike, name: str, err: type[ArgumentError] = ArgumentError) -> FloatArray:

@@ -249,6 +249,10 @@ _CODES: dict[tuple[int, ...], NDArray[np.intp]] = {}
 
 
 _TRUSTED: dict[type, bool] = {}
+#: The last ops packed and their arguments: tasks hand back the same op while it holds (a fixed
+#: target, no damping), and a control loop folds the same stack every step. The ops are held, so
+#: their ids stay theirs.
+_PACKED: tuple[tuple[FoldOp, ...], tuple[Any, ...]] = ((), ())
 
 
 def _trusts_fold_op(cls: type[Task]) -> bool:
@@ -265,25 +269,37 @@ def _trusts_fold_op(cls: type[Task]) -> bool:
     return trusted
 
 
-def fold_args(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[
+def fold_args(tasks: Sequence[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[
         int, tuple[Any, ...] | None]:
     """The lowest levels that have a fold op (at most one formation and one obstacle task) as the
     arguments of :func:`~nsbcontrol._kernels.fold` after ``p``: returns how many levels are left
     above them and the arguments (None when no level folds). The batched simulator packs its
     steps with it too."""
-    ops: list[FoldOp] = []
-    kinds: set[int] = set()
+    global _PACKED
+    ops: list[FoldOp] = []      # lowest level first
+    kinds = 0                   # the codes folded so far, as bits
     top = len(tasks)
     while top > 0:
         task = tasks[top - 1]
-        op = task.fold_op(p, t, damping) if _trusts_fold_op(type(task)) else None
-        if op is None or (op.code != _kernels.FOLD_BARYCENTER and op.code in kinds):
+        trusted = _TRUSTED.get(type(task))
+        if trusted is None:
+            trusted = _trusts_fold_op(type(task))
+        op = task.fold_op(p, t, damping) if trusted else None
+        if op is None or (op.code != _kernels.FOLD_BARYCENTER and kinds >> op.code & 1):
             break
         ops.append(op)
-        kinds.add(op.code)
+        kinds |= 1 << op.code
         top -= 1
     if not ops:
         return top, None
+    last_ops, last_args = _PACKED
+    if len(last_ops) == len(ops):
+        for a, b in zip(last_ops, ops, strict=True):
+            if a is not b:
+                break
+        else:
+            return top, last_args       # the same ops as the last call (fixed targets, no damping)
+    lowest_first = tuple(ops)
     ops.reverse()
     key = tuple(op.code for op in ops)
     codes = _CODES.get(key)
@@ -299,7 +315,9 @@ def fold_args(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
             offsets = op.offsets
         if op.avoid is not None:
             avoid = op.avoid
-    return top, (codes, scal, offsets, *avoid)
+    args = (codes, scal, offsets, *avoid)
+    _PACKED = (lowest_first, args)
+    return top, args
 
 
 def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[int, FloatArray]:
@@ -308,7 +326,7 @@ def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -
     top, args = fold_args(tasks, p, t, damping)
     if args is None:
         return top, np.zeros(2 * len(p))
-    w = _kernels.fold(p, *args)
+    w = _kernels.fold(p, *args)       # p is checked: finite, so w has its rows
     return top, w.reshape(-1)
 
 
@@ -453,6 +471,31 @@ def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str
     return p, composer(tasks, p, t, damp, path, report), damp
 
 
+def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
+    """``nsb_velocity`` without damping as a control loop calls it, in one compiled dispatch: the
+    stack checked at the last call, positions a float (n, 2) array for the same n, every level
+    folded. None when any of that does not hold, or a position is not finite: then the general
+    path checks the arguments (and names what is wrong) and composes."""
+    last, n = _CHECKED
+    if (type(p) is not np.ndarray or p.dtype != np.float64 or p.shape != (n, 2)
+            or not p.flags.c_contiguous or type(stack) not in (list, tuple) or len(stack) != len(last)):
+        return None
+    for a, b in zip(stack, last, strict=True):
+        if a is not b:
+            return None
+    if type(t) is not float:
+        if type(t) is not int:
+            return None
+        t = float(t)
+    if not math.isfinite(t) or _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
+        return None
+    top, args = fold_args(last, p, t, None)
+    if top or args is None:
+        return None
+    w = _kernels.fold(p, *args)
+    return w if w.shape[0] == n else None
+
+
 def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
                  composition: Composition = "nsb", damping: Damping | float | None = None,
                  path: Path = "fast") -> FloatArray:
@@ -471,6 +514,10 @@ def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
         path: ``"fast"`` (closed forms, O(n + active obstacle pairs)) or ``"dense"`` (the generic
             SVD path, the reference the fast one is tested against). ``"strict"`` is always dense.
     """
+    if damping is None and composition == "nsb" and path == "fast":
+        hot = _control_step(stack, positions, t)
+        if hot is not None:
+            return hot
     w = _run(stack, positions, t, composition, damping, path, report=False)[1].velocity
     return np.asarray(w).reshape(-1, 2)
 

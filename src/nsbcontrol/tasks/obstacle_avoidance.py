@@ -163,7 +163,7 @@ class ObstacleAvoidance(SetBasedTask):
         self.escape, self.ids = escape, ids
         # None selects the numpy reference path (user-defined obstacle types, or compiled=False)
         self._packed = pack(self.obstacles) if compiled else None
-        self._small_op: FoldOp | None = None
+        self._op: FoldOp | None = None      # the fold's op without damping
 
     # -- candidates ------------------------------------------------------------------------------
     def _robot_pairs(self, p: FloatArray) -> tuple[IntArray, IntArray, FloatArray]:
@@ -367,14 +367,15 @@ class ObstacleAvoidance(SetBasedTask):
         pk = self._packed
         if pk is None or self.escape is not None:    # the escape reshapes the demand in Python
             return None
-        small = not self.avoid_robots or len(p) < GRID_MIN_ROBOTS
-        if small and damping is None and self._small_op is not None:
-            return self._small_op        # all pairs, no damping: the same op every step
+        if damping is None and self._op is not None:
+            return self._op         # the fold finds the robot neighbours itself: the same op every step
+        # the neighbour lists are for a caller keeping the candidates (all pairs); the fold reads
+        # the robots off its own cell grid
         op = FoldOp(_kernels.FOLD_AVOID, avoid=(
             self.d, self.lambda_o, self._speed(damping), self.activation == "advancing", pk.shapes,
-            pk.params, pk.edges, *self._neighbours(p)))
-        if small and damping is None:
-            self._small_op = op
+            pk.params, pk.edges, self.avoid_robots, _NO_NEIGHBOURS, _NO_NEIGHBOURS, True))
+        if damping is None:
+            self._op = op
         return op
 
     def velocity(self, p: FloatArray, t: float = 0.0, damping: Damping | None = None) -> FloatArray:
