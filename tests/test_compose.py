@@ -500,3 +500,29 @@ def test_the_control_step_reports_a_bad_position_as_the_checked_path_does(bad: f
             nsb_velocity(stack, q)
         q[n - 2, 1] = POSITION_LIMIT                 # at the limit: composed
         assert np.isfinite(nsb_velocity(stack, q)).all()
+
+
+def test_an_op_is_fixed_only_if_the_task_gives_it_at_every_time() -> None:
+    """The control step keeps a stack's fold arguments when every op says it is fixed: those
+    ops are the same object at any time and positions of the team's size; a moving target, a
+    turning shape or damping give ops that are not fixed. A stack reordered is checked anew."""
+    rng = np.random.default_rng(34)
+    p, q = rng.uniform(0, 2, (40, 2)), rng.uniform(0, 2, (40, 2))
+    fixed = [ObstacleAvoidance([Point((0.5, 1.0))], safety_distance=0.16, avoid_robots=True),
+             Barycenter((0.8, 1.5), 1.0), RigidFormation(formations.line(40, 0.3), 1.0)]
+    for task in fixed:
+        op = task.fold_op(p, 0.0)
+        assert op is not None and op.fixed and task.fold_op(q, 7.3) is op
+        damped = task.fold_op(p, 0.0, Damping(0.2))
+        assert damped is not None and not damped.fixed
+    moving = [Barycenter(lambda t: [0.8 + t, 1.5], 1.0),
+              RigidFormation(formations.line(40, 0.3), 1.0, rotation_rate=0.3)]
+    for task in moving:
+        op = task.fold_op(p, 1.0)
+        assert op is not None and not op.fixed
+    first = nsb_velocity(fixed, p)
+    np.testing.assert_array_equal(nsb_velocity(fixed, p), first)
+    swapped = [fixed[2], fixed[0], fixed[1]]       # the formation above the obstacles
+    np.testing.assert_allclose(nsb_velocity(swapped, p), compose(swapped, p).velocity, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(nsb_velocity(swapped, p), compose(swapped, p).velocity, atol=1e-12, rtol=0)
+    assert not np.allclose(nsb_velocity(swapped, p), first)

@@ -835,33 +835,30 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
 
 @njit(inline="always")
 def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
-          nbr_ptr, nbr_idx, all_pairs, threads):
-    """:func:`_fold_with`'s w (n, 2)."""
+          threads):
+    """:func:`_fold_with`'s w (n, 2), its robot neighbours from its own grid (no lists to pass)."""
     return _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                      avoid_robots, nbr_ptr, nbr_idx, all_pairs, threads, False)[0]
+                      avoid_robots, _NO_SLOTS, _NO_SLOTS, True, threads, False)[0]
 
 
 @njit(cache=True, nogil=True)
-def _fold_serial(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+def _fold_serial(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
     return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, nbr_ptr, nbr_idx, all_pairs, False)
+                 avoid_robots, False)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                  avoid_robots, nbr_ptr, nbr_idx, all_pairs):
+def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
     return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, nbr_ptr, nbr_idx, all_pairs, True)
+                 avoid_robots, True)
 
 
 def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
-         advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool,
-         nbr_ptr: Array, nbr_idx: Array, all_pairs: bool) -> Array:
+         advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool) -> Array:
     """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2)."""
     kernel = _fold_threads if p.shape[0] >= PARALLEL_MIN else _fold_serial
     out: Array = kernel(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                        avoid_robots, nbr_ptr, nbr_idx, all_pairs)
+                        avoid_robots)
     return out
 
 
@@ -874,7 +871,6 @@ def warm_up(threads: bool = False) -> None:
     shapes = np.array([[CIRCLE, 0, 0]], dtype=np.intp)
     params = np.array([[0.1, 0.0, 0.02, 0.08, -0.02, 0.12, 0.02]])
     edges = np.zeros((1, 6))
-    none = np.zeros(1, dtype=np.intp)
     codes = np.array([FOLD_AVOID, FOLD_BARYCENTER, FOLD_FORMATION], dtype=np.intp)
     scal = np.zeros((3, 7))
     variants = [(_candidates_serial, _neighbours_serial, _distances_serial, _fold_serial)]
@@ -884,7 +880,7 @@ def warm_up(threads: bool = False) -> None:
         ptr, idx = near(p, 0.1)
         ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
         dist(p, shapes, params, edges, False)
-        fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True, none, none, True)
+        fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True)
     # a run's safety monitor measures a block of every physics step at once: thousands of points
     # however small the team, so the threaded distances always
     _distances_threads(p, shapes, params, edges, False)

@@ -240,9 +240,8 @@ def _contribution(d: LevelDetails, higher: tuple[Callable[[FloatArray], FloatArr
     return make
 
 
-_NO_INT = np.zeros(1, dtype=np.intp)
 _NO_AVOID: tuple[object, ...] = (1.0, 0.0, 0.0, False, np.zeros((0, 3), dtype=np.intp), np.zeros((0, 7)),
-                                 np.zeros((1, 6)), False, _NO_INT, _NO_INT, True)
+                                 np.zeros((1, 6)), False)
 _NO_OFFSETS = np.zeros((0, 2))
 _PAD = (0.0,) * 7
 _CODES: dict[tuple[int, ...], NDArray[np.intp]] = {}
@@ -253,6 +252,8 @@ _TRUSTED: dict[type, bool] = {}
 #: target, no damping), and a control loop folds the same stack every step. The ops are held, so
 #: their ids stay theirs.
 _PACKED: tuple[tuple[FoldOp, ...], tuple[Any, ...]] = ((), ())
+#: The fold's arguments of the checked stack (``_CHECKED``'s tuple) when all its ops are fixed.
+_HOT: tuple[tuple[Task, ...] | None, tuple[Any, ...]] = (None, ())
 
 
 def _trusts_fold_op(cls: type[Task]) -> bool:
@@ -489,9 +490,16 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
         t = float(t)
     if not math.isfinite(t) or _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
         return None
-    top, args = fold_args(last, p, t, None)
-    if top or args is None:
-        return None
+    global _HOT
+    kept, args = _HOT
+    if kept is not last:
+        top, folded = fold_args(last, p, t, None)
+        if top or folded is None:
+            return None
+        args = folded
+        ops, packed = _PACKED
+        if packed is args and all(op.fixed for op in ops):
+            _HOT = (last, args)     # every op fixed: this stack's arguments while it is checked
     w = _kernels.fold(p, *args)
     return w if w.shape[0] == n else None
 

@@ -130,9 +130,10 @@ class Barycenter(Task):
         lam = self.Lambda
         lx, ly = (float(lam[0]), float(lam[1])) if isinstance(lam, np.ndarray) else (lam, lam)
         f = 1.0 if damping is None else float(damping.factor(1.0 / np.sqrt(len(p))))
+        fixed = damping is None and self._target is not None and self._target.is_constant
         op = FoldOp(_kernels.FOLD_BARYCENTER, (float(sd[0]), float(sd[1]), float(sd_dot[0]),
-                                               float(sd_dot[1]), float(lx), float(ly), f))
-        if damping is None and self._target is not None and self._target.is_constant:
+                                               float(sd_dot[1]), float(lx), float(ly), f), fixed=fixed)
+        if fixed:
             self._fixed_op = op
         return op
 

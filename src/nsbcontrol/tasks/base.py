@@ -176,12 +176,17 @@ class LevelDetails:
 class FoldOp(NamedTuple):
     """A level the compiled fold of eq. (6) computes itself (``nsbcontrol._kernels._fold``):
     ``code`` (a ``_kernels.FOLD_*``), its scalars, and per kind what else it needs — the
-    formation's ``offsets`` (n, 2), the obstacle task's kernel arguments ``avoid``."""
+    formation's ``offsets`` (n, 2), the obstacle task's kernel arguments ``avoid``.
+
+    ``fixed``: the task gives this op at every time for a team of this size without damping
+    (a fixed target, a shape that does not turn), so a control loop may keep it instead of
+    asking again; the op itself must not depend on the positions' values."""
 
     code: int
     scalars: tuple[float, ...] = ()
     offsets: FloatArray | None = None
     avoid: tuple[Any, ...] | None = None
+    fixed: bool = False
 
 
 class Level:

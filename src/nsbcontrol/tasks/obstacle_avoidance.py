@@ -368,12 +368,12 @@ class ObstacleAvoidance(SetBasedTask):
         if pk is None or self.escape is not None:    # the escape reshapes the demand in Python
             return None
         if damping is None and self._op is not None:
-            return self._op         # the fold finds the robot neighbours itself: the same op every step
-        # the neighbour lists are for a caller keeping the candidates (all pairs); the fold reads
-        # the robots off its own cell grid
+            return self._op
+        # the fold finds the robot neighbours on its own grid: without damping, the same op at
+        # every step
         op = FoldOp(_kernels.FOLD_AVOID, avoid=(
             self.d, self.lambda_o, self._speed(damping), self.activation == "advancing", pk.shapes,
-            pk.params, pk.edges, self.avoid_robots, _NO_NEIGHBOURS, _NO_NEIGHBOURS, True))
+            pk.params, pk.edges, self.avoid_robots), fixed=damping is None)
         if damping is None:
             self._op = op
         return op

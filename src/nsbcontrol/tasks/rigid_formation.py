@@ -196,8 +196,8 @@ class RigidFormation(Task):
         self._desired = Desired(self._sigma_d, np.zeros_like(self._sigma_d))
         self._scalar_gain = not isinstance(self.Lambda, np.ndarray)
         self._lambda2 = self.Lambda if self._scalar_gain else np.asarray(self.Lambda).reshape(-1, 2)
-        self._plain_op = (FoldOp(_kernels.FOLD_FORMATION, (float(self._lambda2),), self._fold_offsets)
-                          if self._scalar_gain else None)
+        self._plain_op = (FoldOp(_kernels.FOLD_FORMATION, (float(self._lambda2),), self._fold_offsets,
+                                 fixed=True) if self._scalar_gain else None)
 
     @property
     def n(self) -> int:
