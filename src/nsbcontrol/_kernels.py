@@ -722,8 +722,9 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
                     cnt += 1
             if avoid_robots:
-                # _vehicles' robot loop, written out again over the grid's runs: shared inlined
-                # helpers measured slower (1.7-2 µs a call at 200 robots)
+                # _vehicles' robot loop over _near's row runs, both written out again: inlined
+                # helpers for them measured slower (the loop 1.7-2 µs a call at 200 robots, a
+                # helper returning a row's run made the neighbour search 4x slower)
                 for row in range(-1, 2):
                     key = keys[s] + row * ncx
                     if dense:

@@ -511,7 +511,7 @@ def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
 
     Args:
         stack: tasks, highest priority first.
-        positions: robot positions, one row [x, y] per robot, m.
+        positions: robot positions, one row [x, y] per robot, m (finite, within ±1e9 m).
         t: time, s (for time-varying targets).
         composition: ``"nsb"`` — the paper's eq. (6) for any number of levels,
             ``v = v1 + N1 (v2 + N2 (v3 + …))``, each level projected onto the null space of the level
