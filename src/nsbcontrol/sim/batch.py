@@ -118,7 +118,7 @@ def _plan(mission: Mission) -> _Plan:
         raise NotBatchable(f"the batch runs the NSB law, not the {c.scheme!r} scheme")
     dt, per_control, _, _, total = _timing(mission)
     steps = -(-total // per_control)
-    p0 = np.column_stack([1e3 * np.arange(n), np.zeros(n)])    # far apart: no neighbour lists to make
+    p0 = np.zeros((n, 2))       # a team of the size: the fold ops read no positions
     seg = np.zeros(steps, dtype=np.intp)
     scal_rows: list[FloatArray] = []
     stacks: list[list[Task]] = []
