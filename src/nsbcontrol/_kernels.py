@@ -854,12 +854,16 @@ def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, par
                  avoid_robots, True)
 
 
+def fold_kernel(n: int) -> Any:
+    """The compiled :func:`_fold` for a team of ``n``: on threads from :data:`PARALLEL_MIN` on."""
+    return _fold_threads if n >= PARALLEL_MIN else _fold_serial
+
+
 def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
          advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool) -> Array:
     """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2)."""
-    kernel = _fold_threads if p.shape[0] >= PARALLEL_MIN else _fold_serial
-    out: Array = kernel(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                        avoid_robots)
+    out: Array = fold_kernel(p.shape[0])(p, codes, scal, offsets, d, lam, speed, advancing, shapes,
+                                         params, edges, avoid_robots)
     return out
 
 

@@ -252,8 +252,10 @@ _TRUSTED: dict[type, bool] = {}
 #: target, no damping), and a control loop folds the same stack every step. The ops are held, so
 #: their ids stay theirs.
 _PACKED: tuple[tuple[FoldOp, ...], tuple[Any, ...]] = ((), ())
-#: The fold's arguments of the checked stack (``_CHECKED``'s tuple) when all its ops are fixed.
-_HOT: tuple[tuple[Task, ...] | None, tuple[Any, ...]] = (None, ())
+#: The fold's kernel and arguments of the checked stack (``_CHECKED``'s tuple) when all its ops
+#: are fixed.
+_HOT: tuple[tuple[Task, ...] | None, Callable[..., FloatArray], tuple[Any, ...]] = (
+    None, _kernels.fold, ())
 
 
 def _trusts_fold_op(cls: type[Task]) -> bool:
@@ -474,11 +476,13 @@ def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str
 
 def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     """``nsb_velocity`` without damping as a control loop calls it, in one compiled dispatch: the
-    stack checked at the last call, positions a float (n, 2) array for the same n, every level
-    folded. None when any of that does not hold, or a position is not finite: then the general
-    path checks the arguments (and names what is wrong) and composes."""
+    stack checked at the last call, positions a float (n, 2) C array for the same n, every level
+    folded. None when any of that does not hold, or a position is not finite or beyond
+    ``POSITION_LIMIT``: then the general path checks the arguments (and names what is wrong) and
+    composes."""
+    global _HOT
     last, n = _CHECKED
-    if (type(p) is not np.ndarray or p.dtype != np.float64 or p.shape != (n, 2)
+    if (type(p) is not np.ndarray or p.shape != (n, 2) or p.dtype != np.float64
             or not p.flags.c_contiguous or type(stack) not in (list, tuple) or len(stack) != len(last)):
         return None
     for a, b in zip(stack, last, strict=True):
@@ -490,17 +494,17 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
         t = float(t)
     if not math.isfinite(t) or _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
         return None
-    global _HOT
-    kept, args = _HOT
+    kept, kernel, args = _HOT
     if kept is not last:
         top, folded = fold_args(last, p, t, None)
         if top or folded is None:
             return None
         args = folded
+        kernel = _kernels.fold_kernel(n)
         ops, packed = _PACKED
         if packed is args and all(op.fixed for op in ops):
-            _HOT = (last, args)     # every op fixed: this stack's arguments while it is checked
-    w = _kernels.fold(p, *args)
+            _HOT = (last, kernel, args)     # every op fixed: this stack's while it is checked
+    w: FloatArray = kernel(p, *args)
     return w if w.shape[0] == n else None
 
 
