@@ -787,7 +787,8 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
       ``w ← (w − mean w) + f (σ̇d + Λ (σd − mean p))``;
     * rigid formation, ``scal[L, 0]`` = λ × damping factor, ``offsets`` (n, 2) of zero mean:
       ``w_i ← g (offset_i − (p_i − mean p)) + mean w``;
-    * obstacle avoidance (the arguments after ``offsets``, as :func:`avoid`).
+    * obstacle avoidance (``d`` to ``avoid_robots``, as :func:`avoid`; the neighbour lists and
+      ``all_pairs`` only with ``keep``: without, the level reads the robots off its own grid).
 
     Returns w (n, 2) and, with ``keep``, the obstacle level's candidates (ints, floats, their
     active flags set; empty without one or without ``keep``), which the batched simulator logs;

@@ -8,6 +8,7 @@ plug-in adds its own through :func:`register_composer` or the ``nsbcontrol.compo
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
@@ -157,13 +158,19 @@ class CompositionResult:
 _CHECKED: tuple[tuple[Task, ...], int] = ((), 0)
 
 
+def _same(xs: Sequence[object], ys: Sequence[object]) -> bool:
+    """Whether ``xs`` and ``ys`` hold the same objects in the same order (identity, not equality:
+    what is kept for them is kept for those objects)."""
+    return len(xs) == len(ys) and all(map(operator.is_, xs, ys))
+
+
 def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
     global _CHECKED
     if isinstance(stack, Task):
         stack = [stack]
     tasks = list(stack)
     last, n = _CHECKED
-    if n == len(p) and len(last) == len(tasks) and all(a is b for a, b in zip(last, tasks, strict=True)):
+    if n == len(p) and _same(tasks, last):
         return tasks
     if not tasks:
         raise CompositionError("stack: expected at least one task (highest priority first), got none")
@@ -296,12 +303,8 @@ def fold_args(tasks: Sequence[Task], p: FloatArray, t: float, damping: Damping |
     if not ops:
         return top, None
     last_ops, last_args = _PACKED
-    if len(last_ops) == len(ops):
-        for a, b in zip(last_ops, ops, strict=True):
-            if a is not b:
-                break
-        else:
-            return top, last_args       # the same ops as the last call (fixed targets, no damping)
+    if _same(ops, last_ops):
+        return top, last_args       # the same ops as the last call (fixed targets, no damping)
     lowest_first = tuple(ops)
     ops.reverse()
     key = tuple(op.code for op in ops)
@@ -483,19 +486,19 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     global _HOT
     last, n = _CHECKED
     if (type(p) is not np.ndarray or p.shape != (n, 2) or p.dtype != np.float64
-            or not p.flags.c_contiguous or type(stack) not in (list, tuple) or len(stack) != len(last)):
+            or not p.flags.c_contiguous or type(stack) not in (list, tuple) or not _same(stack, last)):
         return None
-    for a, b in zip(stack, last, strict=True):
-        if a is not b:
-            return None
     if type(t) is not float:
         if type(t) is not int:
             return None
         t = float(t)
-    if not math.isfinite(t) or _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
+    if not math.isfinite(t):
         return None
     kept, kernel, args = _HOT
     if kept is not last:
+        # once per stack: the composer registered for ("nsb", "fast") stays the one first found
+        if _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
+            return None
         top, folded = fold_args(last, p, t, None)
         if top or folded is None:
             return None
