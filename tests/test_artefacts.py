@@ -130,6 +130,38 @@ def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:
     assert r["intrusions"]["robot_obstacle"]["total_time"] == pytest.approx((gap < 0.15).sum() * dt)
 
 
+def test_a_small_teams_monitor_against_numpy_over_blocks() -> None:
+    """Five robots jostling (every pair watched, only those that come close measured): the closest
+    pair and time, and the contact and intrusion episodes of every pair, counted over three blocks
+    from numpy's (S, P) distances of the whole run."""
+    rng = np.random.default_rng(12)
+    n, S, dt = 5, 60, 0.01
+    xy = np.cumsum(rng.normal(0.0, 0.02, (S, n, 2)), axis=0) + rng.uniform(0, 0.3, (1, n, 2))
+    mon = SafetyMonitor([], n, 0.04, 0.16, 0.01, True)
+    assert mon._pairs is not None
+    for start in (0, 25, 40):
+        stop = {0: 25, 25: 40, 40: S}[start]
+        mon.observe(start * dt, dt, xy[start:stop])
+    r = mon.report()
+    pairs = np.stack(np.triu_indices(n, 1), axis=1)
+    gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
+    dist = np.hypot(gap[..., 0], gap[..., 1])                                  # (S, P)
+    s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    assert r["min_robot_distance"]["value"] == pytest.approx(dist.min(), rel=1e-15)
+    assert r["min_robot_distance"]["robots"] == [int(x) for x in pairs[k]]
+    assert r["min_robot_distance"]["t"] == pytest.approx((s + 1) * dt)
+    # an intrusion holds within d − tolerance and is as deep as it is within d
+    for kind, below, edge in (("contacts", 0.08, 0.08), ("intrusions", 0.15, 0.16)):
+        hold = dist < below
+        starts = hold & ~np.vstack([np.zeros((1, len(pairs)), bool), hold[:-1]])
+        got = r[kind]["robot_robot"]
+        assert got["count"] == starts.sum() > 0, kind
+        assert got["total_time"] == pytest.approx(hold.sum() * dt)
+        assert got["deepest"] == pytest.approx((edge - dist)[hold].max())
+        first = sorted((round((t + 1) * dt, 6), [int(x) for x in pairs[p]]) for t, p in np.argwhere(starts))
+        assert sorted((f["t"], f["robots"]) for f in got["first"]) == first[:20]
+
+
 def test_the_monitors_block_kernels_against_numpy() -> None:
     """The large-team monitor's compiled passes: the closest sample and pair (numpy's argmin of the
     (S, P) distances), the pairs that may come within a distance (every pair that does, none that

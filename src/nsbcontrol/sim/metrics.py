@@ -94,7 +94,8 @@ class SafetyMonitor:
         self.obstacle_contacts = _Episodes("robot_obstacle", max(n, len(obstacles)))
         self.robot_intrusions = _Episodes("robots", n)
         self.obstacle_intrusions = _Episodes("robot_obstacle", max(n, len(obstacles)))
-        self._pairs = _kernels.all_pairs(n) if n <= DENSE_PAIRS_MAX else None
+        # writable: the compiled passes take the same array type as the grid's pairs
+        self._pairs = _kernels.all_pairs(n).copy() if n <= DENSE_PAIRS_MAX else None
         #: Watch every (robot, obstacle) pair at every step (a small team), or only those in reach.
         self.all_obstacle_pairs = n <= DENSE_PAIRS_MAX
         self._field = ObstacleField(obstacles)
@@ -109,15 +110,8 @@ class SafetyMonitor:
         travel = (float(_kernels.block_travel(np.ascontiguousarray(xy, dtype=np.float64)))
                   if (n > 1 and self._pairs is None) or (self.obstacles and not self.all_obstacle_pairs)
                   else 0.0)
-        if n > 1 and self._pairs is not None:
-            i, j = self._pairs[:, 0], self._pairs[:, 1]
-            dist = np.hypot(xy[:, i, 0] - xy[:, j, 0], xy[:, i, 1] - xy[:, j, 1])    # (S, P)
-            s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
-            if dist[s, k] < self.min_robot[0]:
-                self.min_robot = (float(dist[s, k]), (int(i[k]), int(j[k])), t0 + (s + 1) * dt)
-            self._robot_blocks(t0, dt, self._pairs, dist)
-        elif n > 1:
-            self._observe_large(t0, dt, xy, travel)
+        if n > 1:
+            self._observe_robots(t0, dt, xy, travel)
         if self.obstacles:
             keys, dist = self._obstacle_block(xy, travel)                          # (K, 2), (S, K)
             clear = dist - self.r
@@ -145,12 +139,15 @@ class SafetyMonitor:
         keys = np.stack([np.repeat(near, m), np.tile(np.arange(m), len(near))], axis=1)
         return keys, self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
 
-    def _observe_large(self, t0: float, dt: float, xy: FloatArray, travel: float) -> None:
-        """A block of a large team: the pairs that can come within reach during the block, from one
-        cell grid at its first sample grown by twice the farthest ``travel`` in it."""
+    def _observe_robots(self, t0: float, dt: float, xy: FloatArray, travel: float) -> None:
+        """A block's robot pairs: every pair of a small team; of a large one, the pairs that can
+        come within reach during the block, from one cell grid at its first sample grown by twice
+        the farthest ``travel`` in it. Either way only the pairs that come close are measured (a
+        small team's (S, P) distances in numpy took 40 % of a batched paper run)."""
         reach = max(2 * self.r, self.d or 0.0)
         xy = np.ascontiguousarray(xy, dtype=np.float64)
-        pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
+        every = self._pairs is not None
+        pairs = self._pairs if self._pairs is not None else _kernels.close_pairs(xy[0], reach + 2 * travel)
         closest, pair, t = np.inf, (-1, -1), t0
         # one compiled pass finds the closest sample and the pairs that may hold anything; only
         # those are measured as the episodes count them (a pair that holds nothing in a block adds
@@ -158,7 +155,7 @@ class SafetyMonitor:
         watch = max(2 * self.r, self.d - self.tol if self.avoid_robots and self.d is not None else 0.0)
         at, k, close = _kernels.pair_block(xy, pairs, watch) if pairs.size else (-1, -1, None)
         near = np.hypot(*(xy[at, pairs[k, 0]] - xy[at, pairs[k, 1]])) if k >= 0 else np.inf
-        if near <= reach:      # then the closest pair is among these
+        if every or near <= reach:      # then the closest pair is among these
             closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
         else:                                        # everybody far apart: ask a tree per sample
             for at in range(xy.shape[0]):
