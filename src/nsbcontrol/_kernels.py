@@ -479,6 +479,53 @@ def pair_distances(xy, pairs):
     return out
 
 
+@njit(cache=True, nogil=True)
+def episode_block(keys, span, prev, x, below, edge, room):
+    """One block of a monitor's episodes: key k (of ``keys`` (K, 2), coded ``key0·span + key1``)
+    holds at step s when ``x[s, k] < below`` (S, K); at the block's first step it continues an
+    episode when its code is in ``prev`` (the codes that held at the step before). Returns the
+    episodes started, the steps held, the deepest ``edge − x`` where held (−inf when none), the
+    codes holding at the last step, and the first ``room`` starts as (step, key) rows in (step,
+    key) order (numpy's argwhere order). One pass, no (S, K) temporaries."""
+    S, K = x.shape
+    codes = np.empty(K, np.int64)
+    for k in range(K):
+        codes[k] = keys[k, 0] * span + keys[k, 1]
+    seen = np.sort(prev)
+    started, held, deepest = 0, 0, -np.inf
+    first = np.empty((max(room, 0), 2), np.intp)
+    found = 0
+    for s in range(S):
+        for k in range(K):
+            if not x[s, k] < below:
+                continue
+            held += 1
+            deepest = max(deepest, edge - x[s, k])
+            if s > 0:
+                before = x[s - 1, k] < below
+            else:
+                at = np.searchsorted(seen, codes[k])
+                before = at < seen.shape[0] and seen[at] == codes[k]
+            if not before:
+                started += 1
+                if found < room:
+                    first[found, 0], first[found, 1] = s, k
+                    found += 1
+    count = 0
+    if S > 0:
+        for k in range(K):
+            if x[S - 1, k] < below:
+                count += 1
+    last = np.empty(count, np.int64)
+    if S > 0:
+        count = 0
+        for k in range(K):
+            if x[S - 1, k] < below:
+                last[count] = codes[k]
+                count += 1
+    return started, held, deepest, last, first[:found]
+
+
 @njit(inline="always")
 def _distances(points, shapes, params, edges, normals):
     P, m = points.shape[0], shapes.shape[0]
@@ -900,4 +947,5 @@ def warm_up(threads: bool = False) -> None:
     block_travel(block)
     pair_block(block, pair, 0.1)
     pair_distances(block, pair)
+    episode_block(pair, 2, pair[:, 0].copy(), np.zeros((2, 1)), 0.1, 0.1, 20)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -22,47 +21,35 @@ DENSE_PAIRS_MAX = _kernels.GRID_MIN_PAIRS
 class _Episodes:
     """Intervals during which a condition holds for a key (a robot pair, a robot and an obstacle).
 
-    Fed whole blocks of physics steps at once: ``hold`` (S, K) for K keys, which may differ from
-    block to block (large teams: the pairs a cell grid finds); a key that held at the end of the
-    previous block and holds at the start of this one continues its episode.
+    Fed whole blocks of physics steps at once: values (S, K) for K keys, which may differ from
+    block to block (the pairs that come close); a key that held at the end of the previous block
+    and holds at the start of this one continues its episode.
     """
 
     def __init__(self, label: str, span: int = 1) -> None:
         self.label = label
         self._span = max(1, span)        # every key entry is < span: one integer code per key
         self.prev_codes = _NO_CODES      # the keys holding at the last step seen
-        self._keys: NDArray[np.intp] | None = None
-        self._codes = _NO_CODES
         self.count = 0
         self.total_time = 0.0
         self.deepest = 0.0
         self.first: list[dict[str, Any]] = []
 
-    def _codes_of(self, keys: NDArray[np.intp]) -> NDArray[np.intp]:
-        if keys is not self._keys:      # a fixed key list is encoded once
-            self._keys = keys
-            self._codes = (np.ravel_multi_index(tuple(keys.T), (self._span,) * keys.shape[1])
-                           if len(keys) else _NO_CODES)
-        return self._codes
-
-    def block(self, t0: float, dt: float, keys: NDArray[np.intp], hold: NDArray[np.bool_],
-              depth: FloatArray | Callable[[], FloatArray]) -> None:
-        """``keys`` (K, q), ``hold`` and ``depth`` (S, K) for steps at t0 + (s+1)·dt; ``depth`` may
-        be a function that makes it, called only when something holds."""
-        if not hold.any():          # the usual case: nothing holds, nothing to count
-            self.prev_codes = _NO_CODES
+    def block(self, t0: float, dt: float, keys: NDArray[np.intp], x: FloatArray, below: float,
+              edge: float) -> None:
+        """``keys`` (K, 2) and their values ``x`` (S, K) at t0 + (s+1)·dt: a key holds where
+        ``x < below``, as deep as ``edge − x`` (one compiled pass,
+        :func:`~nsbcontrol._kernels.episode_block`: numpy's masks and set tests of a block cost
+        half of ``circle_100``'s run)."""
+        started, held, deepest, self.prev_codes, first = _kernels.episode_block(
+            keys, self._span, self.prev_codes, np.ascontiguousarray(x, dtype=np.float64), float(below),
+            float(edge), max(0, 20 - len(self.first)))
+        if not held:            # the usual case: nothing holds, nothing to count
             return
-        if callable(depth):
-            depth = depth()
-        codes = self._codes_of(keys)
-        before = (np.isin(codes, self.prev_codes, assume_unique=True) if len(self.prev_codes)
-                  else np.zeros(len(codes), dtype=bool))
-        starts = hold & ~np.vstack([before[None, :], hold[:-1]])
-        self.prev_codes = codes[hold[-1]]
-        self.count += int(starts.sum())
-        self.total_time += float(hold.sum()) * dt
-        self.deepest = max(self.deepest, float(depth[hold].max()))
-        for s, k in np.argwhere(starts)[: max(0, 20 - len(self.first))]:
+        self.count += started
+        self.total_time += float(held) * dt
+        self.deepest = max(self.deepest, float(deepest))
+        for s, k in first:
             self.first.append({self.label: [int(x) for x in keys[k]],
                                "t": round(float(t0 + (s + 1) * dt), 6)})
 
@@ -119,10 +106,10 @@ class SafetyMonitor:
             if clear[s, k] < self.min_clear[0]:
                 rob, ob = keys[k]
                 self.min_clear = (float(clear[s, k]), int(rob), int(ob), t0 + (s + 1) * dt)
-            self.obstacle_contacts.block(t0, dt, keys, clear < 0, lambda: -clear)
+            self.obstacle_contacts.block(t0, dt, keys, clear, 0.0, 0.0)
             if self.d is not None:
                 d = self.d
-                self.obstacle_intrusions.block(t0, dt, keys, dist < d - self.tol, lambda: d - dist)
+                self.obstacle_intrusions.block(t0, dt, keys, dist, d - self.tol, d)
 
     def _obstacle_block(self, xy: FloatArray, travel: float) -> tuple[NDArray[np.intp], FloatArray]:
         """The (robot, obstacle) keys worth watching in a block and their distances (S, K): every
@@ -172,10 +159,10 @@ class SafetyMonitor:
     def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
         """The robot pairs' contacts and intrusions of a block (their depths made only if any)."""
         contact = 2 * self.r
-        self.robot_contacts.block(t0, dt, pairs, dist < contact, lambda: contact - dist)
+        self.robot_contacts.block(t0, dt, pairs, dist, contact, contact)
         if self.avoid_robots and self.d is not None:
             d = self.d
-            self.robot_intrusions.block(t0, dt, pairs, dist < d - self.tol, lambda: d - dist)
+            self.robot_intrusions.block(t0, dt, pairs, dist, d - self.tol, d)
 
     def report(self) -> dict[str, Any]:
         rc, oc = self.robot_contacts.report(), self.obstacle_contacts.report()
