@@ -478,6 +478,10 @@ def test_the_control_step_equals_the_checked_path() -> None:
         assert compose_mod._control_step(stack, p.astype(np.float32), t) is None
         assert compose_mod._control_step(stack, np.asfortranarray(np.vstack([p, p])), t) is None
         np.testing.assert_allclose(nsb_velocity(stack, p.tolist(), t), expected, atol=1e-12, rtol=0)
+        # float64 in a descriptor of its own (metadata): equal, not the same object; composed alike
+        tagged = p.view(np.dtype(np.float64, metadata={"unit": "m"}))
+        assert tagged.dtype == np.float64 and compose_mod._control_step(stack, tagged, t) is None
+        np.testing.assert_allclose(nsb_velocity(stack, tagged, t), expected, atol=1e-12, rtol=0)
     assert hot >= 25, "the compact random stacks must take the control step"
 
 

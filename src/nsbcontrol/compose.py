@@ -477,6 +477,9 @@ def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str
     return p, composer(tasks, p, t, damp, path, report), damp
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     """``nsb_velocity`` without damping as a control loop calls it, in one compiled dispatch: the
     stack checked at the last call, positions a float (n, 2) C array for the same n, every level
@@ -485,7 +488,9 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     composes."""
     global _HOT
     last, n = _CHECKED
-    if (type(p) is not np.ndarray or p.shape != (n, 2) or p.dtype != np.float64
+    # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
+    # takes the checked path): 0.1 µs less than comparing it with the type on every call
+    if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != (n, 2)
             or not p.flags.c_contiguous or type(stack) not in (list, tuple) or not _same(stack, last)):
         return None
     if type(t) is not float:
