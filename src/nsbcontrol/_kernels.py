@@ -511,19 +511,13 @@ def episode_block(keys, span, prev, x, below, edge, room):
                 if found < room:
                     first[found, 0], first[found, 1] = s, k
                     found += 1
-    count = 0
-    if S > 0:
-        for k in range(K):
-            if x[S - 1, k] < below:
-                count += 1
-    last = np.empty(count, np.int64)
-    if S > 0:
-        count = 0
-        for k in range(K):
-            if x[S - 1, k] < below:
-                last[count] = codes[k]
-                count += 1
-    return started, held, deepest, last, first[:found]
+    last = np.empty(K, np.int64)
+    holding = 0
+    for k in range(K if S > 0 else 0):
+        if x[S - 1, k] < below:
+            last[holding] = codes[k]
+            holding += 1
+    return started, held, deepest, last[:holding], first[:found]
 
 
 @njit(inline="always")

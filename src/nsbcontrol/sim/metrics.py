@@ -133,8 +133,9 @@ class SafetyMonitor:
         small team's (S, P) distances in numpy took 40 % of a batched paper run)."""
         reach = max(2 * self.r, self.d or 0.0)
         xy = np.ascontiguousarray(xy, dtype=np.float64)
-        every = self._pairs is not None
-        pairs = self._pairs if self._pairs is not None else _kernels.close_pairs(xy[0], reach + 2 * travel)
+        pairs, every = self._pairs, self._pairs is not None
+        if pairs is None:
+            pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
         closest, pair, t = np.inf, (-1, -1), t0
         # one compiled pass finds the closest sample and the pairs that may hold anything; only
         # those are measured as the episodes count them (a pair that holds nothing in a block adds
@@ -157,7 +158,7 @@ class SafetyMonitor:
         self._robot_blocks(t0, dt, watched, _kernels.pair_distances(xy, watched))
 
     def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
-        """The robot pairs' contacts and intrusions of a block (their depths made only if any)."""
+        """The robot pairs' contacts and intrusions of a block, from their distances (S, P)."""
         contact = 2 * self.r
         self.robot_contacts.block(t0, dt, pairs, dist, contact, contact)
         if self.avoid_robots and self.d is not None:
