@@ -3,6 +3,7 @@ helpers and the safety monitor against hand-made geometry, and a result in a not
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -11,11 +12,11 @@ import pytest
 
 from nsbcontrol.errors import NSBError
 from nsbcontrol.mission import example_text, loads_mission
-from nsbcontrol.obstacles import Circle, Segment
+from nsbcontrol.obstacles import Circle, Obstacle, ObstacleField, Polygon, Segment
 from nsbcontrol.rundir import RunData, write_run
 from nsbcontrol.sim import simulate
 from nsbcontrol.sim.log import COLUMNS, Log
-from nsbcontrol.sim.metrics import DENSE_PAIRS_MAX, SafetyMonitor
+from nsbcontrol.sim.metrics import DENSE_PAIRS_MAX, FloatArray, SafetyMonitor
 from nsbcontrol.summary import SUMMARY_SCHEMA_VERSION, RunSummary, reached_at, stall_episodes
 
 
@@ -160,6 +161,78 @@ def test_a_small_teams_monitor_against_numpy_over_blocks() -> None:
         assert got["deepest"] == pytest.approx((edge - dist)[hold].max())
         first = sorted((round((t + 1) * dt, 6), [int(x) for x in pairs[p]]) for t, p in np.argwhere(starts))
         assert sorted((f["t"], f["robots"]) for f in got["first"]) == first[:20]
+
+
+def _walk_past_obstacles(seed: int, n: int, S: int) -> tuple[FloatArray, list[Obstacle]]:
+    """``n`` robots random-walking for ``S`` samples among a circle, a segment and a triangle."""
+    rng = np.random.default_rng(seed)
+    obstacles: list[Obstacle] = [Circle((0.3, 0.3), 0.08), Segment((0.0, 0.7), (0.6, 0.7)),
+                                 Polygon([(0.7, 0.1), (0.95, 0.15), (0.8, 0.4)])]
+    xy = np.cumsum(rng.normal(0.0, 0.006, (S, n, 2)), axis=0) + rng.uniform(0.05, 0.9, (1, n, 2))
+    return xy, obstacles
+
+
+def test_a_small_teams_obstacle_monitor_against_numpy_over_blocks() -> None:
+    """Robots random-walking among three obstacles, fed in three blocks that cut the kernel's
+    windows of samples: the closest (robot, obstacle) sample and every pair's contact and intrusion
+    episodes, counted from the obstacles' own numpy distances at every sample."""
+    from nsbcontrol.sim.metrics import OBSTACLE_WINDOW
+
+    n, S, dt, r, d, tol = 6, 7 * OBSTACLE_WINDOW + 5, 0.01, 0.04, 0.16, 0.01
+    xy, obstacles = _walk_past_obstacles(3, n, S)
+    mon = SafetyMonitor(obstacles, n, r, d, tol, True)
+    cuts = (0, OBSTACLE_WINDOW + 7, 4 * OBSTACLE_WINDOW - 3, S)
+    for a, b in itertools.pairwise(cuts):
+        mon.observe(a * dt, dt, xy[a:b])
+    got = mon.report()
+    dist = np.stack([ob.distance(xy.reshape(-1, 2)).distance.reshape(S, n) for ob in obstacles],
+                    axis=2).reshape(S, -1)                                     # (S, robot-major keys)
+    keys = [[i, k] for i in range(n) for k in range(len(obstacles))]
+    s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    closest = got["min_obstacle_clearance"]
+    assert closest["value"] == pytest.approx(dist[s, k] - r, rel=1e-12, abs=1e-15)
+    assert [closest["robot"], closest["obstacle"]] == keys[k]
+    assert closest["t"] == pytest.approx((s + 1) * dt)
+    for kind, below, edge in (("contacts", r, r), ("intrusions", d - tol, d)):
+        hold = dist < below
+        starts = hold & ~np.vstack([np.zeros((1, len(keys)), bool), hold[:-1]])
+        ep = got[kind]["robot_obstacle"]
+        assert ep["count"] == starts.sum() > 1, kind
+        assert ep["total_time"] == pytest.approx(hold.sum() * dt)
+        assert ep["deepest"] == pytest.approx((edge - dist)[hold].max())
+        first = sorted((round((t + 1) * dt, 6), keys[p]) for t, p in np.argwhere(starts))
+        assert sorted((f["t"], f["robot_obstacle"]) for f in ep["first"]) == first[:20], kind
+
+
+def test_the_obstacle_block_kernel_measures_every_sample_that_can_matter() -> None:
+    """The kernel's watched keys hold every key that comes within ``watch`` at some sample (with a
+    window of one sample, no other); their distances are exact wherever they are within it (exact
+    or +inf beyond); its closest sample is numpy's argmin, with a window of one sample and of many."""
+    from nsbcontrol import _kernels
+
+    xy, obstacles = _walk_past_obstacles(5, 9, 300)
+    field = ObstacleField(obstacles)
+    pk = field.packed
+    assert pk is not None
+    robots = np.array([0, 2, 3, 5, 8], dtype=np.intp)
+    m = len(obstacles)
+    dist = field.distances(xy[:, robots].reshape(-1, 2)).reshape(300, -1)      # robot-major keys
+    for watch in (0.05, 0.12):
+        within = (dist < watch).any(axis=0)
+        assert within.any() and not within.all()
+        for stride in (1, 32):
+            closest, s, k, keys, out = _kernels.obstacle_block(xy, robots, pk.shapes, pk.params,
+                                                               pk.edges, watch, stride)
+            assert (s, k) == np.unravel_index(int(np.argmin(dist)), dist.shape)
+            assert closest == dist[s, k]
+            cols = [int(np.flatnonzero(robots == i)[0]) * m + k for i, k in keys]
+            assert cols == sorted(cols)                           # robot-major, as every key is
+            assert set(np.flatnonzero(within)) <= set(cols)
+            if stride == 1:                 # no bound then: only the 1e-9 margin, which none is within
+                assert set(np.flatnonzero(within)) == set(cols)
+            ref = dist[:, cols]
+            assert np.array_equal(out[ref < watch], ref[ref < watch])
+            assert np.all((out == ref) | (np.isinf(out) & (ref >= watch)))
 
 
 def test_the_monitors_block_kernels_against_numpy() -> None:

@@ -466,6 +466,73 @@ def pair_block(xy, pairs, below):
 
 
 @njit(cache=True, nogil=True)
+def obstacle_block(xy, robots, shapes, params, edges, watch, stride):
+    """A block ``xy`` (S, n, 2) against the packed obstacles for the ``robots``, keys (robot,
+    obstacle) robot-major: the exact distances only where they can matter.
+
+    A distance moves no more than its point (it is 1-Lipschitz), so in a window of ``stride``
+    samples it stays above its value at the window's first sample minus the farthest the robot
+    gets from there. Only the windows whose bound falls below ``watch`` are measured at every
+    sample, and only the keys that have one are returned. Returns the closest sample (distance, s,
+    key index; the first in (s, key) order on ties, as numpy's argmin of the (S, K) distances), the
+    watched keys (W, 2) and their distances (S, W), +inf where the bound is ≥ ``watch``."""
+    S, R, m = xy.shape[0], robots.shape[0], shapes.shape[0]
+    nw = (S + stride - 1) // stride
+    low = np.empty((R * m, nw))
+    watched = np.zeros(R * m, np.bool_)
+    best, bs, bk = np.inf, -1, -1
+    for ri in range(R):
+        i = robots[ri]
+        for w in range(nw):
+            a, b = w * stride, min(w * stride + stride, S)
+            x0, y0 = xy[a, i, 0], xy[a, i, 1]
+            far = 0.0
+            for s in range(a + 1, b):
+                dx, dy = xy[s, i, 0] - x0, xy[s, i, 1] - y0
+                far = max(far, dx * dx + dy * dy)
+            # a margin of 1e-9 m keeps the bound below the rounding of the distances it bounds
+            reach = np.sqrt(far) + 1e-9
+            for k in range(m):
+                key = ri * m + k
+                d = _obstacle_distance(x0, y0, shapes[k, 0], params[k, 0], params[k, 1], params[k, 2],
+                                       shapes[k, 1], shapes[k, 2], edges)[0]
+                if d < best or (d == best and (a < bs or (a == bs and key < bk))):
+                    best, bs, bk = d, a, key
+                low[key, w] = d - reach
+                if not d - reach >= watch:       # NaN too: measured
+                    watched[key] = True
+    W = 0
+    for key in range(R * m):
+        W += watched[key]
+    keys = np.empty((W, 2), np.intp)
+    out = np.full((S, W), np.inf)
+    c = 0
+    for key in range(R * m):
+        if not watched[key]:
+            continue
+        keys[c, 0], keys[c, 1] = robots[key // m], key % m
+        c += 1
+    # every sample of the watched windows and of those that may hold a closer one: the closest
+    # only comes down, so a window passed over as too far stays too far
+    c = -1
+    for key in range(R * m):
+        c += watched[key]
+        i, k = robots[key // m], key % m
+        for w in range(nw):
+            fill = watched[key] and not low[key, w] >= watch
+            if not fill and low[key, w] > best:
+                continue
+            for s in range(w * stride, min(w * stride + stride, S)):
+                d = _obstacle_distance(xy[s, i, 0], xy[s, i, 1], shapes[k, 0], params[k, 0], params[k, 1],
+                                       params[k, 2], shapes[k, 1], shapes[k, 2], edges)[0]
+                if fill:
+                    out[s, c] = d
+                if d < best or (d == best and (s < bs or (s == bs and key < bk))):
+                    best, bs, bk = d, s, key
+    return best, bs, bk, keys, out
+
+
+@njit(cache=True, nogil=True)
 def pair_distances(xy, pairs):
     """The distances (S, P) of the pairs (P, 2) at every sample of ``xy`` (S, n, 2), as
     sqrt(dx² + dy²) (np.hypot costs ~13 ns here: it is a large team's monitor's whole step)."""
@@ -909,6 +976,16 @@ def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: flo
     return out
 
 
+def on_disk(*kernels: Any) -> bool:
+    """Whether numba's cache holds each kernel compiled from its current source (a process that
+    calls them then loads them, about a second on 2 cores, instead of compiling them for a minute).
+    False when it cannot tell: it reads numba's cache index through its private attributes."""
+    try:
+        return all(bool(k._cache._cache_file._load_index()) for k in kernels)
+    except Exception:       # another numba, no cache (NUMBA_DISABLE_JIT, a read-only install)
+        return False
+
+
 def warm_up(threads: bool = False) -> None:
     """Compile every kernel for the argument types the library passes (or load them from numba's
     cache, which ``cache=True`` keeps beside this file): the compiling happens here, once per
@@ -941,5 +1018,6 @@ def warm_up(threads: bool = False) -> None:
     block_travel(block)
     pair_block(block, pair, 0.1)
     pair_distances(block, pair)
+    obstacle_block(block, pair[:, 0].copy(), shapes, params, edges, 0.1, 32)     # and its obstacles
     episode_block(pair, 2, pair[:, 0].copy(), np.zeros((2, 1)), 0.1, 0.1, 20)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

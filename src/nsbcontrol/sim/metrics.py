@@ -6,7 +6,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from .. import _kernels
 from ..obstacles import Obstacle, ObstacleField
@@ -16,6 +15,9 @@ FloatArray = NDArray[np.float64]
 _NO_CODES = np.zeros(0, dtype=np.intp)
 #: Up to this many robots, every pair is watched; beyond, the pairs a cell grid finds for each block.
 DENSE_PAIRS_MAX = _kernels.GRID_MIN_PAIRS
+#: Samples per window whose obstacle distances a bound may skip (the paper's run: 16 0.51 ms, 32-128
+#: 0.34-0.39 ms, every sample 3.2 ms).
+OBSTACLE_WINDOW = 32
 
 
 class _Episodes:
@@ -86,8 +88,7 @@ class SafetyMonitor:
         #: Watch every (robot, obstacle) pair at every step (a small team), or only those in reach.
         self.all_obstacle_pairs = n <= DENSE_PAIRS_MAX
         self._field = ObstacleField(obstacles)
-        ri, oi = np.meshgrid(np.arange(n), np.arange(len(obstacles)), indexing="ij")
-        self._robot_obstacle = np.stack([ri.ravel(), oi.ravel()], axis=1)
+        self._robots = np.arange(n)
 
     def observe(self, t0: float, dt: float, xy: FloatArray) -> None:
         """Positions ``xy`` (S, n, 2) at times t0 + (s+1)·dt."""
@@ -100,31 +101,44 @@ class SafetyMonitor:
         if n > 1:
             self._observe_robots(t0, dt, xy, travel)
         if self.obstacles:
-            keys, dist = self._obstacle_block(xy, travel)                          # (K, 2), (S, K)
-            clear = dist - self.r
-            s, k = np.unravel_index(int(np.argmin(clear)), clear.shape)
-            if clear[s, k] < self.min_clear[0]:
-                rob, ob = keys[k]
-                self.min_clear = (float(clear[s, k]), int(rob), int(ob), t0 + (s + 1) * dt)
-            self.obstacle_contacts.block(t0, dt, keys, clear, 0.0, 0.0)
+            keys, dist, (near, s, k) = self._obstacle_block(xy, travel)      # (K, 2), (S, K)
+            if near - self.r < self.min_clear[0]:
+                rob, ob = k
+                self.min_clear = (float(near - self.r), int(rob), int(ob), t0 + (s + 1) * dt)
+            self.obstacle_contacts.block(t0, dt, keys, dist - self.r, 0.0, 0.0)
             if self.d is not None:
                 d = self.d
                 self.obstacle_intrusions.block(t0, dt, keys, dist, d - self.tol, d)
 
-    def _obstacle_block(self, xy: FloatArray, travel: float) -> tuple[NDArray[np.intp], FloatArray]:
-        """The (robot, obstacle) keys worth watching in a block and their distances (S, K): every
-        pair of a small team; of a large one, the robots that can come within reach of an
-        obstacle, or be the closest to one, during the block (each moves at most ``travel`` from its
-        first sample), robot-major as for a small team, so the same first closest pair is found."""
+    def _obstacle_block(self, xy: FloatArray, travel: float
+                        ) -> tuple[NDArray[np.intp], FloatArray, tuple[float, int, NDArray[np.intp]]]:
+        """The (robot, obstacle) keys worth watching in a block, their distances (S, K) and the
+        closest sample (distance, s, key): the robots of a small team; of a large one, those that
+        can come within reach of an obstacle, or be the closest to one, during the block (each moves
+        at most ``travel`` from its first sample). Keys are robot-major, so the same first closest
+        pair is found whichever robots are asked. Packed obstacles are measured only in the windows
+        of samples that can come within reach (:func:`~nsbcontrol._kernels.obstacle_block`: every
+        sample's distance was a fifth of a batched paper run); keys that never can are left out,
+        as they add nothing to the episodes."""
         S = xy.shape[0]
         m = len(self.obstacles)
         if self.all_obstacle_pairs:
-            return self._robot_obstacle, self._field.distances(xy.reshape(-1, 2)).reshape(S, -1)
-        first = self._field.distances(xy[0]).min(axis=1)                          # (n,)
-        reach = max(self.r, self.d or 0.0)
-        near = np.flatnonzero((first < reach + travel) | (first <= first.min() + 2.0 * travel))
+            near = self._robots
+        else:
+            first = self._field.distances(xy[0]).min(axis=1)                      # (n,)
+            reach = max(self.r, self.d or 0.0)
+            near = np.flatnonzero((first < reach + travel) | (first <= first.min() + 2.0 * travel))
+        pk = self._field.packed
+        if pk is not None:
+            watch = max(self.r, self.d - self.tol if self.d is not None else 0.0)
+            closest, s, k, keys, dist = _kernels.obstacle_block(
+                np.ascontiguousarray(xy, dtype=np.float64), near, pk.shapes, pk.params, pk.edges,
+                watch, OBSTACLE_WINDOW)
+            return keys, dist, (float(closest), int(s), np.array([near[k // m], k % m]))
         keys = np.stack([np.repeat(near, m), np.tile(np.arange(m), len(near))], axis=1)
-        return keys, self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
+        dist = self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
+        s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        return keys, dist, (float(dist[s, k]), int(s), keys[k])
 
     def _observe_robots(self, t0: float, dt: float, xy: FloatArray, travel: float) -> None:
         """A block's robot pairs: every pair of a small team; of a large one, the pairs that can
@@ -146,6 +160,8 @@ class SafetyMonitor:
         if every or near <= reach:      # then the closest pair is among these
             closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
         else:                                        # everybody far apart: ask a tree per sample
+            from scipy.spatial import cKDTree      # here: importing it cost every `nsb` process 0.4 s
+
             for at in range(xy.shape[0]):
                 dd, nn = (np.asarray(a) for a in cKDTree(xy[at]).query(xy[at], k=2))
                 k = int(np.argmin(dd[:, 1]))
