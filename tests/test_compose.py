@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import re
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -530,3 +532,25 @@ def test_an_op_is_fixed_only_if_the_task_gives_it_at_every_time() -> None:
     np.testing.assert_allclose(nsb_velocity(swapped, p), compose(swapped, p).velocity, atol=1e-12, rtol=0)
     np.testing.assert_allclose(nsb_velocity(swapped, p), compose(swapped, p).velocity, atol=1e-12, rtol=0)
     assert not np.allclose(nsb_velocity(swapped, p), first)
+
+
+def test_on_disk_tells_a_kernel_in_numbas_cache_from_one_never_compiled(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """What lets `nsb study` skip loading the kernels in its own process: a cached kernel is on disk
+    once called (for this source: a changed file makes it stale), not before; a plain function never."""
+    import importlib
+
+    import nsbcontrol._kernels as kernels
+
+    source = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return {} * x\n"
+    (tmp_path / "cached_twice.py").write_text(source.format(2))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = importlib.import_module("cached_twice")
+    monkeypatch.setitem(sys.modules, "cached_twice", module)       # gone again after the test
+    assert not kernels.on_disk(module.twice)
+    assert module.twice(3.0) == 6.0
+    assert kernels.on_disk(module.twice)
+    assert not kernels.on_disk(module.twice, lambda x: x)
+    (tmp_path / "cached_twice.py").write_text(source.format(30))       # another size: another stamp
+    fresh = importlib.reload(module)
+    assert not kernels.on_disk(fresh.twice)

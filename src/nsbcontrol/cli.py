@@ -61,14 +61,19 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     return load_mission(path)
 
 
-def _compiled(m: Mission, batched: bool = False) -> None:
+def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> None:
     """Load the compiled kernels before a run of ``m`` (``batched``: and the batched simulator's,
     when it runs ``m``), saying so when they must be compiled first (once per install; numba caches
-    them), so that the wait is not mistaken for a hang."""
+    them), so that the wait is not mistaken for a hang. ``elsewhere``: the runs go in other
+    processes, so only compile them if numba's cache lacks them (loading them here too cost a
+    study 1.1 s of its 21)."""
     import threading
 
-    from . import _kernels
+    from . import _batch, _kernels
 
+    if elsewhere and _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
+                                      _kernels.episode_block, _kernels._fold_serial):
+        return
     note = threading.Timer(1.0, lambda: err_console.print(
         "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
     note.start()
@@ -219,7 +224,8 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
-    _compiled(m, batched=True)      # here, before the workers would compile them side by side
+    # here, before the workers would compile them side by side
+    _compiled(m, batched=True, elsewhere=workers != 0)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as bar:

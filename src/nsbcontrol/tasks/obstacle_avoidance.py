@@ -9,7 +9,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
-from scipy.spatial import cKDTree
 
 from .. import _kernels
 from .. import _validate as v
@@ -175,6 +174,8 @@ class ObstacleAvoidance(SetBasedTask):
         if n < KDTREE_MIN_ROBOTS:
             i, j = np.triu_indices(n, 1)
         else:
+            from scipy.spatial import cKDTree      # here: importing it cost every `nsb` process 0.4 s
+
             pairs = cKDTree(p).query_pairs(self.d, output_type="ndarray")
             i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)  # any order: sorted later
         dist = np.hypot(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1])
