@@ -81,7 +81,11 @@ def test_wheel_installs_into_a_fresh_environment_and_runs(tmp_path: Path) -> Non
     nsb = [str(py), "-m", "nsbcontrol"]
     val = _run([*nsb, "validate", "paper"], tmp_path, timeout=300)
     assert val.returncode == 0, val.stdout + val.stderr
-    run = _run([*nsb, "run", "--no-report", "--quiet", "--out", str(tmp_path / "run")], tmp_path, timeout=600)
+    # the paper's mission with its kernels run as Python: compiling them again for the wheel's own
+    # files took this test 2 of its 2.5 minutes, and the kernels are compiled and tested from the
+    # source tree by every other test (the wheel carries the same files)
+    run = _run([*nsb, "run", "--no-report", "--quiet", "--out", str(tmp_path / "run")], tmp_path,
+               env={"NUMBA_DISABLE_JIT": "1"}, timeout=600)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     for name in ("mission.yaml", "log.parquet", "summary.json"):
         assert (tmp_path / "run" / name).is_file()
