@@ -25,7 +25,7 @@ demo: $(VENV)/.installed
 test: $(VENV)/.installed-extras
 	$(BIN)/ruff check src tests bench examples
 	$(BIN)/mypy
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n auto
 
 # the site alone, into docs/_build/html (the tests build it too, into a temporary folder)
 docs: $(VENV)/.installed-extras

@@ -31,10 +31,15 @@ _domains = itertools.count()
 
 
 def ros_env() -> dict[str, str]:
-    """DDS on loopback, in a domain of its own (tests run one after another, each its own domain)."""
+    """DDS on loopback, in a domain of its own: each test its own, and each pytest-xdist worker its
+    own range of domains (its tests run beside the other workers', on the same topic names)."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    span = max(1, 90 // workers)
+    domain = 5 + (worker % workers) * span + (os.getpid() + next(_domains)) % span
     return {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOCALHOST_ONLY": "1",
-            "ROS_DOMAIN_ID": str(5 + (os.getpid() + next(_domains)) % 90), "COLUMNS": "200",
-            "MPLBACKEND": "Agg", "RCUTILS_LOGGING_SEVERITY": "ERROR"}
+            "ROS_DOMAIN_ID": str(domain), "COLUMNS": "200", "MPLBACKEND": "Agg",
+            "RCUTILS_LOGGING_SEVERITY": "ERROR"}
 
 
 class Fake:
@@ -72,9 +77,12 @@ def fake_robots(tmp: Path, env: dict[str, str], *options: str) -> Iterator[Fake]
         log.close()
 
 
-def robots_file(tmp: Path, **ros: Any) -> Path:
+def robots_file(tmp: Path, start_timeout: float = 10.0, **ros: Any) -> Path:
+    """Five robots on /robot0 … /robot4. The start waits 10 s by default, room for discovery on a
+    loaded machine; a start that can only fail (no fresh pose will come) needs less."""
     path = tmp / "robots.yaml"
-    data: dict[str, Any] = {"robots": {i: {"topic": f"/robot{i}"} for i in range(5)}, "start_timeout": 10.0}
+    data: dict[str, Any] = {"robots": {i: {"topic": f"/robot{i}"} for i in range(5)},
+                            "start_timeout": start_timeout}
     if ros:
         data["ros"] = ros
     path.write_text(yaml.safe_dump(data))
@@ -138,8 +146,9 @@ def test_odometry_in_and_twist_stamped_out_from_a_reliable_publisher(tmp_path: P
      r"\(reliability; pose_qos asks reliable, depth 5, volatile\)"),
     ("wrong frame", ("--frame", "odom"), {"frame_id": "world"},
      r"poses arrived in frame\(s\) \['odom'\], expected 'world'"),
-    ("stale header stamps", ("--stamp-age", "100"), {}, r"no fresh pose within 10 s for robot\(s\) \[0, 1, 2, 3, 4\]"),
-    ("no pose at all", ("--no-poses",), {}, r"no fresh pose within 10 s"),
+    ("stale header stamps", ("--stamp-age", "100"), {"start_timeout": 3.0},
+     r"no fresh pose within 3 s for robot\(s\) \[0, 1, 2, 3, 4\]"),
+    ("no pose at all", ("--no-poses",), {"start_timeout": 3.0}, r"no fresh pose within 3 s"),
 ], ids=["incompatible-qos", "wrong-frame", "stale-stamps", "no-poses"])
 def test_start_failures_say_why_and_write_the_summary(tmp_path: Path, case: str, fake_opts: tuple[str, ...],
                                                      ros: dict[str, Any], expect: str) -> None:
@@ -175,7 +184,7 @@ def test_sim_time_follows_the_clock_topic(tmp_path: Path) -> None:
     use_sim_time those stamps are decades old and the start fails; with it the run goes through."""
     env = ros_env()
     with fake_robots(tmp_path, env, "--clock"):
-        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path), "--duration", "2"))
+        code, _, err = finish(live(tmp_path, env, robots_file(tmp_path, start_timeout=3.0), "--duration", "2"))
         assert code == 1 and "no fresh pose" in err, err
         (tmp_path / "run").rename(tmp_path / "wall")
         code, _, err = finish(live(tmp_path, env, robots_file(tmp_path, use_sim_time=True), "--duration", "2"))
