@@ -160,7 +160,8 @@ class SafetyMonitor:
         if every or near <= reach:      # then the closest pair is among these
             closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
         else:                                        # everybody far apart: ask a tree per sample
-            from scipy.spatial import cKDTree      # here: importing it cost every `nsb` process 0.4 s
+            # imported here: with the package it cost every `nsb` process 0.4 s
+            from scipy.spatial import cKDTree
 
             for at in range(xy.shape[0]):
                 dd, nn = (np.asarray(a) for a in cKDTree(xy[at]).query(xy[at], k=2))

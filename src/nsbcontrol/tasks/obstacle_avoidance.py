@@ -174,7 +174,8 @@ class ObstacleAvoidance(SetBasedTask):
         if n < KDTREE_MIN_ROBOTS:
             i, j = np.triu_indices(n, 1)
         else:
-            from scipy.spatial import cKDTree      # here: importing it cost every `nsb` process 0.4 s
+            # imported here: with the package it cost every `nsb` process 0.4 s
+            from scipy.spatial import cKDTree
 
             pairs = cKDTree(p).query_pairs(self.d, output_type="ndarray")
             i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)  # any order: sorted later
