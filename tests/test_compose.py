@@ -105,6 +105,36 @@ def test_grid_neighbours_equal_brute_force(spread: float) -> None:
     assert len(kernels.neighbours(np.zeros((0, 2)), r)[1]) == 0
 
 
+@pytest.mark.parametrize("layout", ["square", "wide rows"])
+def test_the_banded_cell_sort_of_a_large_team_finds_the_kd_trees_pairs(layout: str) -> None:
+    """From BAND_MIN robots on the grid is sorted band by band of rows (bands of one row when a
+    row alone has more than BAND_CELLS cells): its neighbour lists, serial and on threads, hold
+    exactly scipy's KD-tree pairs, and the obstacle level on them equals the numpy path's."""
+    from scipy.spatial import cKDTree
+
+    import nsbcontrol._kernels as kernels
+
+    n = kernels.BAND_MIN + 7000
+    rng = np.random.default_rng(11)
+    r = 0.16
+    if layout == "square":
+        p = rng.uniform(0.0, 0.25 * np.sqrt(n), (n, 2))
+    else:
+        p = rng.uniform((0.0, 0.0), (1.1 * kernels.BAND_CELLS * r, 6.0), (n, 2))
+    expected = cKDTree(p).query_pairs(r, output_type="ndarray")
+    assert len(expected) > 1000
+    for kernel in (kernels._neighbours_serial, kernels._neighbours_threads):
+        ptr, idx = kernel(p, r)
+        got = kernels.pairs_from_lists(ptr, idx)
+        assert len(idx) == 2 * len(got)                     # both directions, nothing twice
+        np.testing.assert_array_equal(got, np.unique(np.sort(expected, axis=1), axis=0))
+    w = rng.normal(0, 0.2, (n, 2)).reshape(-1)
+    obstacles = [Segment((1.0, 1.0), (4.0, 1.5))]
+    fast = ObstacleAvoidance(obstacles, safety_distance=r, avoid_robots=True).level(p, 0.0, w).output
+    numpy = ObstacleAvoidance(obstacles, safety_distance=r, avoid_robots=True, compiled=False)
+    np.testing.assert_allclose(fast, numpy.level(p, 0.0, w).output, rtol=0, atol=1e-12)
+
+
 def test_contributions_sum_to_velocity() -> None:
     rng = np.random.default_rng(6)
     for composition in ("nsb", "strict"):

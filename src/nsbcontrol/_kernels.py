@@ -315,6 +315,9 @@ def _sorted_cells(p, r):
     key = np.empty(n, np.int64)
     for i in prange(n):
         key[i] = (np.int64((p[i, 1] - ymin) * inv) + 1) * ncx + np.int64((p[i, 0] - xmin) * inv) + 1
+    if dense and n >= BAND_MIN:
+        order, sp, keys, head, most = _band_sort(p, key, ncx, ncy)
+        return order, sp, keys, head, dense, ncx, most
     most = 0        # the most robots in one cell
     if dense:
         cells = ncx * ncy
@@ -343,6 +346,75 @@ def _sorted_cells(p, r):
             run = run + 1 if s > 0 and keys[s] == keys[s - 1] else 1
             most = max(most, run)
     return order, sp, keys, head, dense, ncx, most
+
+
+#: From this many robots on, the dense grid's counting sort goes by bands of rows
+#: (:func:`_band_sort`); below, its cells fit in cache and one pass is faster.
+BAND_MIN = 32768
+#: Cells in a band (whole rows), and the chunks of robots the first pass splits among threads.
+BAND_CELLS, BAND_CHUNKS = 8192, 16
+
+
+@njit(inline="always")
+def _band_sort(p, key, ncx, ncy):
+    """The dense grid's stable counting sort of the robots by cell ``key``, in two passes that
+    keep to cache: by band of whole rows (a band's cells are one run of keys, so sorting by band,
+    then by cell within each band, is the row-major sort), then within each band, bands on
+    threads. Returns ``order``, the sorted positions ``sp`` and ``keys``, the grid's ``head``
+    and the most robots in one cell, as :func:`_sorted_cells`' single pass does. That pass's
+    scattered writes over every cell (2.4 million at 10⁶ robots) waited on memory for each robot.
+    """
+    n = key.shape[0]
+    cells = ncx * ncy
+    span = max(1, BAND_CELLS // ncx) * ncx
+    nb = (cells + span - 1) // span
+    T = BAND_CHUNKS
+    at = np.zeros((T, nb), np.intp)        # each chunk's robots per band, then where they go
+    for t in prange(T):
+        for i in range(t * n // T, (t + 1) * n // T):
+            at[t, key[i] // span] += 1
+    start = np.empty(nb + 1, np.intp)
+    c = 0
+    for b in range(nb):     # band by band, chunk by chunk: ascending index within a band
+        start[b] = c
+        for t in range(T):
+            k = at[t, b]
+            at[t, b] = c
+            c += k
+    start[nb] = c
+    # the robots band by band, with their key and position: the second pass reads them in order
+    by_i = np.empty(n, np.intp)
+    by_k = np.empty(n, np.int64)
+    by_p = np.empty((n, 2))
+    for t in prange(T):
+        for i in range(t * n // T, (t + 1) * n // T):
+            b = key[i] // span
+            q = at[t, b]
+            by_i[q], by_k[q], by_p[q, 0], by_p[q, 1] = i, key[i], p[i, 0], p[i, 1]
+            at[t, b] = q + 1
+    order = np.empty(n, np.intp)
+    keys = np.empty(n, np.int64)
+    sp = np.empty((n, 2))
+    head = np.empty(cells + 1, np.intp)
+    most = np.zeros(nb, np.intp)
+    for b in prange(nb):
+        k0, a = b * span, start[b]
+        w = min(span, cells - k0)
+        local = np.zeros(w + 1, np.intp)
+        for q in range(a, start[b + 1]):
+            local[by_k[q] - k0 + 1] += 1
+        m = 0
+        for c in range(w):
+            m = max(m, local[c + 1])
+            local[c + 1] += local[c]
+            head[k0 + c] = a + local[c]
+        for q in range(a, start[b + 1]):
+            s = a + local[by_k[q] - k0]
+            local[by_k[q] - k0] += 1
+            order[s], keys[s], sp[s, 0], sp[s, 1] = by_i[q], by_k[q], by_p[q, 0], by_p[q, 1]
+        most[b] = m
+    head[cells] = n
+    return order, sp, keys, head, most.max()
 
 
 @njit(inline="always")
