@@ -114,6 +114,36 @@ def test_random_starts_keep_clear_of_the_obstacles() -> None:
         assert d[np.triu_indices(40, 1)].min() >= 0.2
 
 
+def test_random_starts_are_the_one_candidate_at_a_time_rejection_sampling() -> None:
+    """The start drawn in batches is, bit for bit, uniform rejection sampling drawing one
+    candidate at a time (here written out), and leaves the generator where that leaves it: the
+    headings drawn next, and whatever the caller draws after, are the same."""
+    from nsbcontrol.mission.build import initial_poses
+
+    m = parse_mission({
+        "duration": 5.0, "seed": 4,
+        "robots": {"model": "point", "count": 60,
+                   "initial": {"random": {"region": [[0.0, 0.0], [2.0, 2.0]], "min_spacing": 0.18}}},
+        "obstacles": [{"circle": {"center": [1.0, 1.0], "radius": 0.5}}],
+        "tasks": [{"barycenter": {"target": [1.0, 1.0]}}]})
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        pts: list[np.ndarray] = []
+        rejected = 0
+        while len(pts) < 60:
+            q = rng.uniform((0.0, 0.0), (2.0, 2.0))
+            on_disc = np.hypot(*(q - 1.0)) - 0.5 < 0.09
+            if on_disc or (pts and np.hypot(*(np.array(pts) - q).T).min() < 0.18):
+                rejected += 1
+                continue
+            pts.append(q)
+        expected = np.column_stack([pts, rng.uniform(-np.pi, np.pi, 60)])
+        got_rng = np.random.default_rng(seed)
+        np.testing.assert_array_equal(initial_poses(m, got_rng), expected)
+        assert got_rng.random() == rng.random()
+        assert rejected > 60                         # the batches hold many rejected candidates
+
+
 def test_failure_event() -> None:
     """A failed robot stops where it is, the shape is re-spread over the rest, the rest avoid it."""
     m = parse_mission({

@@ -40,27 +40,39 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
         return poses
     assert init.random is not None
     (x0, y0), (x1, y1) = init.random.region
-    pts = np.empty((n, 2))
-    placed = 0
     spacing = init.random.min_spacing
     # nobody starts on an obstacle: a centre at least half the spacing from every one, the room a
     # robot has from its neighbours' midpoint
     field = ObstacleField(build_obstacles(mission))
+    pts: list[tuple[float, float]] = []
     cells: dict[tuple[int, int], list[int]] = {}     # placed points by cell of side spacing
-    for _ in range(200 * n + 1000):     # rejection sampling: uniform among valid placements
-        if placed == n:
-            break
-        q = rng.uniform((x0, y0), (x1, y1))
-        cx, cy = int((q[0] - x0) // spacing), int((q[1] - y0) // spacing)
-        near = [k for gx in (cx - 1, cx, cx + 1) for gy in (cy - 1, cy, cy + 1)
-                for k in cells.get((gx, gy), ())]
-        # a point closer than spacing lies in the 3 x 3 cells around q
-        if len(field) and field.distances(q[None, :]).min() < 0.5 * spacing:
-            continue
-        if not near or np.min(np.hypot(*(pts[near] - q).T)) >= spacing:
-            pts[placed] = q
-            cells.setdefault((cx, cy), []).append(placed)
-            placed += 1
+    tries, drawn, used = 200 * n + 1000, 0, 0
+    before = rng.bit_generator.state
+    # rejection sampling, uniform among valid placements: candidates drawn in batches (the same
+    # numbers as one draw each), their obstacle clearance in one call, the spacing one by one
+    # (a 10 000-robot start took 1.8 s drawing and testing one candidate at a time)
+    while len(pts) < n and drawn < tries:
+        batch = rng.uniform((x0, y0), (x1, y1), (min(tries - drawn, max(64, 2 * (n - len(pts)))), 2))
+        clear = (field.distances(batch).min(axis=1) >= 0.5 * spacing if len(field)
+                 else np.ones(len(batch), dtype=bool))
+        for t, (qx, qy) in enumerate(batch.tolist()):
+            if not clear[t]:
+                continue
+            cx, cy = int((qx - x0) // spacing), int((qy - y0) // spacing)
+            # a point closer than spacing lies in the 3 x 3 cells around q
+            if all(np.hypot(qx - pts[k][0], qy - pts[k][1]) >= spacing
+                   for gx in (cx - 1, cx, cx + 1) for gy in (cy - 1, cy, cy + 1)
+                   for k in cells.get((gx, gy), ())):
+                cells.setdefault((cx, cy), []).append(len(pts))
+                pts.append((qx, qy))
+                if len(pts) == n:
+                    used = drawn + t + 1
+                    break
+        drawn += len(batch)
+    placed = len(pts)
+    # the generator where one draw per candidate tried leaves it: the headings come next
+    rng.bit_generator.state = before
+    rng.uniform((x0, y0), (x1, y1), (used if placed == n else drawn, 2))
     if placed < n:
         raise MissionError(f"could place only {placed} of {n} robots {init.random.min_spacing:g} m "
                            f"apart (and {0.5 * spacing:g} m from the obstacles) in the region; enlarge "
@@ -70,4 +82,4 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
         heading = rng.uniform(-np.pi, np.pi, n)
     else:
         heading = np.full(n, np.deg2rad(init.random.heading_deg))
-    return np.column_stack([pts, heading])
+    return np.column_stack([np.array(pts, dtype=np.float64).reshape(-1, 2), heading])
