@@ -129,20 +129,6 @@ def test_a_large_team_of_point_robots_equals_its_single_runs(monkeypatch: pytest
     assert sum(len(cell) for r in results for row in r.log.active for cell in row) > 1000
 
 
-def test_a_single_run_of_a_team_on_threads_equals_its_loop() -> None:
-    """From PARALLEL_MIN robots on, one batched run finds its neighbour lists and candidates on
-    threads (the fold, the barrier, the command check): the run equals the loop's, its robots
-    close enough for a thousand active obstacle records in 6 control steps."""
-    from nsbcontrol import _kernels
-
-    n = _kernels.PARALLEL_MIN + 100
-    text = example_text("grid_10000").replace("count: 10000", f"count: {n}").replace(
-        "[[-25.0, -25.0], [25.0, 25.0]]", "[[-11.0, -11.0], [11.0, 11.0]]").replace("duration: 40.0", "duration: 1.2")
-    mission = loads_mission(text.split("events:")[0])
-    results = _compare(mission, [0], top_speed=0.3)
-    assert sum(len(cell) for row in results[0].log.active for cell in row) > 1000
-
-
 def test_a_run_with_more_active_records_than_room_is_run_on_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
     mission = load_example("circle_100").model_copy(update={"duration": 6.0})
     batched = simulate_batch(mission, [2])[0]

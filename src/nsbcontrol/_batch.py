@@ -22,12 +22,9 @@ from ._kernels import (
     FOLD_AVOID,
     FOLD_BARYCENTER,
     FOLD_FORMATION,
-    PARALLEL_MIN,
     _candidates_serial,
-    _candidates_threads,
     _fold_with,
     _neighbours_serial,
-    _neighbours_threads,
     _nest_into,
     _obstacle_distance,
     barrier_meet,
@@ -326,16 +323,7 @@ def _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr):
 
 # -- the barrier on the bodies (tasks/body_barrier.py) ----------------------------------------------
 @njit(nogil=True)
-def _lists(p, r, wide):
-    """The cell grid's neighbour lists within ``r``, on threads when ``wide``."""
-    if wide:
-        return _neighbours_threads(p, r)
-    return _neighbours_serial(p, r)
-
-
-@njit(nogil=True)
-def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges, grid_min,
-             wide):
+def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges, grid_min):
     """``BodyBarrier.level`` for a team without failures: w (n, 2) limited to the top speed, then
     each vehicle's rows met at once; returns the new w and ‖σ̃‖ of the rows applied."""
     n = p.shape[0]
@@ -354,7 +342,7 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
     # the other bodies within reach, as BodyBarrier._robot_pairs finds them: all pairs of a small
     # team, a cell grid's lists (ascending) from GRID_MIN_PAIRS robots on
     grid = pairs and n >= grid_min
-    nbr_ptr, nbr_idx = _lists(c, robot_reach, wide) if grid else (_NONE, _NONE)
+    nbr_ptr, nbr_idx = _neighbours_serial(c, robot_reach) if grid else (_NONE, _NONE)
     cap = n * m + (len(nbr_idx) if grid else (n * (n - 1) if pairs else 0))
     a = np.empty((cap, 2))
     b = np.empty(cap)
@@ -409,7 +397,7 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
 # -- the command check (safety.py) -------------------------------------------------------------------
 @njit(nogil=True)
 def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, bad, grid_min, focus,
-            everyone, nbr_ptr, nbr_idx, wide):
+            everyone, nbr_ptr, nbr_idx):
     """``SafetyLayer.unsafe``: the robots whose predicted body comes too close. A robot whose path
     cannot bring it within reach of an obstacle is judged by its present distance, as the large
     team's check does (exactly: it cannot be unsafe); robot pairs come from a cell grid from
@@ -464,7 +452,7 @@ def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, trav
         R = 2 * radius + margin + 2 * travel.max() + RETREAT
         grid = n >= grid_min
         if grid and everyone:
-            nbr_ptr, nbr_idx = _lists(path[0, :, :2].copy(), R, wide)
+            nbr_ptr, nbr_idx = _neighbours_serial(path[0, :, :2].copy(), R)
         for i in range(n):
             lo, hi = (nbr_ptr[i], nbr_ptr[i + 1]) if grid else (i + 1, n)
             for q in range(lo, hi):
@@ -499,7 +487,7 @@ def _bad(now, low, end, contact, margin, retreat):
 
 
 @njit(nogil=True)
-def _check(present, model, units_on, check, shapes, params, edges, wheels, units, v, om, grid_min, wide):
+def _check(present, model, units_on, check, shapes, params, edges, wheels, units, v, om, grid_min):
     """``SafetyLayer.check``: the command (wheels, units, v, ω, changed in place) with the linear
     speed of robots about to touch scaled down, ω kept, down to turning in place."""
     n = present.shape[0]
@@ -510,7 +498,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
     bad = np.zeros(n, np.bool_)
     now_bad = np.zeros(n, np.bool_)
     nbr_ptr, nbr_idx = _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, bad,
-                               grid_min, bad, True, _NONE, _NONE, wide)
+                               grid_min, bad, True, _NONE, _NONE)
     if not bad.any():
         return
     v0, om0, act0 = v.copy(), om.copy(), wheels.copy()
@@ -522,7 +510,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
         for i in range(n):
             _slowed(i, factor[i], model, units_on, v0, om0, act0, wheels, units, v, om)
         _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, now_bad, grid_min,
-                bad, False, nbr_ptr, nbr_idx, wide)
+                bad, False, nbr_ptr, nbr_idx)
         if not (now_bad & bad).any():
             return
         bad |= now_bad
@@ -570,11 +558,9 @@ def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
 
 
 @njit(nogil=True)
-def _run(r, inputs, outputs, state, j0, j1, wide):
+def _run(r, inputs, outputs, state, j0, j1):
     """Control steps ``j0:j1`` of run ``r`` (then, when ``j1`` is the last, the rest of the
-    physics): ``inputs``, ``outputs`` and ``state`` are the tuples :func:`run_serial` documents.
-    ``wide``: a large team's neighbour lists and candidates on threads (a single run's control
-    step; the runs of a batch on threads keep to one thread each, numba nesting no parallel work)."""
+    physics): ``inputs``, ``outputs`` and ``state`` are the tuples :func:`run_serial` documents."""
     (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, off_rows, avoid,
      robots, shapes, params, edges, verts, vptr, safe, check) = inputs
     (traj, pose, measured, u, v, omega, wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act,
@@ -588,7 +574,6 @@ def _run(r, inputs, outputs, state, j0, j1, wide):
     escape_on, check_on = safe[0] != 0.0, check[5] != 0.0
     steps = pose.shape[1]
     n = start.shape[1]
-    wide = wide and n >= PARALLEL_MIN
     L_count = codes.shape[1]
     if j0 == 0:     # the world at time zero: the first measurement, nothing running, no latch
         true[:, :] = start[r]
@@ -638,37 +623,32 @@ def _run(r, inputs, outputs, state, j0, j1, wide):
         # robot neighbours as the obstacle task finds them: all pairs, or a cell grid from GRID_MIN_ROBOTS on
         nbr_ptr, nbr_idx, all_pairs = none, none, True
         if robots[s] != 0 and n >= grid_min:
-            nbr_ptr, nbr_idx = _lists(p, d, wide)
+            nbr_ptr, nbr_idx = _neighbours_serial(p, d)
             all_pairs = False
         w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam, speed,
                                    advancing, shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx,
-                                   all_pairs, wide, True)
+                                   all_pairs, False, True)
         oa_level = -1
         for L in range(top, L_count):
             if codes[s, L] == FOLD_AVOID:
                 oa_level = L
         for L in range(top - 1, -1, -1):
             if codes[s, L] == AVOID_ESCAPE:
-                on = robots[s] != 0
-                if wide:
-                    ints, flts, cptr = _candidates_threads(p, d, shapes, params, edges, on, nbr_ptr, nbr_idx,
-                                                           all_pairs)
-                else:
-                    ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, on, nbr_ptr, nbr_idx,
-                                                          all_pairs)
+                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, robots[s] != 0, nbr_ptr,
+                                                      nbr_idx, all_pairs)
                 if escape_on:
                     _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
                 _nest_into(w, ints, flts, cptr, d, lam, speed, advancing, False, True)
                 oa_level = L
             else:
                 w, level_error = _barrier(w, p, p - present[:, :2], safe[1], safe[2], safe[3], safe[4],
-                                          safe[5] != 0.0, shapes, params, edges, pair_grid, wide)
+                                          safe[5] != 0.0, shapes, params, edges, pair_grid)
                 err[r, j, L] = level_error
         _command(meas, w, model, units_on, pending, units_now, v[r, j], omega[r, j], sat_v[r, j],
                  sat_w[r, j])
         if check_on:
             _check(present, model, units_on, check, shapes, params, edges, pending, units_now, v[r, j],
-                   omega[r, j], pair_grid, wide)
+                   omega[r, j], pair_grid)
         pose[r, j] = true
         measured[r, j] = meas
         u[r, j] = w
@@ -718,11 +698,11 @@ def run_serial(inputs, outputs, state, j0, j1):
     draws used, this call's first tick), as :func:`nsbcontrol.sim.batch.simulate_batch` makes them.
     """
     for r in range(inputs[0].shape[0]):
-        _run(r, inputs, outputs, state, j0, j1, True)
+        _run(r, inputs, outputs, state, j0, j1)
 
 
 @njit(cache=True, nogil=True, parallel=True)
 def run_threads(inputs, outputs, state, j0, j1):
     """:func:`run_serial` with the runs on threads."""
     for r in prange(inputs[0].shape[0]):
-        _run(r, inputs, outputs, state, j0, j1, False)
+        _run(r, inputs, outputs, state, j0, j1)
