@@ -151,6 +151,26 @@ def test_a_worker_killed_during_a_study_loses_no_run(serial, tmp_path: Path) -> 
     assert result.table["error"].isna().all()
 
 
+def test_a_study_whose_every_run_was_lost_still_writes_its_table_and_report(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every chunk comes back as the error rows of a worker that kept dying (no metric at all):
+    the table, study.json and study.html are written, every run counted as an error."""
+    import nsbcontrol.studies as studies
+
+    def dead(mission: dict[str, object], variant: int, seeds: list[int]) -> list[dict[str, object]]:
+        return [{"variant": variant, "seed": s, "success": False, "reason": "error",
+                 "error": "KilledWorker: all those workers died", "wall_time": None, "wall_per_step": None}
+                for s in seeds]
+
+    monkeypatch.setattr(studies, "run_chunk", dead)
+    result = study(loads_mission(SHORT), [0, 1, 2], workers=0, out=tmp_path / "s")
+    assert result.stats[0]["errors"] == 3 and result.stats[0]["successes"] == 0
+    assert len(result.commands) == 3                   # the command that reproduces each
+    assert result.commands[0] in (tmp_path / "s" / "study.html").read_text(encoding="utf-8")
+    assert json.loads((tmp_path / "s" / "study.json").read_text())["runs"] == 3
+    assert pd.read_parquet(tmp_path / "s" / "results.parquet")["error"].notna().all()
+
+
 def test_a_killed_study_resumes_without_redoing_runs(serial, mission_file: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "study"
     proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:6",

@@ -27,6 +27,12 @@ def _variants(result: StudyResult) -> list[tuple[str, pd.DataFrame]]:
     return [(v.label(), t[t["variant"] == v.index]) for v in result.variants]
 
 
+def _column(rows: pd.DataFrame, name: str) -> np.ndarray:
+    """A metric's values as floats (NaN where missing); none when no run has it (every run of
+    the study raised)."""
+    return rows[name].to_numpy(dtype=float, na_value=np.nan) if name in rows else np.zeros(0)
+
+
 def _ecdf(ax: Any, values: np.ndarray, label: str) -> None:
     v = np.sort(np.asarray(values, dtype=float)[np.isfinite(np.asarray(values, dtype=float))])
     if v.size:
@@ -65,9 +71,9 @@ def fig_ecdfs(result: StudyResult, mission: Mission) -> Figure:
     phases = sorted(c for c in result.table.columns if c.endswith("_settling_time"))
     for label, rows in _variants(result):
         for k, col in enumerate(phases[:2]):
-            _ecdf(ax[k], rows[col].to_numpy(dtype=float, na_value=np.nan), label)
-        _ecdf(ax[2], rows["min_robot_distance"].to_numpy(dtype=float, na_value=np.nan), label)
-        _ecdf(ax[3], rows["min_obstacle_clearance"].to_numpy(dtype=float, na_value=np.nan), label)
+            _ecdf(ax[k], _column(rows, col), label)
+        _ecdf(ax[2], _column(rows, "min_robot_distance"), label)
+        _ecdf(ax[3], _column(rows, "min_obstacle_clearance"), label)
     for k in range(min(2, len(phases))):
         ax[k].set_xlabel(f"phase {k}: settling time (s)")
     ax[2].axvline(2 * r, color="tab:red", lw=1, label="contact (2 r)")
@@ -88,7 +94,7 @@ def fig_contacts(result: StudyResult, mission: Mission) -> Figure:
     """The depth of the deepest contact of every run that had one."""
     fig, ax = new_figure(figsize=(7.5, 3.4))
     for label, rows in _variants(result):
-        depth = rows.loc[rows["contacts"].fillna(0) > 0, "contact_depth"].to_numpy(dtype=float) * 100
+        depth = _column(rows, "contact_depth")[np.nan_to_num(_column(rows, "contacts")) > 0] * 100
         _ecdf(ax, depth, label)
     ax.set_xlabel("deepest contact of a run (cm)")
     ax.set_ylabel("fraction of contact runs")
