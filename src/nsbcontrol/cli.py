@@ -224,7 +224,7 @@ def study_cmd(
     folder = out if out is not None else default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
-    # here, before the workers would compile them side by side
+    # compiled here if numba's cache lacks them, before the workers would compile them side by side
     _compiled(m, batched=True, elsewhere=workers != 0)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),

@@ -101,10 +101,10 @@ class SafetyMonitor:
         if n > 1:
             self._observe_robots(t0, dt, xy, travel)
         if self.obstacles:
-            keys, dist, (near, s, k) = self._obstacle_block(xy, travel)      # (K, 2), (S, K)
-            if near - self.r < self.min_clear[0]:
-                rob, ob = k
-                self.min_clear = (float(near - self.r), int(rob), int(ob), t0 + (s + 1) * dt)
+            keys, dist, (closest, s, pair) = self._obstacle_block(xy, travel)   # (K, 2), (S, K)
+            if closest - self.r < self.min_clear[0]:
+                rob, ob = pair
+                self.min_clear = (float(closest - self.r), int(rob), int(ob), t0 + (s + 1) * dt)
             self.obstacle_contacts.block(t0, dt, keys, dist - self.r, 0.0, 0.0)
             if self.d is not None:
                 d = self.d
@@ -134,7 +134,8 @@ class SafetyMonitor:
             closest, s, k, keys, dist = _kernels.obstacle_block(
                 np.ascontiguousarray(xy, dtype=np.float64), near, pk.shapes, pk.params, pk.edges,
                 watch, OBSTACLE_WINDOW)
-            return keys, dist, (float(closest), int(s), np.array([near[k // m], k % m]))
+            pair = np.array([near[k // m], k % m] if k >= 0 else [-1, -1])    # none: an empty block
+            return keys, dist, (float(closest), int(s), pair)
         keys = np.stack([np.repeat(near, m), np.tile(np.arange(m), len(near))], axis=1)
         dist = self._field.distances(xy[:, near].reshape(-1, 2)).reshape(S, -1)
         s, k = np.unravel_index(int(np.argmin(dist)), dist.shape)
