@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -131,6 +132,19 @@ def test_safety_monitor_contacts_and_intrusions_against_geometry() -> None:
     assert r["intrusions"]["robot_obstacle"]["total_time"] == pytest.approx((gap < 0.15).sum() * dt)
 
 
+def _assert_episodes(got: dict[str, Any], label: str, dist: FloatArray, keys: list[list[int]], dt: float,
+                     below: float, edge: float, more_than: int) -> None:
+    """A monitor's episodes (count, time, depth, first starts) of the keys whose values ``dist``
+    (S, K) hold below ``below``, as deep as ``edge − dist``, counted from the whole run at once."""
+    hold = dist < below
+    starts = hold & ~np.vstack([np.zeros((1, len(keys)), bool), hold[:-1]])
+    assert got["count"] == starts.sum() > more_than, label
+    assert got["total_time"] == pytest.approx(hold.sum() * dt)
+    assert got["deepest"] == pytest.approx((edge - dist)[hold].max())
+    first = sorted((round((t + 1) * dt, 6), keys[p]) for t, p in np.argwhere(starts))
+    assert sorted((f["t"], f[label]) for f in got["first"]) == first[:20], label
+
+
 def test_a_small_teams_monitor_against_numpy_over_blocks() -> None:
     """Five robots jostling (every pair watched, only those that come close measured): the closest
     pair and time, and the contact and intrusion episodes of every pair, counted over three blocks
@@ -153,14 +167,8 @@ def test_a_small_teams_monitor_against_numpy_over_blocks() -> None:
     assert r["min_robot_distance"]["t"] == pytest.approx((s + 1) * dt)
     # an intrusion holds within d − tolerance and is as deep as it is within d
     for kind, below, edge in (("contacts", 0.08, 0.08), ("intrusions", 0.15, 0.16)):
-        hold = dist < below
-        starts = hold & ~np.vstack([np.zeros((1, len(pairs)), bool), hold[:-1]])
-        got = r[kind]["robot_robot"]
-        assert got["count"] == starts.sum() > 0, kind
-        assert got["total_time"] == pytest.approx(hold.sum() * dt)
-        assert got["deepest"] == pytest.approx((edge - dist)[hold].max())
-        first = sorted((round((t + 1) * dt, 6), [int(x) for x in pairs[p]]) for t, p in np.argwhere(starts))
-        assert sorted((f["t"], f["robots"]) for f in got["first"]) == first[:20]
+        _assert_episodes(r[kind]["robot_robot"], "robots", dist, [[int(x) for x in q] for q in pairs], dt,
+                         below, edge, 0)
 
 
 def _walk_past_obstacles(seed: int, n: int, S: int) -> tuple[FloatArray, list[Obstacle]]:
@@ -194,14 +202,7 @@ def test_a_small_teams_obstacle_monitor_against_numpy_over_blocks() -> None:
     assert [closest["robot"], closest["obstacle"]] == keys[k]
     assert closest["t"] == pytest.approx((s + 1) * dt)
     for kind, below, edge in (("contacts", r, r), ("intrusions", d - tol, d)):
-        hold = dist < below
-        starts = hold & ~np.vstack([np.zeros((1, len(keys)), bool), hold[:-1]])
-        ep = got[kind]["robot_obstacle"]
-        assert ep["count"] == starts.sum() > 1, kind
-        assert ep["total_time"] == pytest.approx(hold.sum() * dt)
-        assert ep["deepest"] == pytest.approx((edge - dist)[hold].max())
-        first = sorted((round((t + 1) * dt, 6), keys[p]) for t, p in np.argwhere(starts))
-        assert sorted((f["t"], f["robot_obstacle"]) for f in ep["first"]) == first[:20], kind
+        _assert_episodes(got[kind]["robot_obstacle"], "robot_obstacle", dist, keys, dt, below, edge, 1)
 
 
 def test_the_obstacle_block_kernel_measures_every_sample_that_can_matter() -> None:

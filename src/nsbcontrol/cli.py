@@ -69,11 +69,14 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
     study 1.1 s of its 21)."""
     import threading
 
-    from . import _batch, _kernels
+    from . import _kernels
 
-    if elsewhere and _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
-                                      _kernels.episode_block, _kernels._fold_serial):
-        return
+    if elsewhere:
+        from . import _batch
+
+        if _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
+                            _kernels.episode_block, _kernels._fold_serial):
+            return
     note = threading.Timer(1.0, lambda: err_console.print(
         "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
     note.start()
