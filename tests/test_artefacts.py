@@ -236,29 +236,48 @@ def test_the_obstacle_block_kernel_measures_every_sample_that_can_matter() -> No
             assert np.all((out == ref) | (np.isinf(out) & (ref >= watch)))
 
 
-def test_the_monitors_block_kernels_against_numpy() -> None:
-    """The large-team monitor's compiled passes: the closest sample and pair (numpy's argmin of the
-    (S, P) distances), the pairs that may come within a distance (every pair that does, none that
-    stays beyond it by more than the margin), the distances and a block's farthest travel."""
+@pytest.mark.parametrize("stride", [1, 5, 40])
+def test_the_monitors_pair_kernel_against_numpy(stride: int) -> None:
+    """The monitor's compiled pair pass: the closest sample and pair (numpy's argmin of the (S, P)
+    distances); the pairs it watches, each pair's distances where its window's bound falls below
+    the watched distance and +inf elsewhere (every sample that is within it measured, none whose
+    window's first distance less both robots' travel in it stays beyond); a block's travel."""
     from nsbcontrol import _kernels
 
     rng = np.random.default_rng(8)
-    xy = rng.uniform(0, 1.0, (12, 40, 2))
-    pairs = np.stack(np.triu_indices(40, 1), axis=1).astype(np.intp)
+    S, n, watch = 12, 40, 0.1
+    xy = np.cumsum(rng.normal(0, 0.01, (S, n, 2)), axis=0) + rng.uniform(0, 1.0, (1, n, 2))
+    pairs = np.stack(np.triu_indices(n, 1), axis=1).astype(np.intp)
     gap = xy[:, pairs[:, 0]] - xy[:, pairs[:, 1]]
     dist = np.hypot(gap[..., 0], gap[..., 1])                                  # (S, P)
-    at, k, close = _kernels.pair_block(xy, pairs, 0.1)
-    assert (at, k) == np.unravel_index(int(np.argmin(dist)), dist.shape)
-    within = (dist < 0.1).any(axis=0)
-    assert within.any() and not within.all()
-    assert np.array_equal(close, within)            # random distances: none within the 1e-9 margin
-    np.testing.assert_allclose(_kernels.pair_distances(xy, pairs), dist, rtol=1e-15, atol=0.0)
     assert _kernels.block_travel(xy) == np.sqrt(((xy - xy[:1]) ** 2).sum(axis=2).max())
+    low = np.empty_like(dist)           # each sample's window's bound, from numpy
+    for a in range(0, S, stride):
+        w = xy[a:a + stride]
+        reach = np.sqrt(((w - w[:1]) ** 2).sum(axis=2).max(axis=0))             # (n,)
+        low[a:a + stride] = dist[a] - reach[pairs[:, 0]] - reach[pairs[:, 1]]
+    assert np.all(dist >= low - 1e-12)                        # the bound the pass relies on
+    at, k, keys, out = _kernels.pair_block(xy, pairs, watch, stride)
+    assert (at, k) == np.unravel_index(int(np.argmin(dist)), dist.shape)
+    watched = (low < watch).any(axis=0)                # random distances: none within the margin
+    assert 0 < watched.sum() < len(pairs) and np.array_equal(keys, pairs[watched])
+    assert ((dist < watch).any(axis=0) <= watched).all()
+    ref = dist[:, watched]
+    np.testing.assert_allclose(out[low[:, watched] < watch], ref[low[:, watched] < watch],
+                               rtol=1e-15, atol=0.0)
+    assert np.all(np.isinf(out[low[:, watched] >= watch]))
+    if stride == 1:                     # no bound then, every watched sample is within
+        assert np.array_equal(np.isfinite(out), ref < watch + 1e-9)
+    # the closest sample is found wherever it falls; a tie goes to the first in (s, k) order
+    tied = np.zeros((3, 3, 2))          # pair (1, 2) at sample 1 as close as pair (0, 1) at 2
+    tied[:, 1, 0], tied[:, 2, 0] = [0.5, 0.5, 0.25], [1.0, 0.75, 1.0]
+    three = np.array([[0, 1], [0, 2], [1, 2]], dtype=np.intp)
+    assert _kernels.pair_block(tied, three, 0.1, stride)[:2] == (1, 2)
     edge = np.zeros((2, 2, 2))
-    edge[:, 1, 0] = 0.1             # a pair exactly at the distance: not closer, but kept for the exact test
-    assert _kernels.pair_block(edge, pairs[:1], 0.1)[2][0]
-    none = _kernels.pair_block(xy, pairs[:0], 0.1)
-    assert none[:2] == (-1, -1) and len(none[2]) == 0
+    edge[:, 1, 0] = watch           # a pair exactly at the distance: not closer, but kept for the exact test
+    assert len(_kernels.pair_block(edge, pairs[:1], watch, stride)[2]) == 1
+    none = _kernels.pair_block(xy, pairs[:0], watch, stride)
+    assert none[:2] == (-1, -1) and none[2].shape == (0, 2) and none[3].shape == (S, 0)
 
 
 @pytest.mark.parametrize("spread", [1.2, 400.0])

@@ -516,25 +516,80 @@ def block_travel(xy):
 
 
 @njit(cache=True, nogil=True)
-def pair_block(xy, pairs, below):
-    """One pass over a block ``xy`` (S, n, 2) for the pairs (P, 2): the closest sample (s, k) by
-    squared distance (the first in (s, k) order, as numpy's argmin of the (S, P) distances) and
-    which pairs come closer than ``below`` at some sample (by squared distance with a relative
-    margin of 1e-9: a superset of those whose distance is < below, to be decided exactly on them)."""
-    S, P = xy.shape[0], pairs.shape[0]
-    lim = below * below * (1.0 + 1e-9)
+def pair_block(xy, pairs, watch, stride):
+    """A block ``xy`` (S, n, 2) for the pairs (P, 2): the closest sample (s, k) by squared
+    distance (the first in (s, k) order, as numpy's argmin of the (S, P) distances), the pairs
+    that may come closer than ``watch`` (W, 2, in the given order) and their distances
+    sqrt(dx² + dy²) (S, W), +inf where they cannot.
+
+    A pair's distance moves no more than both its robots do, so in a window of ``stride`` samples
+    it stays above its value at the window's first sample minus the farthest each robot gets from
+    there. Only the windows whose bound falls below ``watch``, or below the closest distance so
+    far, are measured at every sample. One pass over the block, and no data-dependent branch per
+    sample: a large team's close pairs hold or not at random, and mispredicted branches were most
+    of the time of a pass that measured every pair at every sample."""
+    S, P, n = xy.shape[0], pairs.shape[0], xy.shape[1]
+    reach = np.empty(n)
+    col = np.full(P, -1, np.intp)       # the pair's column in the order first watched
+    first = np.empty((S, P))
+    W = 0
     best, bs, bk = np.inf, -1, -1
-    close = np.zeros(P, np.bool_)
-    for s in range(S):          # one sample's positions at a time: they stay in cache
+    for a in range(0, S, stride):       # a window's samples stay in cache
+        b = min(a + stride, S)
+        reach[:] = 0.0
+        for s in range(a + 1, b):
+            for i in range(n):
+                dx, dy = xy[s, i, 0] - xy[a, i, 0], xy[s, i, 1] - xy[a, i, 1]
+                reach[i] = max(reach[i], dx * dx + dy * dy)
+        for i in range(n):
+            # margins of 1e-9 m keep the bound below the rounding of the distances it bounds
+            reach[i] = np.sqrt(reach[i]) + 0.5e-9
         for k in range(P):
             i, j = pairs[k, 0], pairs[k, 1]
-            dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
-            q = dx * dx + dy * dy
-            if q < best:
-                best, bs, bk = q, s, k
-            if q < lim:
-                close[k] = True
-    return bs, bk, close
+            dx, dy = xy[a, i, 0] - xy[a, j, 0], xy[a, i, 1] - xy[a, j, 1]
+            low = np.sqrt(dx * dx + dy * dy) - reach[i] - reach[j]
+            c = col[k]
+            if not low >= watch:                        # NaN too: measured
+                if c < 0:
+                    c = col[k] = W
+                    W += 1
+                    for s in range(a):
+                        first[s, c] = np.inf
+                q = np.inf
+                for s in range(a, b):
+                    dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
+                    r2 = dx * dx + dy * dy
+                    q = min(q, r2)
+                    first[s, c] = np.sqrt(r2)
+            else:
+                if c >= 0:
+                    for s in range(a, b):
+                        first[s, c] = np.inf
+                if low > 0.0 and low * low > best:    # cannot come as close as the closest so far
+                    continue
+                q = np.inf
+                for s in range(a, b):
+                    dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
+                    q = min(q, dx * dx + dy * dy)
+            if q <= best:           # seldom: find the first sample that has it
+                for s in range(a, b):
+                    dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
+                    r2 = dx * dx + dy * dy
+                    if r2 < best or (r2 == best and s < bs):    # k ascends within a sample
+                        best, bs, bk = r2, s, k
+    keys = np.empty((W, 2), np.intp)
+    order = np.empty(W, np.intp)
+    c = 0
+    for k in range(P):
+        if col[k] >= 0:
+            keys[c, 0], keys[c, 1] = pairs[k, 0], pairs[k, 1]
+            order[col[k]] = c
+            c += 1
+    out = np.empty((S, W))
+    for s in range(S):
+        for c in range(W):
+            out[s, order[c]] = first[s, c]
+    return bs, bk, keys, out
 
 
 @njit(cache=True, nogil=True)
@@ -602,20 +657,6 @@ def obstacle_block(xy, robots, shapes, params, edges, watch, stride):
                 if d < best or (d == best and (s < bs or (s == bs and key < bk))):
                     best, bs, bk = d, s, key
     return best, bs, bk, keys, out
-
-
-@njit(cache=True, nogil=True)
-def pair_distances(xy, pairs):
-    """The distances (S, P) of the pairs (P, 2) at every sample of ``xy`` (S, n, 2), as
-    sqrt(dx² + dy²) (np.hypot costs ~13 ns here: it is a large team's monitor's whole step)."""
-    S, P = xy.shape[0], pairs.shape[0]
-    out = np.empty((S, P))
-    for s in range(S):
-        for k in range(P):
-            i, j = pairs[k, 0], pairs[k, 1]
-            dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
-            out[s, k] = np.sqrt(dx * dx + dy * dy)
-    return out
 
 
 @njit(cache=True, nogil=True)
@@ -1088,8 +1129,7 @@ def warm_up(threads: bool = False) -> None:
     pairs_from_lists(ptr, idx)
     block, pair = np.zeros((2, 2, 2)), np.zeros((1, 2), dtype=np.intp)     # a large team's monitor
     block_travel(block)
-    pair_block(block, pair, 0.1)
-    pair_distances(block, pair)
+    pair_block(block, pair, 0.1, 8)
     obstacle_block(block, pair[:, 0].copy(), shapes, params, edges, 0.1, 32)     # and its obstacles
     episode_block(pair, 2, pair[:, 0].copy(), np.zeros((2, 1)), 0.1, 0.1, 20)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)

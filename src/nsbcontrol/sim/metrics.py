@@ -18,6 +18,9 @@ DENSE_PAIRS_MAX = _kernels.GRID_MIN_PAIRS
 #: Samples per window whose obstacle distances a bound may skip (the paper's run: 16 0.51 ms, 32-128
 #: 0.34-0.39 ms, every sample 3.2 ms).
 OBSTACLE_WINDOW = 32
+#: The same for robot pairs (a block of grid_10000's: 4 samples 3.5 ms, 8-10 3.2 ms, 20 3.5 ms,
+#: against 6.1-7.4 ms measuring every pair at every sample).
+PAIR_WINDOW = 8
 
 
 class _Episodes:
@@ -144,19 +147,20 @@ class SafetyMonitor:
     def _observe_robots(self, t0: float, dt: float, xy: FloatArray, travel: float) -> None:
         """A block's robot pairs: every pair of a small team; of a large one, the pairs that can
         come within reach during the block, from one cell grid at its first sample grown by twice
-        the farthest ``travel`` in it. Either way only the pairs that come close are measured (a
-        small team's (S, P) distances in numpy took 40 % of a batched paper run)."""
+        the farthest ``travel`` in it. Either way only the windows of samples in which a pair can
+        come close are measured (:func:`~nsbcontrol._kernels.pair_block`: a small team's (S, P)
+        distances in numpy took 40 % of a batched paper run, every pair at every sample compiled
+        half a large team's monitor)."""
         reach = max(2 * self.r, self.d or 0.0)
         xy = np.ascontiguousarray(xy, dtype=np.float64)
         pairs, every = self._pairs, self._pairs is not None
         if pairs is None:
             pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)
         closest, pair, t = np.inf, (-1, -1), t0
-        # one compiled pass finds the closest sample and the pairs that may hold anything; only
-        # those are measured as the episodes count them (a pair that holds nothing in a block adds
-        # nothing to them, and ends no episode that its absence would not end)
+        # the pairs watched are all that may hold anything: one that holds nothing in a block adds
+        # nothing to the episodes, and ends no episode that its absence would not end
         watch = max(2 * self.r, self.d - self.tol if self.avoid_robots and self.d is not None else 0.0)
-        at, k, close = _kernels.pair_block(xy, pairs, watch) if pairs.size else (-1, -1, None)
+        at, k, watched, dist = _kernels.pair_block(xy, pairs, watch, PAIR_WINDOW)
         near = np.hypot(*(xy[at, pairs[k, 0]] - xy[at, pairs[k, 1]])) if k >= 0 else np.inf
         if every or near <= reach:      # then the closest pair is among these
             closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
@@ -172,8 +176,7 @@ class SafetyMonitor:
                     closest, pair, t = float(dd[k, 1]), (a, b), t0 + (at + 1) * dt
         if closest < self.min_robot[0]:
             self.min_robot = (closest, pair, t)
-        watched = pairs if close is None else np.ascontiguousarray(pairs[close])
-        self._robot_blocks(t0, dt, watched, _kernels.pair_distances(xy, watched))
+        self._robot_blocks(t0, dt, watched, dist)
 
     def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
         """The robot pairs' contacts and intrusions of a block, from their distances (S, P)."""
