@@ -82,6 +82,55 @@ def test_summary_file_round_trip_and_version(short_run, tmp_path: Path) -> None:
         RunSummary.from_dict(data)
 
 
+def test_summary_as_plain_data_is_dataclasses_asdict() -> None:
+    """to_dict takes the avoidance records without asdict: the same data, in the same order."""
+    from dataclasses import asdict
+
+    from nsbcontrol.files import json_safe
+
+    run = simulate(loads_mission(example_text("circle_100").replace("duration: 60.0", "duration: 6.0")))
+    s = run.summary
+    assert len(s.avoidance) > 64
+    assert json.dumps(s.to_dict()) == json.dumps(json_safe(asdict(s)))
+
+
+def test_json_text_writes_long_lists_a_record_a_line() -> None:
+    """Indented JSON whose long lists of records (dicts, or lists) take a line each: the same data
+    as json's own indented text, NaN and inf as null; a list that is not made of records, or whose
+    records cannot be told apart from their text, indented as json does."""
+    from nsbcontrol.files import RECORDS_PER_LINE, json_safe, json_text
+
+    n = RECORDS_PER_LINE + 1
+    data: dict[str, Any] = {
+        "flat": [{"i": k, "x": float("nan") if k == 3 else k / 7, "s": "a"} for k in range(n)],
+        "rows": [(k, None, float("inf")) for k in range(n)],
+        "empty": [{} for _ in range(n)],
+        "tricky": [{"s": "}, {" if k == 5 else "b"} for k in range(n)],       # the separator in a string
+        "nested": [{"k": k, "in": [{"a": 1}, {"b": 2}]} for k in range(n)],
+        "mixed": [[1], {"a": 1}] * n,
+        "short": [{"k": 1}] * RECORDS_PER_LINE,
+        "deeper": {"list": [[k, k + 1] for k in range(n)]},
+    }
+    text = json_text(data)
+    assert json.loads(text) == json.loads(json.dumps(json_safe(data), indent=2))
+    lines = text.splitlines()
+
+    def one_line(key: str) -> bool:       # the key's records each on a line, after its own
+        at = next(k for k, line in enumerate(lines) if line.lstrip().startswith(f'"{key}": ['))
+        pad = len(lines[at]) - len(lines[at].lstrip())
+        body = lines[at + 1:at + 1 + n]
+        try:
+            records = [json.loads(line.rstrip(",")) for line in body]
+        except json.JSONDecodeError:
+            return False
+        return all(len(line) - len(line.lstrip()) == pad + 2 for line in body) and \
+            lines[at + 1 + n].strip().startswith("]") and len(records) == n
+
+    assert one_line("flat") and one_line("rows") and one_line("empty") and one_line("list")
+    assert not any(one_line(key) for key in ("tricky", "nested", "mixed"))
+    assert lines[lines.index('  "short": [') + 1] == "    {"          # short: as json indents it
+
+
 def test_reached_at_and_stall_episodes_closed_cases() -> None:
     t = np.arange(10) * 0.5
     assert reached_at(t, np.array([0, 0, 1, 0, 1, 1, 1, 1, 1, 1], bool)) == 2.0   # held from t[4]

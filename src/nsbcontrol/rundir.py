@@ -182,6 +182,8 @@ def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: b
            animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
     """Draw a run folder's figures and report.html (``report``), write log.mcap (``mcap``) and
     log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files written."""
+    if not (report or mcap or csv) and animation is None:
+        return []           # reading a large run back for nothing took `nsb run` seconds
     run = RunData.load(folder)
     written: list[Path] = []
     if report:

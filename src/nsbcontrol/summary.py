@@ -9,8 +9,9 @@ pydantic from the dataclasses below, so a file that does not fit says where);
 from __future__ import annotations
 
 import json
+import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -212,7 +213,10 @@ class RunSummary:
     # -- files -----------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """Plain data (what summary.json holds; NaN and inf as None)."""
-        out: dict[str, Any] = json_safe(asdict(self))
+        # asdict copies record by record: a large team's 10⁵ avoidance times, flat, go directly
+        out: dict[str, Any] = json_safe(asdict(replace(self, avoidance=[])))
+        out["avoidance"] = [{**vars(a), "time": a.time if math.isfinite(a.time) else None}
+                            for a in self.avoidance]
         return out
 
     @classmethod
@@ -302,7 +306,14 @@ def summarize(mission: Mission, log: Log, safety: dict[str, Any],
             robot_err = np.fmax(robot_err, np.nan_to_num(per, nan=0.0))
     slow = (np.abs(log.v) < m.stall_speed) & (robot_err > m.stall_error) & ~log.failed
     stalls = stall_episodes(times, slow, m.stall_time)
-    avoid = log.active.time_by_task(mission.timing.control_period)
+    robot, source, index, spent = log.active.task_times(mission.timing.control_period)
+    # the times are a few multiples of the period: Python's round once for each, and columns made
+    # lists at once (a large team's summary holds 10⁵ of these records)
+    values, which = np.unique(spent, return_inverse=True)
+    spent = np.array([round(v, 6) for v in values.tolist()])[which]
+    poses = start.round(6)
+    initial = poses.tolist() if np.isfinite(poses).all() else \
+        [[v if np.isfinite(v) else None for v in row] for row in poses.tolist()]
 
     def last(x: NDArray[np.float64]) -> float | None:
         return float(x[-1]) if len(x) and np.isfinite(x[-1]) else None
@@ -310,14 +321,14 @@ def summarize(mission: Mission, log: Log, safety: dict[str, Any],
     return RunSummary.from_dict({
         "mission": mission.name, "seed": mission.seed, "nsbcontrol": _version(),
         "duration": mission.duration, "robots": mission.robots.count, "model": model,
-        "initial_poses": [[None if not np.isfinite(v) else float(v) for v in row] for row in start.round(6)],
+        "initial_poses": initial,
         "phases": [asdict(p) for p in phases],
         **safety,
         "stalls": {"count": len(stalls), "episodes": [asdict(s) for s in stalls]},
         "saturations": {"v": int(log.saturated_v.sum()), "omega": int(log.saturated_omega.sum()),
                         "samples": int(log.saturated_v.size)},
-        "avoidance": [{"robot": r, "source": s, "index": i, "time": round(v, 6)}
-                      for (r, s, i), v in sorted(avoid.items())],
+        "avoidance": [{"robot": r, "source": s, "index": i, "time": v} for r, s, i, v in
+                      zip(robot.tolist(), source.tolist(), index.tolist(), spent.tolist(), strict=True)],
         "failed": sorted(failed),
         "final_errors": {name: last(err) for name, err in conv.items()},
         "final_robot_errors": {name: _final_robot_errors(lv, log.truth) for name, lv in goals.items()

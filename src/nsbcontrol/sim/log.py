@@ -198,15 +198,16 @@ class ActiveRecords:
         cols["step"] = cols["step"] - lo
         return ActiveRecords(max(hi - lo, 0), self.n, cols)
 
-    def time_by_task(self, period: float) -> dict[tuple[int, str, int], float]:
-        """How long (s) each (robot, source, index) had an active task, at ``period`` s a step."""
+    def task_times(self, period: float) -> tuple[NDArray[np.int64], NDArray[np.str_], NDArray[np.int64],
+                                                 NDArray[np.float64]]:
+        """How long (s) each (robot, source, index) had an active task, at ``period`` s a step, as
+        columns (robot, source, index, time) ascending by (robot, source, index)."""
         c = self.columns
-        if not len(c["step"]):
-            return {}
-        span = int(c["index"].max()) + 1
+        span = int(c["index"].max()) + 1 if len(c["index"]) else 1
         keys, counts = np.unique((c["robot"] * 2 + c["source"]) * span + c["index"], return_counts=True)
-        return {(int(key // span // 2), _SOURCES[int(key // span % 2)], int(key % span)): float(k) * period
-                for key, k in zip(keys, counts, strict=True)}
+        keys = keys.astype(np.int64)
+        return (keys // span // 2, np.array(_SOURCES)[keys // span % 2], keys % span,
+                counts.astype(np.float64) * period)
 
     def any_of(self, source: str) -> NDArray[np.bool_]:
         """(steps, n): robot i had an active task on ``source`` ("obstacle" or "robot") at step j."""
