@@ -531,7 +531,7 @@ def pair_block(xy, pairs, watch, stride):
     S, P, n = xy.shape[0], pairs.shape[0], xy.shape[1]
     reach = np.empty(n)
     col = np.full(P, -1, np.intp)       # the pair's column in the order first watched
-    first = np.empty((S, P))
+    stash = np.empty((S, P))            # the watched pairs' distances, by that column
     W = 0
     best, bs, bk = np.inf, -1, -1
     for a in range(0, S, stride):       # a window's samples stay in cache
@@ -554,17 +554,17 @@ def pair_block(xy, pairs, watch, stride):
                     c = col[k] = W
                     W += 1
                     for s in range(a):
-                        first[s, c] = np.inf
+                        stash[s, c] = np.inf
                 q = np.inf
                 for s in range(a, b):
                     dx, dy = xy[s, i, 0] - xy[s, j, 0], xy[s, i, 1] - xy[s, j, 1]
                     r2 = dx * dx + dy * dy
                     q = min(q, r2)
-                    first[s, c] = np.sqrt(r2)
+                    stash[s, c] = np.sqrt(r2)
             else:
                 if c >= 0:
                     for s in range(a, b):
-                        first[s, c] = np.inf
+                        stash[s, c] = np.inf
                 if low > 0.0 and low * low > best:    # cannot come as close as the closest so far
                     continue
                 q = np.inf
@@ -588,7 +588,7 @@ def pair_block(xy, pairs, watch, stride):
     out = np.empty((S, W))
     for s in range(S):
         for c in range(W):
-            out[s, order[c]] = first[s, c]
+            out[s, order[c]] = stash[s, c]
     return bs, bk, keys, out
 
 
