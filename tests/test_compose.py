@@ -133,6 +133,16 @@ def test_the_banded_cell_sort_of_a_large_team_finds_the_kd_trees_pairs(layout: s
     fast = ObstacleAvoidance(obstacles, safety_distance=r, avoid_robots=True).level(p, 0.0, w).output
     numpy = ObstacleAvoidance(obstacles, safety_distance=r, avoid_robots=True, compiled=False)
     np.testing.assert_allclose(fast, numpy.level(p, 0.0, w).output, rtol=0, atol=1e-12)
+    # the fused fold of nsb_velocity (its obstacle level nesting in cell order from CELL_ORDER_MIN
+    # robots on) against the composition of the numpy path, over a barycenter's velocity
+    assert n >= kernels.CELL_ORDER_MIN
+    below = [Barycenter((2.0, 3.0), gain=0.7)]
+    fold = nsb_velocity([ObstacleAvoidance(obstacles, safety_distance=r, avoid_robots=True), *below], p)
+    ref = compose([numpy, *below], p).velocity
+    assert np.abs(fold - np.mean(fold, axis=0)).max() > 0.1         # the avoidance acted
+    # the barycenter's mean is summed in order by the fold, pairwise by numpy: its rounding grows
+    # with the positions (1.4 km wide rows)
+    np.testing.assert_allclose(fold, ref, rtol=0, atol=1e-13 * max(10.0, float(np.abs(p).max())))
 
 
 def test_contributions_sum_to_velocity() -> None:

@@ -351,6 +351,9 @@ def _sorted_cells(p, r):
 #: From this many robots on, the dense grid's counting sort goes by bands of rows
 #: (:func:`_band_sort`); below, its cells fit in cache and one pass is faster.
 BAND_MIN = 32768
+#: From this many robots on, the obstacle level keeps its velocities in cell order as it nests
+#: (:func:`_avoid_in_place`): below, they fit in cache and the copies cost more than they save.
+CELL_ORDER_MIN = 32768
 #: Cells in a band (whole rows), and the chunks of robots the first pass splits among threads.
 BAND_CELLS, BAND_CHUNKS = 8192, 16
 
@@ -926,6 +929,15 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
     else:
         order, sp, keys, head, dense, ncx, most = _NO_SLOTS, p, _NO_KEYS, _NO_SLOTS, False, 0, 0
     cap = m + 9 * most          # a vehicle's candidates: the obstacles and its 9 cells' robots
+    # a large team's w, read and written vehicle by vehicle in cell order, in cell order too: in
+    # robot order every vehicle waited on memory (10⁵ robots: the level 7.7 -> 6.4-6.7 ms)
+    cell = avoid_robots and n >= CELL_ORDER_MIN
+    if cell:
+        ws = np.empty((n, 2))
+        for s in prange(n):
+            ws[s, 0], ws[s, 1] = w[order[s], 0], w[order[s], 1]
+    else:
+        ws = w
     chunks = min(NEST_CHUNKS, max(1, n // NEST_CHUNK_MIN))
     for c in prange(chunks):
         cand = np.empty((cap, 4))       # distance, tie key (exact in a float), r̂x, r̂y
@@ -974,15 +986,19 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     for col in range(4):
                         cand[b, col], cand[b - 1, col] = cand[b - 1, col], cand[b, col]
                     b -= 1
+            row = s if cell else i
             for q in range(cnt - 1, -1, -1):    # farthest first, as _nest_into
                 nx, ny = cand[q, 2], cand[q, 3]
-                radial = w[i, 0] * nx + w[i, 1] * ny
+                radial = ws[row, 0] * nx + ws[row, 1] * ny
                 err = d - cand[q, 0]
                 if advancing and radial >= lam * err:
                     continue
                 gap = speed * err - radial
-                w[i, 0] += gap * nx
-                w[i, 1] += gap * ny
+                ws[row, 0] += gap * nx
+                ws[row, 1] += gap * ny
+    if cell:
+        for s in prange(n):
+            w[order[s], 0], w[order[s], 1] = ws[s, 0], ws[s, 1]
 
 
 _NO_SLOTS = np.zeros(0, dtype=np.intp)
