@@ -929,8 +929,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
     else:
         order, sp, keys, head, dense, ncx, most = _NO_SLOTS, p, _NO_KEYS, _NO_SLOTS, False, 0, 0
     cap = m + 9 * most          # a vehicle's candidates: the obstacles and its 9 cells' robots
-    # a large team's w, read and written vehicle by vehicle in cell order, in cell order too: in
-    # robot order every vehicle waited on memory (10⁵ robots: the level 7.7 -> 6.4-6.7 ms)
+    # a large team's velocities in the cell order its vehicles are visited in: in robot order
+    # every vehicle's read and write waited on memory (10⁵ robots: the level 7.7 -> 6.4-6.7 ms)
     cell = avoid_robots and n >= CELL_ORDER_MIN
     if cell:
         ws = np.empty((n, 2))
