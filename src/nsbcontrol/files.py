@@ -7,6 +7,7 @@ import math
 import os
 import tempfile
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,14 +30,16 @@ def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> None:
         raise
 
 
-def json_safe(value: Any) -> Any:
-    """NaN and inf become null (JSON has neither); tuples become lists."""
+def json_safe(value: Any, aside: Callable[[list[Any] | tuple[Any, ...]], Any] | None = None) -> Any:
+    """NaN and inf become null (JSON has neither); tuples become lists. ``aside`` may take a list
+    in place of this walk: what it returns, when not None, stands for the list."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v, aside) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
+        taken = aside(value) if aside is not None else None
+        return [json_safe(v, aside) for v in value] if taken is None else taken
     return value
 
 
@@ -51,20 +54,14 @@ def json_text(data: Any) -> str:
     held: dict[str, str] = {}
     token = f"records-{uuid.uuid4().hex}-"
 
-    def hold(value: Any) -> Any:            # json_safe, setting the long lists of records aside
-        if isinstance(value, float):
-            return value if math.isfinite(value) else None
-        if isinstance(value, dict):
-            return {k: hold(v) for k, v in value.items()}
-        if isinstance(value, list | tuple):
-            lines = _records(value) if len(value) > RECORDS_PER_LINE else None
-            if lines is None:
-                return [hold(v) for v in value]
-            held[key := f"{token}{len(held)}"] = lines
-            return key
-        return value
+    def hold(rows: list[Any] | tuple[Any, ...]) -> str | None:     # a long list of records
+        lines = _records(rows) if len(rows) > RECORDS_PER_LINE else None
+        if lines is None:
+            return None
+        held[key := f"{token}{len(held)}"] = lines
+        return key
 
-    text = json.dumps(hold(data), indent=2)
+    text = json.dumps(json_safe(data, hold), indent=2)
     for key, lines in held.items():
         at = text.index(f'"{key}"')
         line = text[text.rfind("\n", 0, at) + 1:at]
