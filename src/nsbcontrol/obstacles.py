@@ -34,6 +34,7 @@ from .registry import register_obstacle
 from .spec import XY, Positive, Strict
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 _TINY = 1e-12
 _PLUS_X = np.array([1.0, 0.0])
@@ -79,7 +80,7 @@ def _unit_or(vec: FloatArray, norm: FloatArray, fallback: FloatArray) -> FloatAr
 
 
 def _closest_on_segments(p: FloatArray, a: FloatArray, b: FloatArray) -> tuple[
-        FloatArray, FloatArray, FloatArray]:
+        FloatArray, FloatArray, IntArray]:
     """For points p (k, 2) and segments a→b (e, 2): closest points (k, e, 2), distances (k, e), and
     the index of the closest segment per point (k,)."""
     ab = b - a                                           # (e, 2)
@@ -115,7 +116,7 @@ class _Chain(Obstacle):
     def vertices(self) -> FloatArray:
         return self._pts
 
-    def _boundary(self, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _boundary(self, p: FloatArray) -> tuple[FloatArray, FloatArray, IntArray]:
         """Closest boundary point (k, 2), its distance (k,) and the closest edge (k,)."""
         c, d, idx = _closest_on_segments(p, self._a, self._b)
         rows = np.arange(len(p))

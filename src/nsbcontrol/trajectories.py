@@ -167,7 +167,7 @@ def circle(center: XY, radius: float, period: float, phase: float = 0.0, clockwi
 
     def rate(t: float) -> FloatArray:
         a = phase + w * (t - t0)
-        return radius * w * np.array([-np.sin(a), np.cos(a)])
+        return np.asarray(radius * w * np.array([-np.sin(a), np.cos(a)]))
 
     return r, rate
 
@@ -182,7 +182,7 @@ def lemniscate(center: XY, size: float, period: float, t0: float = 0.0) -> Refer
 
     def rate(t: float) -> FloatArray:
         a = w * (t - t0)
-        return size * w * np.array([np.cos(a), np.cos(2.0 * a)])
+        return np.asarray(size * w * np.array([np.cos(a), np.cos(2.0 * a)]))
 
     return r, rate
 
