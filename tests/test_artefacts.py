@@ -67,6 +67,33 @@ def test_log_table_round_trips_through_one_schema(short_run) -> None:  # type: i
     np.testing.assert_allclose(lv.error, np.sqrt(np.nansum(lv.robot_error ** 2, axis=1)), rtol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.int32, np.int64, np.int8, np.bool_])
+def test_arrow_arrays_from_buffers_equal_pyarrows_own(dtype: type) -> None:
+    """The log's columns made from their buffers equal ``pa.array`` of the same values: with and
+    without nulls, of lengths that do not fill the last byte of a bitmap, from a strided view."""
+    import pyarrow as pa
+
+    from nsbcontrol.sim.log import arrow_array, arrow_strings
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 7, 8, 9, 1001):
+        raw = rng.normal(size=2 * n) * 50
+        values = (raw > 0 if dtype is np.bool_ else raw.astype(dtype))[::2]     # not contiguous
+        nulls = rng.random(n) < 0.3
+        if dtype is np.float64:
+            values[nulls] = np.nan
+        for mask in (None, nulls):
+            ours, theirs = arrow_array(values, mask), pa.array(values, mask=mask)
+            assert ours.type == theirs.type and ours.null_count == theirs.null_count
+            assert ours.is_null().equals(theirs.is_null())
+            # the values, nulls filled alike (NaN equal to NaN, which Array.equals does not take)
+            fill = False if dtype is np.bool_ else 0
+            np.testing.assert_array_equal(ours.fill_null(fill).to_numpy(zero_copy_only=False),
+                                          theirs.fill_null(fill).to_numpy(zero_copy_only=False))
+    words = ["obstacle", "robot", "", "σ̃ λ"]
+    assert arrow_strings(words).equals(pa.array(words, pa.string()))
+
+
 def test_summary_file_round_trip_and_version(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     s = short_run.summary
     path = tmp_path / "summary.json"

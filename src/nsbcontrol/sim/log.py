@@ -41,6 +41,36 @@ SCHEMA_KEY = b"nsbcontrol.log_schema"
 LOG_SCHEMA_VERSION = "2"
 
 
+def arrow_array(values: NDArray[Any], nulls: NDArray[np.bool_] | None = None) -> Any:
+    """``pa.array(values, mask=nulls)`` for a 1-D numeric or boolean array, made from its buffers:
+    ``pa.array`` asks pandas whether ``values`` are pandas', and importing pandas for that cost
+    ``nsb run --no-report`` 0.16 s of its 1.3 s."""
+    import pyarrow as pa
+
+    v = np.ascontiguousarray(values)
+    kind: Any
+    data: Any
+    if v.dtype == np.bool_:
+        kind, data = pa.bool_(), np.packbits(v, bitorder="little")    # Arrow's booleans are bits
+    else:
+        kind, data = pa.from_numpy_dtype(v.dtype), v
+    missing = 0 if nulls is None else int(np.count_nonzero(nulls))
+    bits: Any = None if missing == 0 else np.packbits(~np.asarray(nulls), bitorder="little")
+    valid = None if bits is None else pa.py_buffer(bits)
+    return pa.Array.from_buffers(kind, len(v), [valid, pa.py_buffer(data)], null_count=missing)
+
+
+def arrow_strings(words: list[str]) -> Any:
+    """``pa.array(words, pa.string())`` made from its buffers (as :func:`arrow_array`)."""
+    import pyarrow as pa
+
+    encoded = [w.encode("utf-8") for w in words]
+    offsets: Any = np.zeros(len(encoded) + 1, dtype=np.int32)
+    np.cumsum([len(e) for e in encoded], out=offsets[1:])
+    return pa.Array.from_buffers(pa.string(), len(encoded),
+                                 [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))], null_count=0)
+
+
 class Column(NamedTuple):
     """A column of log.parquet: its name, whether it varies per robot or only per step, its unit."""
 
@@ -222,11 +252,11 @@ class ActiveRecords:
         import pyarrow as pa
 
         c = self.columns
-        names = pa.array(list(_SOURCES), pa.string()).take(c["source"].astype(np.int64))
+        names = arrow_strings(list(_SOURCES)).take(arrow_array(c["source"].astype(np.int64)))
         struct = pa.StructArray.from_arrays(
-            [names, pa.array(c["index"].astype(np.int32)), pa.array(c["distance"]),
-             pa.array(c["order"].astype(np.int32))], names=["source", "index", "distance", "order"])
-        offsets: Any = pa.array(self._cells().astype(np.int32))
+            [names, arrow_array(c["index"].astype(np.int32)), arrow_array(c["distance"]),
+             arrow_array(c["order"].astype(np.int32))], names=["source", "index", "distance", "order"])
+        offsets: Any = arrow_array(self._cells().astype(np.int32))
         return pa.ListArray.from_arrays(offsets, struct)
 
     @classmethod
@@ -436,8 +466,8 @@ class Log:
                 v = np.asarray(data[col.name]).reshape(-1)
             else:
                 v = np.repeat(np.asarray(data[col.name]), n)
-            arrays[col.name] = pa.array(v, mask=np.isnan(v)) if v.dtype.kind == "f" else pa.array(v)
-        table = pa.table(arrays)
+            arrays[col.name] = arrow_array(v, np.isnan(v) if v.dtype.kind == "f" else None)
+        table = pa.Table.from_arrays(list(arrays.values()), names=list(arrays))
         table = table.append_column("active_obstacles", self.active.list_array())
         return table.replace_schema_metadata({
             TRUTH_KEY: "true" if self.truth else "false", LEVELS_KEY: json.dumps(meta),
