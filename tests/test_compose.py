@@ -451,8 +451,14 @@ def _layouts(rng: np.random.Generator) -> list[tuple[str, np.ndarray, float]]:
     heap = np.vstack([rng.uniform(0, 0.02, (60, 2)), rng.uniform(0, 2, (100, 2))])   # 60 in a cell
     wide = rng.uniform(0, 1.0, (80, 2))
     wide[0] = [-9e8, 5e8]                              # 1e9 m across, cells of d capped at 2^24
+    # teams of several chunks (a pair across a chunk's start is measured from the later chunk),
+    # on the dense grid and on the searched keys of one too spread for it
+    chunked = rng.uniform(0, 0.25 * np.sqrt(3000), (3000, 2))
+    chunked_spread = rng.uniform(-1e4, 1e4, (3000, 2))
+    chunked_spread[:2000] = rng.uniform(0, 10.0, (2000, 2))
     return [("crowd", crowd, d), ("spread", spread, d), ("heap", heap, d), ("wide", wide, d),
-            ("tiny d", rng.uniform(0, 1, (50, 2)), 1e-9)]
+            ("tiny d", rng.uniform(0, 1, (50, 2)), 1e-9), ("chunks", chunked, d),
+            ("chunks spread", chunked_spread, d)]
 
 
 @pytest.mark.parametrize("threads", [False, True])

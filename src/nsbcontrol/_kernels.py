@@ -907,9 +907,21 @@ NEST_CHUNKS, NEST_CHUNK_MIN = 64, 512
 
 
 @njit(nogil=True, inline="always")
+def _ring(keys, head, dense, ncx, first, stop):
+    """How many slots past its own a robot of slots ``first:stop`` may find a neighbour forward
+    (the end of the run of the row above): the ring of waiting halves holds that many."""
+    most = 1
+    for s in range(first, stop):
+        top = head[keys[s] + ncx + 2] if dense else np.searchsorted(keys, keys[s] + ncx + 2)
+        most = max(most, top - s)
+    return most
+
+
+@njit(nogil=True, inline="always")
 def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
     """The obstacle level of eq. (6) on ``w`` (n, 2) in place, its candidates not kept: each
-    vehicle's candidates found into its chunk's buffer, sorted and nested at once. The same
+    vehicle's candidates found into its chunk's buffer (its robot pairs measured once, by the
+    robot sorted first), sorted and nested at once. The same
     candidates, order and arithmetic as :func:`_candidates` then :func:`_nest_into`, so the same
     bits, without their (c, 5) and (c, 3) arrays or a counting pass (``nsb_velocity`` at 10⁵
     robots allocated 8 MB a call for them).
@@ -938,10 +950,20 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
             ws[s, 0], ws[s, 1] = w[order[s], 0], w[order[s], 1]
     else:
         ws = w
+    back = 5 * most             # the robots of a cell's left, own and lower 3 cells sorted before
     chunks = min(NEST_CHUNKS, max(1, n // NEST_CHUNK_MIN))
     for c in prange(chunks):
+        first, stop = c * n // chunks, (c + 1) * n // chunks
         cand = np.empty((cap, 4))       # distance, tie key (exact in a float), r̂x, r̂y
-        for s in range(c * n // chunks, (c + 1) * n // chunks):
+        # Each pair of robots is measured once, by the robot sorted first, which looks only
+        # forward (the rest of its row's run, the run of the row above); the other robot's half,
+        # negated (the same bits as measured from there), waits in a ring of slots for its turn.
+        # A pair across the chunk's start is measured from this side. Half the distances:
+        # nsb_velocity at 10⁵ robots 4.9-6.6 -> 4.1-4.2 ms, 10⁶ 57 -> 49 ms, 2000 65 -> 59 µs.
+        ring = _ring(keys, head, dense, ncx, first, stop) if avoid_robots else 1
+        pend = np.empty((ring, back, 4))
+        waiting = np.zeros(ring, np.intp)
+        for s in range(first, stop):
             i = order[s] if avoid_robots else s
             cnt = 0
             px, py = sp[s, 0], sp[s, 1]
@@ -955,18 +977,50 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
                     cnt += 1
             if avoid_robots:
-                # _vehicles' robot loop over _near's row runs, both written out again: inlined
-                # helpers for them measured slower (the loop 1.7-2 µs a call at 200 robots, a
-                # helper returning a row's run made the neighbour search 4x slower)
-                for row in range(-1, 2):
-                    key = keys[s] + row * ncx
-                    if dense:
-                        lo, hi = head[key - 1], head[key + 2]
+                key = keys[s]
+                r = s % ring
+                for e in range(waiting[r]):
+                    cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = (
+                        pend[r, e, 0], pend[r, e, 1], pend[r, e, 2], pend[r, e, 3])
+                    cnt += 1
+                waiting[r] = 0
+                # the cells' first slots written out: through a helper, the level took 1.7x as long
+                if dense:
+                    below, own, rest = head[key - ncx - 1], head[key - 1], head[key + 2]
+                    above, top = head[key + ncx - 1], head[key + ncx + 2]
+                else:
+                    below, own = np.searchsorted(keys, key - ncx - 1), np.searchsorted(keys, key - 1)
+                    rest = np.searchsorted(keys, key + 2)
+                    above, top = np.searchsorted(keys, key + ncx - 1), np.searchsorted(keys, key + ncx + 2)
+                if below < first:   # robots sorted before the chunk: the row below, then its own row
+                    for run in range(2):
+                        if run == 0:
+                            upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
+                            lo, hi = below, min(first, upto)
+                        else:
+                            lo, hi = own, first
+                        for q in range(lo, hi):
+                            dx, dy = px - sp[q, 0], py - sp[q, 1]
+                            q2 = dx * dx + dy * dy
+                            if q2 > d2:
+                                continue
+                            sig = np.sqrt(q2)
+                            if sig < d:
+                                j = order[q]
+                                if sig > 1e-12:
+                                    nx, ny = dx / sig, dy / sig
+                                else:
+                                    nx, ny = (-1.0 if i < j else 1.0), 0.0
+                                cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
+                                cnt += 1
+                # forward: the rest of its row's run, then the run of the row above (written out,
+                # not a helper: a helper returning a row's run made the search 4x slower)
+                for run in range(2):
+                    if run == 0:
+                        lo, hi = s + 1, rest
                     else:
-                        lo, hi = np.searchsorted(keys, key - 1), np.searchsorted(keys, key + 2)
+                        lo, hi = above, top
                     for q in range(lo, hi):
-                        if q == s:
-                            continue
                         dx, dy = px - sp[q, 0], py - sp[q, 1]
                         q2 = dx * dx + dy * dy
                         if q2 > d2:
@@ -980,6 +1034,12 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                                 nx, ny = (-1.0 if i < j else 1.0), 0.0
                             cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
                             cnt += 1
+                            if q < stop:
+                                rq = q % ring
+                                e = waiting[rq]
+                                pend[rq, e, 0], pend[rq, e, 1], pend[rq, e, 2], pend[rq, e, 3] = (
+                                    sig, m + i, -nx, -ny)
+                                waiting[rq] = e + 1
             for a in range(1, cnt):         # by (distance, tie key), as _vehicles sorts
                 b = a
                 while b > 0 and _before(cand[b, 0], cand[b, 1], cand[b - 1, 0], cand[b - 1, 1]):
