@@ -992,34 +992,21 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     below, own = np.searchsorted(keys, key - ncx - 1), np.searchsorted(keys, key - 1)
                     rest = np.searchsorted(keys, key + 2)
                     above, top = np.searchsorted(keys, key + ncx - 1), np.searchsorted(keys, key + ncx + 2)
-                if below < first:   # robots sorted before the chunk: the row below, then its own row
-                    for run in range(2):
-                        if run == 0:
-                            upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
-                            lo, hi = below, min(first, upto)
-                        else:
-                            lo, hi = own, first
-                        for q in range(lo, hi):
-                            dx, dy = px - sp[q, 0], py - sp[q, 1]
-                            q2 = dx * dx + dy * dy
-                            if q2 > d2:
-                                continue
-                            sig = np.sqrt(q2)
-                            if sig < d:
-                                j = order[q]
-                                if sig > 1e-12:
-                                    nx, ny = dx / sig, dy / sig
-                                else:
-                                    nx, ny = (-1.0 if i < j else 1.0), 0.0
-                                cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
-                                cnt += 1
-                # forward: the rest of its row's run, then the run of the row above (written out,
-                # not a helper: a helper returning a row's run made the search 4x slower)
-                for run in range(2):
+                # the runs a robot looks along: forward, the rest of its row's run and the run
+                # of the row above; back past the chunk's start, the row below and its own row
+                # (runs written out, not a helper: a helper returning a row's run made the
+                # search 4x slower)
+                back_runs = 2 if below < first else 0
+                for run in range(-back_runs, 2):
                     if run == 0:
                         lo, hi = s + 1, rest
-                    else:
+                    elif run == 1:
                         lo, hi = above, top
+                    elif run == -2:
+                        upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
+                        lo, hi = below, min(first, upto)
+                    else:
+                        lo, hi = own, first
                     for q in range(lo, hi):
                         dx, dy = px - sp[q, 0], py - sp[q, 1]
                         q2 = dx * dx + dy * dy
@@ -1034,7 +1021,7 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                                 nx, ny = (-1.0 if i < j else 1.0), 0.0
                             cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
                             cnt += 1
-                            if q < stop:
+                            if run >= 0 and q < stop:   # the other robot's half, for its turn
                                 rq = q % ring
                                 e = waiting[rq]
                                 pend[rq, e, 0], pend[rq, e, 1], pend[rq, e, 2], pend[rq, e, 3] = (
