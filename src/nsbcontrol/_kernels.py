@@ -920,11 +920,10 @@ def _ring(keys, head, dense, ncx, first, stop):
 @njit(nogil=True, inline="always")
 def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
     """The obstacle level of eq. (6) on ``w`` (n, 2) in place, its candidates not kept: each
-    vehicle's candidates found into its chunk's buffer (its robot pairs measured once, by the
-    robot sorted first), sorted and nested at once. The same
-    candidates, order and arithmetic as :func:`_candidates` then :func:`_nest_into`, so the same
-    bits, without their (c, 5) and (c, 3) arrays or a counting pass (``nsb_velocity`` at 10⁵
-    robots allocated 8 MB a call for them).
+    vehicle's candidates found into its chunk's buffer (a pair of robots measured once, by the
+    robot sorted first), sorted and nested at once. The same candidates, order and arithmetic as
+    :func:`_candidates` then :func:`_nest_into`, so the same bits, without their (c, 5) and (c, 3)
+    arrays or a counting pass (``nsb_velocity`` at 10⁵ robots allocated 8 MB a call for them).
 
     Robot neighbours come straight off the cell grid of :func:`_sorted_cells`, the vehicles
     visited in cell order, with no lists: against lists then nesting, 11.7 -> 7.4 µs at 200
