@@ -959,6 +959,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         # negated (the same bits as measured from there), waits in a ring of slots for its turn.
         # A pair across the chunk's start is measured from this side. Half the distances:
         # nsb_velocity at 10⁵ robots 4.9-6.6 -> 4.1-4.2 ms, 10⁶ 57 -> 49 ms, 2000 65 -> 59 µs.
+        # from a helper: the same max loop written out in this prange body gave other results on
+        # threads (and crashed), as if numba had shared one of its variables between chunks
         ring = _ring(keys, head, dense, ncx, first, stop) if avoid_robots else 1
         pend = np.empty((ring, back, 4))
         waiting = np.zeros(ring, np.intp)
