@@ -960,10 +960,13 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         # A pair across the chunk's start is measured from this side. Half the distances:
         # nsb_velocity at 10⁵ robots 4.9-6.6 -> 4.1-4.2 ms, 10⁶ 57 -> 49 ms, 2000 65 -> 59 µs.
         # from a helper: the same max loop written out in this prange body gave other results on
-        # threads (and crashed), as if numba had shared one of its variables between chunks
+        # threads (and crashed): numba shared between chunks a variable of the body it could not
+        # see written before it was read
         ring = _ring(keys, head, dense, ncx, first, stop) if avoid_robots else 1
         pend = np.empty((ring, back, 4))
         waiting = np.zeros(ring, np.intp)
+        # robots whose lower row reaches back before the chunk: a first run of its slots
+        behind = first > 0
         for s in range(first, stop):
             i = order[s] if avoid_robots else s
             cnt = 0
@@ -987,18 +990,22 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                 waiting[r] = 0
                 # the cells' first slots written out: through a helper, the level took 1.7x as long
                 if dense:
-                    below, own, rest = head[key - ncx - 1], head[key - 1], head[key + 2]
-                    above, top = head[key + ncx - 1], head[key + ncx + 2]
+                    rest, above, top = head[key + 2], head[key + ncx - 1], head[key + ncx + 2]
                 else:
-                    below, own = np.searchsorted(keys, key - ncx - 1), np.searchsorted(keys, key - 1)
                     rest = np.searchsorted(keys, key + 2)
                     above, top = np.searchsorted(keys, key + ncx - 1), np.searchsorted(keys, key + ncx + 2)
+                # the slots only grow: once a lower row starts in the chunk, all later ones do
+                # (below is set on every path: numba shares between chunks a variable it might
+                # read before this chunk wrote it)
+                below = first
+                if behind:
+                    below = head[key - ncx - 1] if dense else np.searchsorted(keys, key - ncx - 1)
+                    behind = below < first
                 # the runs a robot looks along: forward, the rest of its row's run and the run
                 # of the row above; back past the chunk's start, the row below and its own row
                 # (runs written out, not a helper: a helper returning a row's run made the
                 # search 4x slower)
-                back_runs = 2 if below < first else 0
-                for run in range(-back_runs, 2):
+                for run in range(-2 if behind else 0, 2):
                     if run == 0:
                         lo, hi = s + 1, rest
                     elif run == 1:
@@ -1007,7 +1014,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                         upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
                         lo, hi = below, min(first, upto)
                     else:
-                        lo, hi = own, first
+                        lo = head[key - 1] if dense else np.searchsorted(keys, key - 1)
+                        hi = first
                     for q in range(lo, hi):
                         dx, dy = px - sp[q, 0], py - sp[q, 1]
                         q2 = dx * dx + dy * dy

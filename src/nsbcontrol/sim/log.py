@@ -47,17 +47,20 @@ def arrow_array(values: NDArray[Any], nulls: NDArray[np.bool_] | None = None) ->
     ``nsb run --no-report`` 0.16 s of its 1.3 s."""
     import pyarrow as pa
 
-    v = np.ascontiguousarray(values)
-    kind: Any
-    data: Any
-    if v.dtype == np.bool_:
-        kind, data = pa.bool_(), np.packbits(v, bitorder="little")    # Arrow's booleans are bits
-    else:
-        kind, data = pa.from_numpy_dtype(v.dtype), v
+    v: Any = np.ascontiguousarray(values)
     missing = 0 if nulls is None else int(np.count_nonzero(nulls))
-    bits: Any = None if missing == 0 else np.packbits(~np.asarray(nulls), bitorder="little")
-    valid = None if bits is None else pa.py_buffer(bits)
-    return pa.Array.from_buffers(kind, len(v), [valid, pa.py_buffer(data)], null_count=missing)
+    buffers = [None if missing == 0 else _bits(~np.asarray(nulls)),      # validity: set when valid
+               _bits(v) if v.dtype == np.bool_ else pa.py_buffer(v)]    # Arrow's booleans are bits
+    kind = pa.bool_() if v.dtype == np.bool_ else pa.from_numpy_dtype(v.dtype)
+    return pa.Array.from_buffers(kind, len(v), buffers, null_count=missing)
+
+
+def _bits(flags: NDArray[np.bool_]) -> Any:
+    """An Arrow bitmap of ``flags``: bit k of byte k // 8 is flag k."""
+    import pyarrow as pa
+
+    packed: Any = np.packbits(flags, bitorder="little")
+    return pa.py_buffer(packed)
 
 
 def arrow_strings(words: list[str]) -> Any:
