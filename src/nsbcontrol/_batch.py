@@ -625,9 +625,10 @@ def _run(r, inputs, outputs, state, j0, j1):
         if robots[s] != 0 and n >= grid_min:
             nbr_ptr, nbr_idx = _neighbours_serial(p, d)
             all_pairs = False
-        w, ints, flts = _fold_with(p, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam, speed,
-                                   advancing, shapes, params, edges, robots[s] != 0, nbr_ptr, nbr_idx,
-                                   all_pairs, False, True)
+        w = np.empty((n, 2))
+        _, ints, flts = _fold_with(p, w, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam,
+                                   speed, advancing, shapes, params, edges, robots[s] != 0, nbr_ptr,
+                                   nbr_idx, all_pairs, False, True)
         oa_level = -1
         for L in range(top, L_count):
             if codes[s, L] == FOLD_AVOID:

@@ -324,7 +324,8 @@ def _sorted_cells(p, r):
         head = np.zeros(cells + 1, np.intp)
         for i in range(n):
             head[key[i] + 1] += 1
-            most = max(most, head[key[i] + 1])
+        for c in range(cells):      # a pass of its own over the counts: 0.1 µs less at 200 robots
+            most = max(most, head[c + 1])
         for c in range(cells):
             head[c + 1] += head[c]
         fill = head[:-1].copy()
@@ -908,13 +909,47 @@ NEST_CHUNKS, NEST_CHUNK_MIN = 64, 512
 
 @njit(nogil=True, inline="always")
 def _ring(keys, head, dense, ncx, first, stop):
-    """How many slots past its own a robot of slots ``first:stop`` may find a neighbour forward
-    (the end of the run of the row above): the ring of waiting halves holds that many."""
+    """The size of the ring of waiting halves for slots ``first:stop``: a power of two (a slot's
+    place is a mask, not a division) of at least how many slots past its own a robot may find a
+    neighbour forward (the end of the run of the row above)."""
     most = 1
     for s in range(first, stop):
         top = head[keys[s] + ncx + 2] if dense else np.searchsorted(keys, keys[s] + ncx + 2)
         most = max(most, top - s)
-    return most
+    ring = 1
+    while ring < most:
+        ring *= 2
+    return ring
+
+
+@njit(nogil=True, inline="always")
+def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo, hi, forward, stop):
+    """The robots of slots ``lo:hi`` within ``d`` of robot ``i`` at (``px``, ``py``) added to its
+    candidates ``cand`` from row ``cnt`` on; returns the new count. ``forward``: the other robots'
+    halves wait in the ``ring`` for their turn (those of the chunk, before ``stop``).
+
+    One call a run (rather than a loop over the runs choosing each run's bounds): the robot's
+    loop keeps its values in registers, 7.6 -> 7.3 µs at 200 robots."""
+    for q in range(lo, hi):
+        dx, dy = px - sp[q, 0], py - sp[q, 1]
+        q2 = dx * dx + dy * dy
+        if q2 > d2:
+            continue
+        sig = np.sqrt(q2)
+        if sig < d:
+            j = order[q]
+            if sig > 1e-12:
+                nx, ny = dx / sig, dy / sig
+            else:
+                nx, ny = (-1.0 if i < j else 1.0), 0.0
+            cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
+            cnt += 1
+            if forward and q < stop:
+                rq = q & (ring - 1)
+                e = waiting[rq]
+                pend[rq, e, 0], pend[rq, e, 1], pend[rq, e, 2], pend[rq, e, 3] = sig, m + i, -nx, -ny
+                waiting[rq] = e + 1
+    return cnt
 
 
 @njit(nogil=True, inline="always")
@@ -982,7 +1017,7 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     cnt += 1
             if avoid_robots:
                 key = keys[s]
-                r = s % ring
+                r = s & (ring - 1)
                 for e in range(waiting[r]):
                     cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = (
                         pend[r, e, 0], pend[r, e, 1], pend[r, e, 2], pend[r, e, 3])
@@ -1003,39 +1038,17 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     behind = below < first
                 # the runs a robot looks along: forward, the rest of its row's run and the run
                 # of the row above; back past the chunk's start, the row below and its own row
-                # (runs written out, not a helper: a helper returning a row's run made the
-                # search 4x slower)
-                for run in range(-2 if behind else 0, 2):
-                    if run == 0:
-                        lo, hi = s + 1, rest
-                    elif run == 1:
-                        lo, hi = above, top
-                    elif run == -2:
-                        upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
-                        lo, hi = below, min(first, upto)
-                    else:
-                        lo = head[key - 1] if dense else np.searchsorted(keys, key - 1)
-                        hi = first
-                    for q in range(lo, hi):
-                        dx, dy = px - sp[q, 0], py - sp[q, 1]
-                        q2 = dx * dx + dy * dy
-                        if q2 > d2:
-                            continue
-                        sig = np.sqrt(q2)
-                        if sig < d:
-                            j = order[q]
-                            if sig > 1e-12:
-                                nx, ny = dx / sig, dy / sig
-                            else:
-                                nx, ny = (-1.0 if i < j else 1.0), 0.0
-                            cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
-                            cnt += 1
-                            if run >= 0 and q < stop:   # the other robot's half, for its turn
-                                rq = q % ring
-                                e = waiting[rq]
-                                pend[rq, e, 0], pend[rq, e, 1], pend[rq, e, 2], pend[rq, e, 3] = (
-                                    sig, m + i, -nx, -ny)
-                                waiting[rq] = e + 1
+                cnt = _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, s + 1, rest,
+                               True, stop)
+                cnt = _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, above, top,
+                               True, stop)
+                if behind:
+                    upto = head[key - ncx + 2] if dense else np.searchsorted(keys, key - ncx + 2)
+                    cnt = _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, below,
+                                   min(first, upto), False, stop)
+                    lo = head[key - 1] if dense else np.searchsorted(keys, key - 1)
+                    cnt = _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo, first,
+                                   False, stop)
             for a in range(1, cnt):         # by (distance, tie key), as _vehicles sorts
                 b = a
                 while b > 0 and _before(cand[b, 0], cand[b, 1], cand[b - 1, 0], cand[b - 1, 1]):
@@ -1072,9 +1085,10 @@ def _mean(a):
 
 
 @njit(inline="always")
-def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
+def _fold_with(p, w, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
                nbr_ptr, nbr_idx, all_pairs, threads, keep):
-    """Eq. (6) over levels ``codes`` (highest first), lowest first from w = 0, in one pass each:
+    """Eq. (6) over levels ``codes`` (highest first) into ``w`` (n, 2), lowest first from w = 0, in
+    one pass each:
 
     * barycenter, ``scal[L] = [σd_x, σd_y, σ̇d_x, σ̇d_y, λ_x, λ_y, damping factor]``:
       ``w ← (w − mean w) + f (σ̇d + Λ (σd − mean p))``;
@@ -1083,9 +1097,10 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
     * obstacle avoidance (``d`` to ``avoid_robots``, as :func:`avoid`; the neighbour lists and
       ``all_pairs`` only with ``keep``: without, the level reads the robots off its own grid).
 
-    Returns w (n, 2) and, with ``keep``, the obstacle level's candidates (ints, floats, their
-    active flags set; empty without one or without ``keep``), which the batched simulator logs;
-    without ``keep``, w has no rows when a coordinate of p is not finite or beyond POSITION_LIMIT.
+    Returns whether w holds the velocities and, with ``keep``, the obstacle level's candidates
+    (ints, floats, their active flags set; empty without one or without ``keep``), which the
+    batched simulator logs; without ``keep``, False when a coordinate of p is not finite or
+    beyond POSITION_LIMIT.
     """
     n = p.shape[0]
     ints = np.empty((0, 5), np.intp)
@@ -1095,10 +1110,12 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
         # POSITION_LIMIT, or no rows, for the caller to check them (a grid of NaN has no cells)
         for i in range(n):
             if not (abs(p[i, 0]) <= POSITION_LIMIT and abs(p[i, 1]) <= POSITION_LIMIT):
-                return np.empty((0, 2)), ints, flts
+                return False, ints, flts
     mx, my = _mean(p)
-    w = np.zeros((n, 2))
-    for L in range(codes.shape[0] - 1, -1, -1):
+    for i in range(n):
+        w[i, 0], w[i, 1] = 0.0, 0.0
+    lowest = codes.shape[0] - 1
+    for L in range(lowest, -1, -1):
         code = codes[L]
         if code == FOLD_AVOID and not keep:
             _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots)
@@ -1112,7 +1129,8 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
                                                       nbr_ptr, nbr_idx, all_pairs)
             _nest_into(w, ints, flts, vptr, d, lam, speed, advancing, False, True)
             continue
-        wx, wy = _mean(w)
+        # the lowest level's w is 0: its mean is too, and 200 robots' sum in order costs 0.3 µs
+        wx, wy = (0.0, 0.0) if lowest == L else _mean(w)
         if code == FOLD_BARYCENTER:
             f = scal[L, 6]
             ex = f * (scal[L, 2] + scal[L, 4] * (scal[L, 0] - mx)) - wx
@@ -1125,27 +1143,33 @@ def _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params
             for i in prange(n):
                 w[i, 0] = g * (offsets[i, 0] - (p[i, 0] - mx)) + wx
                 w[i, 1] = g * (offsets[i, 1] - (p[i, 1] - my)) + wy
-    return w, ints, flts
+    return True, ints, flts
 
 
 @njit(inline="always")
-def _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots,
-          threads):
-    """:func:`_fold_with`'s w (n, 2), its robot neighbours from its own grid (no lists to pass)."""
-    return _fold_with(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                      avoid_robots, _NO_SLOTS, _NO_SLOTS, True, threads, False)[0]
+def _fold(p, w, scal, offsets, knobs, ints, threads):
+    """:func:`_fold_with` into ``w`` (n, 2) from the arguments :func:`pack` packs, its robot
+    neighbours from its own grid (no lists to pass); returns its flag (False: p not finite).
+
+    Six arrays in, a flag out: a numba call's dispatch grows with its arguments, and boxing a
+    returned array costs about 0.6 µs (nsb_velocity at 5 robots 1.9 -> 1.6 µs)."""
+    L, m, e = ints[0], ints[1], ints[2]
+    codes = ints[3:3 + L]
+    shapes = ints[3 + L:3 + L + 3 * m].reshape((m, 3))
+    params = knobs[5:5 + 7 * m].reshape((m, 7))
+    edges = knobs[5 + 7 * m:5 + 7 * m + 6 * e].reshape((e, 6))
+    return _fold_with(p, w, codes, scal, offsets, knobs[0], knobs[1], knobs[2], knobs[3] != 0.0, shapes,
+                      params, edges, knobs[4] != 0.0, _NO_SLOTS, _NO_SLOTS, True, threads, False)[0]
 
 
 @njit(cache=True, nogil=True)
-def _fold_serial(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
-    return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, False)
+def _fold_serial(p, w, scal, offsets, knobs, ints):
+    return _fold(p, w, scal, offsets, knobs, ints, False)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _fold_threads(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
-    return _fold(p, codes, scal, offsets, d, lam, speed, advancing, shapes, params, edges,
-                 avoid_robots, True)
+def _fold_threads(p, w, scal, offsets, knobs, ints):
+    return _fold(p, w, scal, offsets, knobs, ints, True)
 
 
 def fold_kernel(n: int) -> Any:
@@ -1153,12 +1177,25 @@ def fold_kernel(n: int) -> Any:
     return _fold_threads if n >= PARALLEL_MIN else _fold_serial
 
 
+def pack(codes: Array, d: float, lam: float, speed: float, advancing: bool, shapes: Array,
+         params: Array, edges: Array, avoid_robots: bool) -> tuple[Array, Array]:
+    """The fold's arguments that stay while its levels do, as :func:`_fold` takes them: the
+    floats ``[d, λ, speed, advancing, avoid_robots, params…, edges…]`` and the integers
+    ``[levels, obstacles, edges, codes…, shapes…]``."""
+    knobs = np.concatenate(([d, lam, speed, float(advancing), float(avoid_robots)],
+                            np.ravel(params), np.ravel(edges))).astype(np.float64)
+    ints = np.concatenate(([len(codes), len(shapes), len(edges)], np.ravel(codes),
+                           np.ravel(shapes))).astype(np.intp)
+    return knobs, ints
+
+
 def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
          advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool) -> Array:
-    """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2)."""
-    out: Array = fold_kernel(p.shape[0])(p, codes, scal, offsets, d, lam, speed, advancing, shapes,
-                                         params, edges, avoid_robots)
-    return out
+    """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2), with no
+    rows when a coordinate of p is not finite or beyond POSITION_LIMIT."""
+    w = np.empty((p.shape[0], 2))
+    knobs, ints = pack(codes, d, lam, speed, advancing, shapes, params, edges, avoid_robots)
+    return w if fold_kernel(p.shape[0])(p, w, scal, offsets, knobs, ints) else w[:0]
 
 
 def on_disk(*kernels: Any) -> bool:
@@ -1189,7 +1226,7 @@ def warm_up(threads: bool = False) -> None:
         ptr, idx = near(p, 0.1)
         ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
         dist(p, shapes, params, edges, False)
-        fld(p, codes, scal, w, 0.1, 0.5, 0.5, True, shapes, params, edges, True)
+        fld(p, np.empty((2, 2)), scal, w, *pack(codes, 0.1, 0.5, 0.5, True, shapes, params, edges, True))
     # a run's safety monitor measures a block of every physics step at once: thousands of points
     # however small the team, so the threaded distances always
     _distances_threads(p, shapes, params, edges, False)

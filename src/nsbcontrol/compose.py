@@ -259,10 +259,13 @@ _TRUSTED: dict[type, bool] = {}
 #: target, no damping), and a control loop folds the same stack every step. The ops are held, so
 #: their ids stay theirs.
 _PACKED: tuple[tuple[FoldOp, ...], tuple[Any, ...]] = ((), ())
-#: The fold's kernel and arguments of the checked stack (``_CHECKED``'s tuple) when all its ops
-#: are fixed.
-_HOT: tuple[tuple[Task, ...] | None, Callable[..., FloatArray], tuple[Any, ...]] = (
-    None, _kernels.fold, ())
+#: The fold's kernel and packed arguments (:func:`_packed`) of the checked stack (``_CHECKED``'s
+#: tuple) when all its ops are fixed.
+_HOT: tuple[tuple[Task, ...] | None, Callable[..., bool], tuple[Any, ...]] = (
+    None, _kernels.fold_kernel(0), ())
+#: The last fold arguments packed for the kernel (:func:`_kernels.pack`): they stay while the
+#: obstacle task's op does, whatever the targets do.
+_KNOBS: tuple[tuple[Any, ...], tuple[Any, ...]] = ((), ())
 
 
 def _trusts_fold_op(cls: type[Task]) -> bool:
@@ -326,14 +329,27 @@ def fold_args(tasks: Sequence[Task], p: FloatArray, t: float, damping: Damping |
     return top, args
 
 
+def _packed(args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """:func:`fold_args`' arguments as the compiled fold takes them: ``(scal, offsets, knobs, ints)``."""
+    global _KNOBS
+    codes, scal, offsets, *fixed = args
+    key = (codes, *fixed)
+    last, knobs = _KNOBS
+    if not _same(key, last):
+        knobs = _kernels.pack(*key)
+        _KNOBS = (key, knobs)
+    return (scal, offsets, *knobs)
+
+
 def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[int, FloatArray]:
     """Fold the lowest levels that have a fold op in one compiled pass; returns how many levels
     are left above them and their output w (2n,)."""
     top, args = fold_args(tasks, p, t, damping)
     if args is None:
         return top, np.zeros(2 * len(p))
-    w = _kernels.fold(p, *args)       # p is checked: finite, so w has its rows
-    return top, w.reshape(-1)
+    w = np.empty(2 * len(p))
+    _kernels.fold_kernel(len(p))(p, w.reshape(-1, 2), *_packed(args))     # p is checked: finite
+    return top, w
 
 
 # -- dense generic paths -----------------------------------------------------------------------
@@ -507,13 +523,13 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
         top, folded = fold_args(last, p, t, None)
         if top or folded is None:
             return None
-        args = folded
+        args = _packed(folded)
         kernel = _kernels.fold_kernel(n)
         ops, packed = _PACKED
-        if packed is args and all(op.fixed for op in ops):
+        if packed is folded and all(op.fixed for op in ops):
             _HOT = (last, kernel, args)     # every op fixed: this stack's while it is checked
-    w: FloatArray = kernel(p, *args)
-    return w if w.shape[0] == n else None
+    w = np.empty_like(p)
+    return w if kernel(p, w, *args) else None
 
 
 def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
