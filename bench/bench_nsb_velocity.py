@@ -13,7 +13,8 @@ avoidance tasks are active. Four columns are measured side by side in one run:
 
 Then the peers as their users run them, at n = 5, 50, 200 (``--peer-sizes``; with the ``bench``
 extra), beside nsb_velocity in the same run: IR-SIM's ORCA step (its ``orca`` group behaviour
-computing every robot's velocity, robots of radius d/2 = 0.08 m, the segment as an obstacle) and
+computing every robot's velocity, robots of radius d/2 = 0.08 m, the segment as an obstacle;
+timed in blocks alternating with nsb_velocity's, so that their ratio spans the same minutes) and
 the Robotarium's barrier certificate (``create_single_integrator_barrier_certificate``, its QP
 through cvxopt, safety radius d, speeds within its 0.2 m/s, filtering the NSB velocity), each with
 its ratio to nsb_velocity.
@@ -75,9 +76,9 @@ def orca_step(p: np.ndarray, preferred: np.ndarray, budget: float) -> float | No
     return median_time(step, budget)
 
 
-def irsim_orca_step(p: np.ndarray, goal: tuple[float, float], budget: float) -> float | None:
-    """Median time of IR-SIM's ORCA step (its group behaviour giving every robot its velocity) for
-    omni robots at ``p`` heading for ``goal`` past the segment; None without IR-SIM."""
+def irsim_orca_step(p: np.ndarray, goal: tuple[float, float]) -> Callable[[], object] | None:
+    """IR-SIM's ORCA step (its group behaviour giving every robot its velocity) for omni robots at
+    ``p`` heading for ``goal`` past the segment; None without IR-SIM."""
     try:
         import irsim
         import yaml
@@ -99,7 +100,8 @@ def irsim_orca_step(p: np.ndarray, goal: tuple[float, float], budget: float) -> 
         env = irsim.make(str(path), display=False, save_ani=False)
     # the robots' group (IR-SIM keeps its groups on the environment; the obstacle is another)
     group = next(g for g in env._object_groups if len(g) == len(p))
-    return median_time(group.gen_group_vel, budget)
+    step: Callable[[], object] = group.gen_group_vel
+    return step
 
 
 def robotarium_certificate(p: np.ndarray, preferred: np.ndarray, budget: float) -> float | None:
@@ -123,8 +125,12 @@ def peers(sizes: list[int], budget: float, rng: np.random.Generator) -> None:
     for n in sizes:
         p = positions(n, rng)
         stack = paper_stack(n)
-        t_nsb = median_time(partial(nsb_velocity, stack, p), budget)
-        t_irsim = irsim_orca_step(p, (0.8, 1.5), budget)
+        nsb = partial(nsb_velocity, stack, p)
+        irsim = irsim_orca_step(p, (0.8, 1.5))
+        if irsim is None:
+            t_nsb, t_irsim = median_time(nsb, budget), None
+        else:
+            t_nsb, t_irsim = interleaved([nsb, irsim], budget)
         t_rps = robotarium_certificate(p, nsb_velocity(stack, p).reshape(-1, 2), budget)
 
         def ratio(t: float | None, t_nsb: float = t_nsb) -> str:
@@ -163,6 +169,29 @@ def median_time(fn: Callable[[], object], budget: float = 1.0, max_calls: int = 
         fn()
         samples.append(time.perf_counter() - t0)
     return statistics.median(samples)
+
+
+def interleaved(fns: list[Callable[[], object]], budget: float = 1.0) -> list[float]:
+    """Median time of one call of each of ``fns``, timed in alternating blocks of about 20 ms each
+    (``budget`` seconds for each in all): a ratio of two of them then compares the same minutes of
+    a machine whose speed drifts (on a shared virtual machine, 1.5× within a minute), which
+    timing one after the other for a second each did not."""
+    for fn in fns:
+        fn()                            # warm-up (JIT compile, caches)
+    calls = []
+    for fn in fns:
+        t0 = time.perf_counter()
+        fn()
+        calls.append(max(1, int(0.02 / max(time.perf_counter() - t0, 1e-9))))
+    samples: list[list[float]] = [[] for _ in fns]
+    start = time.perf_counter()
+    while time.perf_counter() - start < budget * len(fns) or len(samples[0]) < 5:
+        for fn, k, out in zip(fns, calls, samples, strict=True):
+            t0 = time.perf_counter()
+            for _ in range(k):
+                fn()
+            out.append((time.perf_counter() - t0) / k)
+    return [statistics.median(out) for out in samples]
 
 
 def fmt(seconds: float | None) -> str:

@@ -528,7 +528,7 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
         ops, packed = _PACKED
         if packed is folded and all(op.fixed for op in ops):
             _HOT = (last, kernel, args)     # every op fixed: this stack's while it is checked
-    w = np.empty_like(p)
+    w = np.empty((n, 2))          # not empty_like: 0.15 µs of numpy's array-function dispatch
     return w if kernel(p, w, *args) else None
 
 
