@@ -929,7 +929,7 @@ def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo,
     halves wait in the ``ring`` for their turn (those of the chunk, before ``stop``).
 
     One call a run (rather than a loop over the runs choosing each run's bounds): the robot's
-    loop keeps its values in registers, 7.6 -> 7.3 µs at 200 robots."""
+    loop keeps its values in registers, 0.3 µs (4 %) less a call at 200 robots."""
     for q in range(lo, hi):
         dx, dy = px - sp[q, 0], py - sp[q, 1]
         q2 = dx * dx + dy * dy
@@ -1152,7 +1152,7 @@ def _fold(p, w, scal, offsets, knobs, ints, threads):
     neighbours from its own grid (no lists to pass); returns its flag (False: p not finite).
 
     Six arrays in, a flag out: a numba call's dispatch grows with its arguments, and boxing a
-    returned array costs about 0.6 µs (nsb_velocity at 5 robots 1.9 -> 1.6 µs)."""
+    returned array costs about 0.6 µs (the kernel's call at 5 robots 1.9 -> 1.6 µs)."""
     L, m, e = ints[0], ints[1], ints[2]
     codes = ints[3:3 + L]
     shapes = ints[3 + L:3 + L + 3 * m].reshape((m, 3))
