@@ -468,7 +468,7 @@ def test_the_folds_own_grid_equals_the_listed_neighbours_bit_for_bit(
     candidates of the neighbour lists (or of every pair). On the layouts that stress the grid the
     obstacle level gives the same bits, from w = 0 and on top of the lower levels."""
     import nsbcontrol._kernels as kernels
-    from nsbcontrol.compose import fold_args
+    from nsbcontrol.compose import _packed, fold_args
 
     if threads:
         monkeypatch.setattr(kernels, "PARALLEL_MIN", 0)
@@ -481,9 +481,9 @@ def test_the_folds_own_grid_equals_the_listed_neighbours_bit_for_bit(
         for levels in (stack[:1], stack):
             top, args = fold_args(levels, p, 0.0, None)
             assert top == 0 and args is not None
-            w = kernels.fold(p, *args)
-            below = kernels.fold(p, *fold_args(levels[1:], p, 0.0, None)[1]) if len(levels) > 1 \
-                else np.zeros((n, 2))
+            w = kernels.fold(p, *_packed(args))
+            below = kernels.fold(p, *_packed(fold_args(levels[1:], p, 0.0, None)[1])) \
+                if len(levels) > 1 else np.zeros((n, 2))
             ptr, idx = kernels.neighbours(p, d)
             pk = oa._packed
             ints, _, listed = kernels.avoid(p, below, d, oa.lambda_o, 0.7, True, pk.shapes, pk.params,

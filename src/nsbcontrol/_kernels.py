@@ -1189,12 +1189,11 @@ def pack(codes: Array, d: float, lam: float, speed: float, advancing: bool, shap
     return knobs, ints
 
 
-def fold(p: Array, codes: Array, scal: Array, offsets: Array, d: float, lam: float, speed: float,
-         advancing: bool, shapes: Array, params: Array, edges: Array, avoid_robots: bool) -> Array:
-    """:func:`_fold`, on threads from :data:`PARALLEL_MIN` robots on; returns w (n, 2), with no
-    rows when a coordinate of p is not finite or beyond POSITION_LIMIT."""
+def fold(p: Array, scal: Array, offsets: Array, knobs: Array, ints: Array) -> Array:
+    """:func:`_fold` on the arguments :func:`pack` packs, on threads from :data:`PARALLEL_MIN`
+    robots on; returns w (n, 2), with no rows when a coordinate of p is not finite or beyond
+    POSITION_LIMIT."""
     w = np.empty((p.shape[0], 2))
-    knobs, ints = pack(codes, d, lam, speed, advancing, shapes, params, edges, avoid_robots)
     return w if fold_kernel(p.shape[0])(p, w, scal, offsets, knobs, ints) else w[:0]
 
 

@@ -285,7 +285,8 @@ def _trusts_fold_op(cls: type[Task]) -> bool:
 def fold_args(tasks: Sequence[Task], p: FloatArray, t: float, damping: Damping | None) -> tuple[
         int, tuple[Any, ...] | None]:
     """The lowest levels that have a fold op (at most one formation and one obstacle task) as the
-    arguments of :func:`~nsbcontrol._kernels.fold` after ``p``: returns how many levels are left
+    fold's arguments after ``p`` (``codes, scal, offsets`` and the obstacle task's; :func:`_packed`
+    packs them for :func:`~nsbcontrol._kernels.fold`): returns how many levels are left
     above them and the arguments (None when no level folds). The batched simulator packs its
     steps with it too."""
     global _PACKED
@@ -347,9 +348,8 @@ def _fold(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None) -
     top, args = fold_args(tasks, p, t, damping)
     if args is None:
         return top, np.zeros(2 * len(p))
-    w = np.empty(2 * len(p))
-    _kernels.fold_kernel(len(p))(p, w.reshape(-1, 2), *_packed(args))     # p is checked: finite
-    return top, w
+    w = _kernels.fold(p, *_packed(args))      # p is checked: finite, so w has its rows
+    return top, w.reshape(-1)
 
 
 # -- dense generic paths -----------------------------------------------------------------------
