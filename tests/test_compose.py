@@ -13,7 +13,7 @@ import pytest
 from nsbcontrol import Damping, compose, formations, nsb_velocity
 from nsbcontrol.linalg import null_space_projector, pinv
 from nsbcontrol.obstacles import Point, Segment
-from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation
+from nsbcontrol.tasks import Barycenter, ObstacleAvoidance, RigidFormation, Task
 
 from .cases import random_case
 
@@ -531,6 +531,56 @@ def test_the_control_step_equals_the_checked_path() -> None:
         assert tagged.dtype == np.float64 and compose_mod._control_step(stack, tagged, t) is None
         np.testing.assert_allclose(nsb_velocity(stack, tagged, t), expected, atol=1e-12, rtol=0)
     assert hot >= 25, "the compact random stacks must take the control step"
+
+
+def _odd_layouts(p: np.ndarray) -> dict[str, np.ndarray]:
+    """``p`` with the same values in the layouts and flags numba types apart from a plain array."""
+    read_only = p.copy()
+    read_only.flags.writeable = False
+    raw = np.zeros(p.nbytes + 1, np.uint8)
+    unaligned = np.ndarray(p.shape, np.float64, raw, offset=1)
+    unaligned[...] = p
+    return {"read-only": read_only, "Fortran order": np.asfortranarray(p),
+            "strided": np.repeat(p, 2, axis=0)[::2], "unaligned": unaligned,
+            "big-endian": p.astype(">f8")}
+
+
+def test_positions_in_any_layout_take_the_kernels_compiled_for_plain_arrays() -> None:
+    """numba compiles a kernel again for every layout or flag of an array it has not met: a
+    read-only or Fortran-ordered positions array (``xy.T`` of a (2, n) one) stalled the first
+    call for about 40 s and left another entry in the cache. The library's entry points make
+    such arrays plain at the edge: the same velocities, distances and candidates, and not one
+    kernel gains a specialization."""
+    from numba.core.dispatcher import Dispatcher
+
+    from nsbcontrol import _batch, _kernels
+    from nsbcontrol.obstacles import ObstacleField
+
+    def specializations() -> dict[str, int]:
+        return {f"{mod.__name__}.{name}": len(obj.signatures) for mod in (_kernels, _batch)
+                for name, obj in vars(mod).items() if isinstance(obj, Dispatcher)}
+
+    rng = np.random.default_rng(41)
+    for n in (6, 80):       # all pairs and the cell grid
+        stack, p = random_case(rng, n=n)
+        avoid = ObstacleAvoidance([Point([0.3, 0.2]), Segment([0.0, 0.5], [0.6, 0.5])],
+                                  safety_distance=0.2, gain=1.0, avoid_robots=True)
+        stack[0] = avoid
+        field = ObstacleField(avoid.obstacles)
+
+        def outputs(q: np.ndarray, stack: list[Task] = stack, avoid: ObstacleAvoidance = avoid,
+                    field: ObstacleField = field) -> list[np.ndarray]:
+            c = avoid.candidates(q)
+            return [nsb_velocity(stack, q), nsb_velocity(stack, q), compose(stack, q).velocity,
+                    field.distances(q), *field.distances_normals(q), c.ints, c.floats]
+
+        plain = outputs(p)
+        before = specializations()
+        for layout, q in _odd_layouts(p).items():
+            np.testing.assert_array_equal(q, p)
+            for got, want in zip(outputs(q), plain, strict=True):
+                np.testing.assert_array_equal(got, want, err_msg=layout)
+            assert specializations() == before, f"{layout} positions compiled a kernel again"
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 2e9])

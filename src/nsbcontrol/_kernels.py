@@ -16,6 +16,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from ._validate import POSITION_LIMIT
+from ._validate import kernel_array as kernel_array  # the form the kernels take, for callers
 
 Array = NDArray[Any]
 
@@ -458,7 +459,7 @@ def _neighbours_threads(p, r):
 def neighbours(p: Array, r: float) -> tuple[Array, Array]:
     """:func:`_neighbours` for positions ``p`` (n, 2), on threads from :data:`PARALLEL_MIN` robots on."""
     kernel = _neighbours_threads if p.shape[0] >= PARALLEL_MIN else _neighbours_serial
-    out: tuple[Array, Array] = kernel(p, float(r))
+    out: tuple[Array, Array] = kernel(kernel_array(p), float(r))
     return out
 
 
@@ -483,7 +484,7 @@ def close_pairs(p: Array, r: float) -> Array:
         gap = p[pairs[:, 0]] - p[pairs[:, 1]]
         close: Array = pairs[np.hypot(gap[:, 0], gap[:, 1]) <= r]
         return close
-    ptr, idx = neighbours(np.ascontiguousarray(p, dtype=np.float64), r)
+    ptr, idx = neighbours(p, r)
     out: Array = pairs_from_lists(ptr, idx)
     return out
 

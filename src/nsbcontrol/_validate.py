@@ -31,6 +31,16 @@ def as_float_array(value: ArrayLike, name: str, err: type[ArgumentError] = Argum
     return arr
 
 
+def kernel_array(value: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:
+    """``value`` as the compiled kernels take it: an ndarray of native ``dtype``, C-contiguous,
+    aligned and writeable (copied only when it is not). numba compiles a kernel again for every
+    other layout or flag it meets (a read-only, Fortran-ordered, strided or unaligned array):
+    about 40 s on the first such call, and another entry in its cache."""
+    if type(value) is np.ndarray and value.dtype == dtype and value.flags.carray:
+        return value
+    return np.require(value, dtype, ("C", "A", "W", "E"))
+
+
 def finite(arr: FloatArray, name: str, err: type[ArgumentError] = ArgumentError) -> FloatArray:
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))
@@ -46,12 +56,12 @@ POSITION_LIMIT = 1e9
 
 def positions(value: ArrayLike, name: str = "positions") -> FloatArray:
     """Robot positions as a finite ``(n, 2)`` float array, n >= 1, coordinates within
-    ±:data:`POSITION_LIMIT` m."""
-    if (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.ndim == 2
-            and value.shape[1] == 2 and value.shape[0] >= 1
+    ±:data:`POSITION_LIMIT` m, as the kernels take it (:func:`kernel_array`)."""
+    if (type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 2
+            and value.shape[1] == 2 and value.shape[0] >= 1 and value.flags.carray
             and value.min() >= -POSITION_LIMIT and value.max() <= POSITION_LIMIT):
         return value   # the control loop's case, in two reductions (NaN fails the comparisons)
-    arr = as_float_array(value, name)
+    arr = kernel_array(as_float_array(value, name))
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
         raise ArgumentError(name, "an array of shape (n, 2) with n >= 1 (one row [x, y] per robot, m)",
                             describe(arr))

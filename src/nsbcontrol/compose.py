@@ -498,8 +498,9 @@ _FLOAT64 = np.dtype(np.float64)
 
 def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     """``nsb_velocity`` without damping as a control loop calls it, in one compiled dispatch: the
-    stack checked at the last call, positions a float (n, 2) C array for the same n, every level
-    folded. None when any of that does not hold, or a position is not finite or beyond
+    stack checked at the last call, positions a float (n, 2) C array (aligned, writeable: the
+    kernel's one specialization, :func:`~nsbcontrol._validate.kernel_array`) for the same n,
+    every level folded. None when any of that does not hold, or a position is not finite or beyond
     ``POSITION_LIMIT``: then the general path checks the arguments (and names what is wrong) and
     composes."""
     global _HOT
@@ -507,7 +508,7 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
     # takes the checked path): 0.1 µs less than comparing it with the type on every call
     if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != (n, 2)
-            or not p.flags.c_contiguous or type(stack) not in (list, tuple) or not _same(stack, last)):
+            or not p.flags.carray or type(stack) not in (list, tuple) or not _same(stack, last)):
         return None
     if type(t) is not float:
         if type(t) is not int:

@@ -57,6 +57,6 @@ class PointRobot(RobotModel):
 
     def integrate(self, poses: FloatArray, actuators: FloatArray, state: FloatArray,
                   dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        out, speed = _kernels.point_paths(np.ascontiguousarray(poses, dtype=np.float64),
-                                          np.ascontiguousarray(actuators, dtype=np.float64), float(dt))
+        out, speed = _kernels.point_paths(_kernels.kernel_array(poses),
+                                          _kernels.kernel_array(actuators), float(dt))
         return out, speed, np.zeros_like(speed), actuators[-1].copy()

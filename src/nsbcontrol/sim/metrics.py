@@ -47,7 +47,7 @@ class _Episodes:
         :func:`~nsbcontrol._kernels.episode_block`: numpy's masks and set tests of a block cost
         half of ``circle_100``'s run)."""
         started, held, deepest, self.prev_codes, first = _kernels.episode_block(
-            keys, self._span, self.prev_codes, np.ascontiguousarray(x, dtype=np.float64), float(below),
+            keys, self._span, self.prev_codes, _kernels.kernel_array(x), float(below),
             float(edge), max(0, 20 - len(self.first)))
         if not held:            # the usual case: nothing holds, nothing to count
             return
@@ -98,7 +98,7 @@ class SafetyMonitor:
         n = xy.shape[1]
         # the farthest any robot moves from the block's first sample: what a large team's pairs
         # and obstacle pairs are found with (one pass, shared)
-        travel = (float(_kernels.block_travel(np.ascontiguousarray(xy, dtype=np.float64)))
+        travel = (float(_kernels.block_travel(_kernels.kernel_array(xy)))
                   if (n > 1 and self._pairs is None) or (self.obstacles and not self.all_obstacle_pairs)
                   else 0.0)
         if n > 1:
@@ -135,7 +135,7 @@ class SafetyMonitor:
         if pk is not None:
             watch = max(self.r, self.d - self.tol if self.d is not None else 0.0)
             closest, s, k, keys, dist = _kernels.obstacle_block(
-                np.ascontiguousarray(xy, dtype=np.float64), near, pk.shapes, pk.params, pk.edges,
+                _kernels.kernel_array(xy), near, pk.shapes, pk.params, pk.edges,
                 watch, OBSTACLE_WINDOW)
             pair = np.array([near[k // m], k % m] if k >= 0 else [-1, -1])    # none: an empty block
             return keys, dist, (float(closest), int(s), pair)
@@ -152,7 +152,7 @@ class SafetyMonitor:
         distances in numpy took 40 % of a batched paper run, every pair at every sample compiled
         half a large team's monitor)."""
         reach = max(2 * self.r, self.d or 0.0)
-        xy = np.ascontiguousarray(xy, dtype=np.float64)
+        xy = _kernels.kernel_array(xy)
         pairs, every = self._pairs, self._pairs is not None
         if pairs is None:
             pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)

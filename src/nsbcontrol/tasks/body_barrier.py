@@ -201,8 +201,8 @@ class BodyBarrier(SetBasedTask):
         unsure[rows.vehicle[slack < SURELY_FEASIBLE]] = True
         if self.moving is not None:
             unsure &= self.moving
-        w = np.ascontiguousarray(w, dtype=np.float64)
-        sel = _kernels.barrier_sets(w, np.ascontiguousarray(rows.a), rows.b, starts, unsure, FEASIBLE_TOL)
+        w = _kernels.kernel_array(w)
+        sel = _kernels.barrier_sets(w, _kernels.kernel_array(rows.a), rows.b, starts, unsure, FEASIBLE_TOL)
         return rows, starts, sel
 
     def active_sets(self, p: FloatArray, w: FloatArray) -> tuple[Rows, list[NDArray[np.intp]]]:
@@ -216,7 +216,7 @@ class BodyBarrier(SetBasedTask):
         n = len(p)
         w = self.demand(p, w_below).reshape(n, 2)
         rows, starts, sel = self._selection(p, w)
-        out = _kernels.barrier_meet(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(rows.a),
+        out = _kernels.barrier_meet(_kernels.kernel_array(w), _kernels.kernel_array(rows.a),
                                     rows.b, starts, sel)
         change = (w - w_below.reshape(n, 2)).reshape(-1)
 
@@ -224,7 +224,7 @@ class BodyBarrier(SetBasedTask):
             sets = _sets(sel, starts, n)
 
             def velocity() -> FloatArray:
-                vel: FloatArray = _kernels.barrier_meet(np.zeros((n, 2)), np.ascontiguousarray(rows.a),
+                vel: FloatArray = _kernels.barrier_meet(np.zeros((n, 2)), _kernels.kernel_array(rows.a),
                                                         rows.b, starts, sel)
                 return vel.reshape(-1) + _project_sets(rows, sets, change.reshape(n, 2)).reshape(-1)
 
@@ -287,7 +287,7 @@ def _robot_pairs(c: FloatArray, others: FloatArray, reach: float) -> tuple[
     (m), by i then j: indices, ``c[i] − others[j]`` and its norm."""
     n = len(c)
     if n >= _kernels.GRID_MIN_PAIRS and others is c and np.isfinite(reach):
-        ptr, idx = _kernels.neighbours(np.ascontiguousarray(c), reach)
+        ptr, idx = _kernels.neighbours(c, reach)
         i_idx = np.repeat(np.arange(n, dtype=np.intp), np.diff(ptr))    # lists ascending: by i, j
         j_idx = idx.astype(np.intp)
         diff = c[i_idx] - c[j_idx]
@@ -306,7 +306,7 @@ def meet_rows(A: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:
     change, when k > 2 or they are dependent); one vehicle of :func:`~nsbcontrol._kernels.barrier_meet`."""
     k = len(b)
     out: FloatArray = _kernels.barrier_meet(
-        np.ascontiguousarray(w, dtype=np.float64).reshape(1, 2), np.ascontiguousarray(A, dtype=np.float64),
+        _kernels.kernel_array(w).reshape(1, 2), _kernels.kernel_array(A),
         np.asarray(b, dtype=np.float64), np.array([0, k], dtype=np.intp), np.ones(k, dtype=np.bool_))[0]
     return out
 
@@ -332,8 +332,8 @@ def active_set(w: FloatArray, A: FloatArray, b: FloatArray) -> NDArray[np.intp]:
     optimal outright when it satisfies the others), or on the corner of two (both multipliers ≥ 0);
     if nothing is feasible, the violated rows (met in least squares). One vehicle of
     :func:`~nsbcontrol._kernels.barrier_sets`, which every path uses."""
-    sel = _kernels.barrier_sets(np.ascontiguousarray(w, dtype=np.float64).reshape(1, 2),
-                                np.ascontiguousarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64),
+    sel = _kernels.barrier_sets(_kernels.kernel_array(w).reshape(1, 2),
+                                _kernels.kernel_array(A), _kernels.kernel_array(b),
                                 np.array([0, len(b)], dtype=np.intp), np.ones(1, dtype=np.bool_),
                                 FEASIBLE_TOL)
     return np.flatnonzero(sel).astype(np.intp)
