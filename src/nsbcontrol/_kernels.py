@@ -12,13 +12,19 @@ import functools
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, typeof
 from numpy.typing import NDArray
 
 from ._validate import POSITION_LIMIT
 from ._validate import kernel_array as kernel_array  # the form the kernels take, for callers
 
 Array = NDArray[Any]
+
+# In the fold's hottest loops an index computed from data (a sorted slot, a cell's first slot, a
+# count) is cast to np.uintp: numba wraps a negative signed index as Python does, a compare, mask
+# and add on every such access, and the casts leave them out (nsb_velocity at 200 robots: 86 000
+# -> 78 000 instructions a call; 2 000 robots: -11 %). Those indices are never negative: cells
+# carry a padding cell on every side, counts and slots start at 0.
 
 # obstacle kinds in the packed representation
 POINT, CIRCLE, CHAIN, POLYGON = 0, 1, 2, 3
@@ -324,7 +330,7 @@ def _sorted_cells(p, r):
         cells = ncx * ncy
         head = np.zeros(cells + 1, np.intp)
         for i in range(n):
-            head[key[i] + 1] += 1
+            head[np.uintp(key[i] + 1)] += 1
         for c in range(cells):      # a pass of its own over the counts: 0.1 µs less at 200 robots
             most = max(most, head[c + 1])
         for c in range(cells):
@@ -332,16 +338,18 @@ def _sorted_cells(p, r):
         fill = head[:-1].copy()
         order = np.empty(n, np.intp)
         for i in range(n):      # stable: ascending index inside a cell
-            order[fill[key[i]]] = i
-            fill[key[i]] += 1
+            k = np.uintp(key[i])
+            order[np.uintp(fill[k])] = i
+            fill[k] += 1
     else:
         head = np.zeros(1, np.intp)
         order = np.argsort(key, kind="mergesort")
     keys = np.empty(n, np.int64)
     sp = np.empty((n, 2))
     for s in prange(n):     # gathers in random order: the memory waits overlap on threads
-        keys[s] = key[order[s]]
-        sp[s, 0], sp[s, 1] = p[order[s], 0], p[order[s], 1]
+        o = np.uintp(order[s])
+        keys[s] = key[o]
+        sp[s, 0], sp[s, 1] = p[o, 0], p[o, 1]
     if not dense:
         run = 0
         for s in range(n):
@@ -915,7 +923,7 @@ def _ring(keys, head, dense, ncx, first, stop):
     neighbour forward (the end of the run of the row above)."""
     most = 1
     for s in range(first, stop):
-        top = head[keys[s] + ncx + 2] if dense else np.searchsorted(keys, keys[s] + ncx + 2)
+        top = head[np.uintp(keys[s] + ncx + 2)] if dense else np.searchsorted(keys, keys[s] + ncx + 2)
         most = max(most, top - s)
     ring = 1
     while ring < most:
@@ -931,7 +939,8 @@ def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo,
 
     One call a run (rather than a loop over the runs choosing each run's bounds): the robot's
     loop keeps its values in registers, 0.3 µs (4 %) less a call at 200 robots."""
-    for q in range(lo, hi):
+    for q0 in range(lo, hi):
+        q = np.uintp(q0)
         dx, dy = px - sp[q, 0], py - sp[q, 1]
         q2 = dx * dx + dy * dy
         if q2 > d2:
@@ -943,12 +952,14 @@ def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo,
                 nx, ny = dx / sig, dy / sig
             else:
                 nx, ny = (-1.0 if i < j else 1.0), 0.0
-            cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, m + j, nx, ny
+            c = np.uintp(cnt)
+            cand[c, 0], cand[c, 1], cand[c, 2], cand[c, 3] = sig, m + j, nx, ny
             cnt += 1
-            if forward and q < stop:
-                rq = q & (ring - 1)
+            if forward and q0 < stop:
+                rq = np.uintp(q0 & (ring - 1))
                 e = waiting[rq]
-                pend[rq, e, 0], pend[rq, e, 1], pend[rq, e, 2], pend[rq, e, 3] = sig, m + i, -nx, -ny
+                ue = np.uintp(e)
+                pend[rq, ue, 0], pend[rq, ue, 1], pend[rq, ue, 2], pend[rq, ue, 3] = sig, m + i, -nx, -ny
                 waiting[rq] = e + 1
     return cnt
 
@@ -1004,9 +1015,10 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         # robots whose lower row reaches back before the chunk: a first run of its slots
         behind = first > 0
         for s in range(first, stop):
-            i = order[s] if avoid_robots else s
+            us = np.uintp(s)
+            i = order[us] if avoid_robots else s
             cnt = 0
-            px, py = sp[s, 0], sp[s, 1]
+            px, py = sp[us, 0], sp[us, 1]
             for k in range(m):
                 if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
                         or py > params[k, 6] + d):
@@ -1014,19 +1026,23 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                 sig, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
                                                  params[k, 2], shapes[k, 1], shapes[k, 2], edges)
                 if sig < d:
-                    cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = sig, k, nx, ny
+                    uc = np.uintp(cnt)
+                    cand[uc, 0], cand[uc, 1], cand[uc, 2], cand[uc, 3] = sig, k, nx, ny
                     cnt += 1
             if avoid_robots:
-                key = keys[s]
-                r = s & (ring - 1)
-                for e in range(waiting[r]):
-                    cand[cnt, 0], cand[cnt, 1], cand[cnt, 2], cand[cnt, 3] = (
+                key = keys[us]
+                r = np.uintp(s & (ring - 1))
+                for e0 in range(waiting[r]):
+                    e = np.uintp(e0)
+                    uc = np.uintp(cnt)
+                    cand[uc, 0], cand[uc, 1], cand[uc, 2], cand[uc, 3] = (
                         pend[r, e, 0], pend[r, e, 1], pend[r, e, 2], pend[r, e, 3])
                     cnt += 1
                 waiting[r] = 0
                 # the cells' first slots written out: through a helper, the level took 1.7x as long
                 if dense:
-                    rest, above, top = head[key + 2], head[key + ncx - 1], head[key + ncx + 2]
+                    rest, above, top = (head[np.uintp(key + 2)], head[np.uintp(key + ncx - 1)],
+                                        head[np.uintp(key + ncx + 2)])
                 else:
                     rest = np.searchsorted(keys, key + 2)
                     above, top = np.searchsorted(keys, key + ncx - 1), np.searchsorted(keys, key + ncx + 2)
@@ -1056,8 +1072,9 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                     for col in range(4):
                         cand[b, col], cand[b - 1, col] = cand[b - 1, col], cand[b, col]
                     b -= 1
-            row = s if cell else i
-            for q in range(cnt - 1, -1, -1):    # farthest first, as _nest_into
+            row = np.uintp(s if cell else i)
+            for q0 in range(cnt - 1, -1, -1):    # farthest first, as _nest_into
+                q = np.uintp(q0)
                 nx, ny = cand[q, 2], cand[q, 3]
                 radial = ws[row, 0] * nx + ws[row, 1] * ny
                 err = d - cand[q, 0]
@@ -1176,6 +1193,19 @@ def _fold_threads(p, w, scal, offsets, knobs, ints):
 def fold_kernel(n: int) -> Any:
     """The compiled :func:`_fold` for a team of ``n``: on threads from :data:`PARALLEL_MIN` on."""
     return _fold_threads if n >= PARALLEL_MIN else _fold_serial
+
+
+def entry(kernel: Any, *args: Any) -> Any:
+    """The compiled entry of ``kernel`` for the types of ``args`` (its dispatcher's own, which
+    it has compiled or loaded for them), or ``kernel`` itself when numba has none to give.
+
+    The entry skips the dispatcher's typing of every argument on every call (6 arrays: 0.54 ->
+    0.37 µs), but checks nothing: call it only with arguments of exactly those types (dtype,
+    dimensions, layout, flags), as :func:`~nsbcontrol._validate.kernel_array` makes them."""
+    try:
+        return kernel.overloads[tuple(typeof(a) for a in args)].entry_point
+    except (AttributeError, KeyError, TypeError, ValueError):  # NUMBA_DISABLE_JIT, another numba
+        return kernel
 
 
 def pack(codes: Array, d: float, lam: float, speed: float, advancing: bool, shapes: Array,

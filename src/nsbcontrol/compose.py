@@ -153,9 +153,10 @@ class CompositionResult:
         raise ArgumentError("name", f"one of {[lv.name for lv in self.levels]}", repr(name))
 
 
-#: The last stack checked and its team size: a control loop composes the same stack every step, and
-#: a task's check depends only on the number of robots. The tasks are held, so their ids stay theirs.
-_CHECKED: tuple[tuple[Task, ...], int] = ((), 0)
+#: The last stack checked and the shape (n, 2) of its team's positions: a control loop composes the
+#: same stack every step, and a task's check depends only on the number of robots. The tasks are
+#: held, so their ids stay theirs.
+_CHECKED: tuple[tuple[Task, ...], tuple[int, int]] = ((), (0, 2))
 
 
 def _same(xs: Sequence[object], ys: Sequence[object]) -> bool:
@@ -169,8 +170,8 @@ def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
     if isinstance(stack, Task):
         stack = [stack]
     tasks = list(stack)
-    last, n = _CHECKED
-    if n == len(p) and _same(tasks, last):
+    last, shape = _CHECKED
+    if shape[0] == len(p) and _same(tasks, last):
         return tasks
     if not tasks:
         raise CompositionError("stack: expected at least one task (highest priority first), got none")
@@ -179,7 +180,7 @@ def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
             raise ArgumentError(f"stack[{k}]", "a Task (e.g. Barycenter, RigidFormation)",
                                 v.describe(task))
         task.check(p)
-    _CHECKED = (tuple(tasks), len(p))
+    _CHECKED = (tuple(tasks), (len(p), 2))
     return tasks
 
 
@@ -259,8 +260,8 @@ _TRUSTED: dict[type, bool] = {}
 #: target, no damping), and a control loop folds the same stack every step. The ops are held, so
 #: their ids stay theirs.
 _PACKED: tuple[tuple[FoldOp, ...], tuple[Any, ...]] = ((), ())
-#: The fold's kernel and packed arguments (:func:`_packed`) of the checked stack (``_CHECKED``'s
-#: tuple) when all its ops are fixed.
+#: The fold kernel's compiled entry (:func:`_kernels.entry`) and packed arguments (:func:`_packed`)
+#: of the checked stack (``_CHECKED``'s tuple) when all its ops are fixed.
 _HOT: tuple[tuple[Task, ...] | None, Callable[..., bool], tuple[Any, ...]] = (
     None, _kernels.fold_kernel(0), ())
 #: The last fold arguments packed for the kernel (:func:`_kernels.pack`): they stay while the
@@ -504,10 +505,10 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     ``POSITION_LIMIT``: then the general path checks the arguments (and names what is wrong) and
     composes."""
     global _HOT
-    last, n = _CHECKED
+    last, shape = _CHECKED
     # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
     # takes the checked path): 0.1 µs less than comparing it with the type on every call
-    if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != (n, 2)
+    if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != shape
             or not p.flags.carray or type(stack) not in (list, tuple) or not _same(stack, last)):
         return None
     if type(t) is not float:
@@ -517,20 +518,24 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     if not math.isfinite(t):
         return None
     kept, kernel, args = _HOT
-    if kept is not last:
-        # once per stack: the composer registered for ("nsb", "fast") stays the one first found
-        if _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
-            return None
-        top, folded = fold_args(last, p, t, None)
-        if top or folded is None:
-            return None
-        args = _packed(folded)
-        kernel = _kernels.fold_kernel(n)
-        ops, packed = _PACKED
-        if packed is folded and all(op.fixed for op in ops):
-            _HOT = (last, kernel, args)     # every op fixed: this stack's while it is checked
-    w = np.empty((n, 2))          # not empty_like: 0.15 µs of numpy's array-function dispatch
-    return w if kernel(p, w, *args) else None
+    w = np.empty(shape)           # not empty_like: 0.15 µs of numpy's array-function dispatch
+    if kept is last:
+        # the kernel's compiled entry: p is what the guard above let through, w and args ours
+        return w if kernel(p, w, *args) else None
+    # once per stack: the composer registered for ("nsb", "fast") stays the one first found
+    if _COMPOSERS.get(("nsb", "fast")) is not nsb_scheme:
+        return None
+    top, folded = fold_args(last, p, t, None)
+    if top or folded is None:
+        return None
+    args = _packed(folded)
+    kernel = _kernels.fold_kernel(shape[0])
+    ok = kernel(p, w, *args)
+    ops, packed = _PACKED
+    if packed is folded and all(op.fixed for op in ops):
+        # every op fixed: this stack's while it is checked
+        _HOT = (last, _kernels.entry(kernel, p, w, *args), args)
+    return w if ok else None
 
 
 def nsb_velocity(stack: Sequence[Task], positions: ArrayLike, t: float = 0.0,
