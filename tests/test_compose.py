@@ -533,6 +533,57 @@ def test_the_control_step_equals_the_checked_path() -> None:
     assert hot >= 25, "the compact random stacks must take the control step"
 
 
+def test_a_stack_changed_in_place_is_checked_and_composed_anew() -> None:
+    """The control step knows the last stack by the identity of its tasks: the same list with a
+    task replaced, the tasks reordered, one added or removed composes the list as it now is."""
+    import importlib
+
+    compose_mod = importlib.import_module("nsbcontrol.compose")
+    p = np.random.default_rng(12).uniform(0.0, 0.6, (9, 2))
+    stack: list[Task] = [
+        ObstacleAvoidance([Segment([0.0, 0.3], [0.6, 0.3])], safety_distance=0.2, gain=1.0,
+                          avoid_robots=True),
+        Barycenter([1.0, 1.0], gain=0.5),
+        RigidFormation(formations.polygon(9, radius=0.3), gain=1.0)]
+    nsb_velocity(stack, p)
+    np.testing.assert_allclose(nsb_velocity(stack, p), compose(stack, p, path="dense").velocity,
+                               atol=1e-12, rtol=0)
+    assert compose_mod._HOT[0] is compose_mod._CHECKED[0], "the stack must take the control step"
+    changes = [
+        lambda s: s.__setitem__(1, Barycenter([2.0, -1.0], gain=0.7)),
+        lambda s: s.__setitem__(2, RigidFormation(formations.polygon(9, radius=0.5), gain=1.3)),
+        lambda s: s.reverse(),
+        lambda s: s.pop(0),
+        lambda s: s.insert(0, ObstacleAvoidance([Point([0.1, 0.1])], safety_distance=0.3, gain=1.0)),
+        lambda s: s.append(Barycenter([0.0, 0.0], gain=0.2)),
+    ]
+    for change in changes:
+        before = nsb_velocity(stack, p)
+        change(stack)
+        got = nsb_velocity(stack, p)
+        assert not np.array_equal(got, before)
+        np.testing.assert_allclose(got, compose(stack, p, path="dense").velocity, atol=1e-12, rtol=0)
+        assert compose_mod._CHECKED[0] == tuple(stack)
+
+
+def test_the_stack_matcher_tests_identity_in_order() -> None:
+    """:func:`_matcher` (written out for short stacks) answers as an identity test in order does,
+    for stacks of 0 to 6 objects against sequences of every length, with equal objects that are
+    not the same ones."""
+    import importlib
+
+    compose_mod = importlib.import_module("nsbcontrol.compose")
+    rng = np.random.default_rng(5)
+    pool = [object() for _ in range(4)] + [np.float64(1.0), np.float64(1.0)]
+    for _ in range(400):
+        ys = tuple(pool[k] for k in rng.integers(0, len(pool), int(rng.integers(0, 7))))
+        xs = list(ys) if rng.random() < 0.4 else [pool[k] for k in rng.integers(0, len(pool),
+                                                                           int(rng.integers(0, 7)))]
+        expected = len(xs) == len(ys) and all(x is y for x, y in zip(xs, ys, strict=False))
+        assert compose_mod._matcher(ys)(xs) is expected
+        assert compose_mod._matcher(ys)(tuple(xs)) is expected
+
+
 def _odd_layouts(p: np.ndarray) -> dict[str, np.ndarray]:
     """``p`` with the same values in the layouts and flags numba types apart from a plain array."""
     read_only = p.copy()

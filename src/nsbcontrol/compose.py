@@ -7,6 +7,7 @@ plug-in adds its own through :func:`register_composer` or the ``nsbcontrol.compo
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 from collections.abc import Callable, Sequence
@@ -153,10 +154,10 @@ class CompositionResult:
         raise ArgumentError("name", f"one of {[lv.name for lv in self.levels]}", repr(name))
 
 
-#: The last stack checked and the shape (n, 2) of its team's positions: a control loop composes the
-#: same stack every step, and a task's check depends only on the number of robots. The tasks are
-#: held, so their ids stay theirs.
-_CHECKED: tuple[tuple[Task, ...], tuple[int, int]] = ((), (0, 2))
+#: The last stack checked, the shape (n, 2) of its team's positions and the stack's :func:`_matcher`:
+#: a control loop composes the same stack every step, and a task's check depends only on the number
+#: of robots. The tasks are held, so their ids stay theirs.
+_CHECKED: tuple[tuple[Task, ...], tuple[int, int], Callable[[Sequence[object]], bool]]
 
 
 def _same(xs: Sequence[object], ys: Sequence[object]) -> bool:
@@ -165,13 +166,31 @@ def _same(xs: Sequence[object], ys: Sequence[object]) -> bool:
     return len(xs) == len(ys) and all(map(operator.is_, xs, ys))
 
 
+def _matcher(ys: tuple[object, ...]) -> Callable[[Sequence[object]], bool]:
+    """:func:`_same` against ``ys``, written out for the short stacks a control loop composes:
+    at three tasks about 0.1 µs, against 0.25 µs for ``all(map(operator.is_, ...))``."""
+    if len(ys) == 1:
+        (a,) = ys
+        return lambda xs: len(xs) == 1 and xs[0] is a
+    if len(ys) == 2:
+        a, b = ys
+        return lambda xs: len(xs) == 2 and xs[0] is a and xs[1] is b
+    if len(ys) == 3:
+        a, b, c = ys
+        return lambda xs: len(xs) == 3 and xs[0] is a and xs[1] is b and xs[2] is c
+    if len(ys) == 4:
+        a, b, c, e = ys
+        return lambda xs: len(xs) == 4 and xs[0] is a and xs[1] is b and xs[2] is c and xs[3] is e
+    return functools.partial(_same, ys=ys)
+
+
 def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
     global _CHECKED
     if isinstance(stack, Task):
         stack = [stack]
     tasks = list(stack)
-    last, shape = _CHECKED
-    if shape[0] == len(p) and _same(tasks, last):
+    _, shape, same = _CHECKED
+    if shape[0] == len(p) and same(tasks):
         return tasks
     if not tasks:
         raise CompositionError("stack: expected at least one task (highest priority first), got none")
@@ -180,8 +199,12 @@ def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
             raise ArgumentError(f"stack[{k}]", "a Task (e.g. Barycenter, RigidFormation)",
                                 v.describe(task))
         task.check(p)
-    _CHECKED = (tuple(tasks), (len(p), 2))
+    last = tuple(tasks)
+    _CHECKED = (last, (len(p), 2), _matcher(last))
     return tasks
+
+
+_CHECKED = ((), (0, 2), _matcher(()))
 
 
 _COMPOSERS: dict[tuple[str, str], Composer] = {}
@@ -505,11 +528,11 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     ``POSITION_LIMIT``: then the general path checks the arguments (and names what is wrong) and
     composes."""
     global _HOT
-    last, shape = _CHECKED
+    last, shape, same = _CHECKED
     # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
     # takes the checked path): 0.1 µs less than comparing it with the type on every call
     if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != shape
-            or not p.flags.carray or type(stack) not in (list, tuple) or not _same(stack, last)):
+            or not p.flags.carray or type(stack) not in (list, tuple) or not same(stack)):
         return None
     if type(t) is not float:
         if type(t) is not int:
