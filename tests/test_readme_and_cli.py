@@ -67,3 +67,32 @@ def test_a_folder_named_like_a_shipped_mission_does_not_hide_it(tmp_path: Path) 
     out = subprocess.run([sys.executable, "-m", "nsbcontrol", "validate", "paper"], capture_output=True,
                          text=True, timeout=120, cwd=tmp_path)
     assert out.returncode == 0 and "'paper'" in out.stdout, out.stderr
+
+
+def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_rest() -> None:
+    """`nsb run` warms up before the run. A run in the batched engine steps in the batch's own
+    loop, so with every kernel in numba's cache it loads the batch's and leaves the control
+    step's to load if ever called; the loop engine loads the control step's fold first."""
+    probe = (
+        "import sys\n"
+        "from numba.core.dispatcher import Dispatcher\n"
+        "from nsbcontrol import _kernels, cli\n"
+        "from nsbcontrol.mission import load_example\n"
+        "assert _kernels.on_disk(*_kernels.warmed()), 'numba cache must hold the kernels'\n"
+        "cli._compiled(load_example('paper'), batched=sys.argv[1] == 'batch')\n"
+        "print(' '.join(sorted(n for n, o in vars(_kernels).items()\n"
+        "                      if isinstance(o, Dispatcher) and o.signatures)))\n")
+    # this process (a test worker) fills numba's cache with every kernel warm_up names
+    from nsbcontrol import _kernels
+
+    _kernels.warm_up()
+    loaded = {}
+    for engine in ("batch", "loop"):
+        out = subprocess.run([sys.executable, "-c", probe, engine], capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+        loaded[engine] = set(out.stdout.split())
+    warmed = {k.__name__ for k in _kernels.warmed()}
+    assert warmed <= loaded["loop"]
+    assert "_fold_serial" not in loaded["batch"] and "_candidates_serial" not in loaded["batch"]
+    assert {"pair_block", "episode_block"} <= loaded["batch"]     # the monitor's, run in the batch

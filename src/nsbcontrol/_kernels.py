@@ -1238,10 +1238,19 @@ def on_disk(*kernels: Any) -> bool:
         return False
 
 
+def warmed(threads: bool = False) -> tuple[Any, ...]:
+    """The kernels :func:`warm_up` compiles or loads (``threads``: the threaded variants too)."""
+    serial = (_candidates_serial, _neighbours_serial, _distances_serial, _fold_serial)
+    both = serial + ((_candidates_threads, _neighbours_threads, _fold_threads) if threads else ())
+    return both + (_distances_threads, nest, point_paths, barrier_sets, barrier_meet, pairs_from_lists,
+                   block_travel, pair_block, obstacle_block, episode_block, vehicle_rank)
+
+
 def warm_up(threads: bool = False) -> None:
     """Compile every kernel for the argument types the library passes (or load them from numba's
     cache, which ``cache=True`` keeps beside this file): the compiling happens here, once per
-    install, not inside the first control step. ``threads`` also the threaded variants."""
+    install, not inside the first control step. ``threads`` also the threaded variants
+    (:func:`warmed` lists them)."""
     p = np.array([[0.0, 0.0], [0.05, 0.0]])
     w = np.zeros((2, 2))
     shapes = np.array([[CIRCLE, 0, 0]], dtype=np.intp)

@@ -77,16 +77,22 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
         if _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
                             _kernels.episode_block, _kernels._fold_serial):
             return
+    threads = m.robots.count >= _kernels.PARALLEL_MIN
+    in_batch = False
+    if batched:
+        from .sim import batch
+
+        in_batch = batch.batch_reason(m) is None
     note = threading.Timer(1.0, lambda: err_console.print(
         "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
     note.start()
     try:
-        _kernels.warm_up(threads=m.robots.count >= _kernels.PARALLEL_MIN)
-        if batched:
-            from .sim import batch
-
-            if batch.batch_reason(m) is None:
-                batch.warm_up()
+        # a batched run steps in the batch's own loop: the control step's kernels, cached, load
+        # when first called, if ever (0.3 s of a 2 s `nsb run paper`); compiled here otherwise
+        if not (in_batch and _kernels.on_disk(*_kernels.warmed(threads))):
+            _kernels.warm_up(threads=threads)
+        if in_batch:
+            batch.warm_up()
     finally:
         note.cancel()
 
