@@ -22,8 +22,8 @@ Array = NDArray[Any]
 
 # In the fold's hottest loops an index computed from data (a sorted slot, a cell's first slot, a
 # count) is cast to np.uintp: numba wraps a negative signed index as Python does, a compare, mask
-# and add on every such access, and the casts leave them out (nsb_velocity at 200 robots: 86 000
-# -> 78 000 instructions a call; 2 000 robots: -11 %). Those indices are never negative: cells
+# and add on every such access, and the casts leave them out (the fold kernel at 200 robots:
+# 86 000 -> 78 000 instructions a call; 2 000 robots: -11 %). Those indices are never negative: cells
 # carry a padding cell on every side, counts and slots start at 0.
 
 # obstacle kinds in the packed representation

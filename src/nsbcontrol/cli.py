@@ -88,7 +88,7 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
     note.start()
     try:
         # a batched run steps in the batch's own loop: the control step's kernels, cached, load
-        # when first called, if ever (0.3 s of a 2 s `nsb run paper`); compiled here otherwise
+        # when first called, if ever (about 0.1 s of a 2 s `nsb run paper`); compiled here otherwise
         if not (in_batch and _kernels.on_disk(*_kernels.warmed(threads))):
             _kernels.warm_up(threads=threads)
         if in_batch:
