@@ -466,10 +466,14 @@ def test_the_folds_own_grid_equals_the_listed_neighbours_bit_for_bit(
         threads: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """The fold reads robot neighbours off its own cell grid; the level-by-level path nests the
     candidates of the neighbour lists (or of every pair). On the layouts that stress the grid the
-    obstacle level gives the same bits, from w = 0 and on top of the lower levels."""
+    obstacle level gives the same bits, from w = 0 and on top of the lower levels, and so does
+    the control step of nsb_velocity."""
+    import importlib
+
     import nsbcontrol._kernels as kernels
     from nsbcontrol.compose import _packed, fold_args
 
+    compose_mod = importlib.import_module("nsbcontrol.compose")
     if threads:
         monkeypatch.setattr(kernels, "PARALLEL_MIN", 0)
     rng = np.random.default_rng(31)
@@ -493,6 +497,10 @@ def test_the_folds_own_grid_equals_the_listed_neighbours_bit_for_bit(
             assert (ints[:, 1] == 1).sum() > 0 or name in ("wide", "tiny d"), name
             np.testing.assert_array_equal(w, listed, err_msg=name)
             np.testing.assert_array_equal(w, every, err_msg=name)
+        # the control step (on threads: the threaded fold's compiled entry) gives the same bits
+        for _ in range(3):
+            np.testing.assert_array_equal(nsb_velocity(stack, p), w, err_msg=name)
+        assert compose_mod._HOT[0] is compose_mod._CHECKED[0], f"{name}: the control step was not taken"
 
 
 def test_the_control_step_equals_the_checked_path() -> None:
