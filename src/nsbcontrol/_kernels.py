@@ -15,8 +15,7 @@ import numpy as np
 from numba import njit, prange, typeof
 from numpy.typing import NDArray
 
-from ._validate import POSITION_LIMIT
-from ._validate import kernel_array as kernel_array  # the form the kernels take, for callers
+from ._validate import POSITION_LIMIT, kernel_array
 
 Array = NDArray[Any]
 

@@ -355,7 +355,7 @@ class ObstacleField:
 
     def distances(self, points: FloatArray) -> FloatArray:
         """Signed distance (P, m) of every point (P, 2) to every obstacle, m."""
-        q = _kernels.kernel_array(points).reshape(-1, 2)
+        q = v.kernel_array(points).reshape(-1, 2)
         if not self.obstacles:
             return np.zeros((len(q), 0))
         pk = self.packed
@@ -366,7 +366,7 @@ class ObstacleField:
 
     def distances_normals(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Signed distance (P, m) and outward unit normal (P, m, 2) of every point to every obstacle."""
-        q = _kernels.kernel_array(points).reshape(-1, 2)
+        q = v.kernel_array(points).reshape(-1, 2)
         if not self.obstacles:
             return np.zeros((len(q), 0)), np.zeros((len(q), 0, 2))
         pk = self.packed

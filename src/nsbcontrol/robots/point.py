@@ -57,6 +57,6 @@ class PointRobot(RobotModel):
 
     def integrate(self, poses: FloatArray, actuators: FloatArray, state: FloatArray,
                   dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        out, speed = _kernels.point_paths(_kernels.kernel_array(poses),
-                                          _kernels.kernel_array(actuators), float(dt))
+        out, speed = _kernels.point_paths(val.kernel_array(poses),
+                                          val.kernel_array(actuators), float(dt))
         return out, speed, np.zeros_like(speed), actuators[-1].copy()

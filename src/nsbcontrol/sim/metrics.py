@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _kernels
+from .._validate import kernel_array
 from ..obstacles import Obstacle, ObstacleField
 
 FloatArray = NDArray[np.float64]
@@ -47,7 +48,7 @@ class _Episodes:
         :func:`~nsbcontrol._kernels.episode_block`: numpy's masks and set tests of a block cost
         half of ``circle_100``'s run)."""
         started, held, deepest, self.prev_codes, first = _kernels.episode_block(
-            keys, self._span, self.prev_codes, _kernels.kernel_array(x), float(below),
+            keys, self._span, self.prev_codes, kernel_array(x), float(below),
             float(edge), max(0, 20 - len(self.first)))
         if not held:            # the usual case: nothing holds, nothing to count
             return
@@ -98,7 +99,7 @@ class SafetyMonitor:
         n = xy.shape[1]
         # the farthest any robot moves from the block's first sample: what a large team's pairs
         # and obstacle pairs are found with (one pass, shared)
-        travel = (float(_kernels.block_travel(_kernels.kernel_array(xy)))
+        travel = (float(_kernels.block_travel(kernel_array(xy)))
                   if (n > 1 and self._pairs is None) or (self.obstacles and not self.all_obstacle_pairs)
                   else 0.0)
         if n > 1:
@@ -135,7 +136,7 @@ class SafetyMonitor:
         if pk is not None:
             watch = max(self.r, self.d - self.tol if self.d is not None else 0.0)
             closest, s, k, keys, dist = _kernels.obstacle_block(
-                _kernels.kernel_array(xy), near, pk.shapes, pk.params, pk.edges,
+                kernel_array(xy), near, pk.shapes, pk.params, pk.edges,
                 watch, OBSTACLE_WINDOW)
             pair = np.array([near[k // m], k % m] if k >= 0 else [-1, -1])    # none: an empty block
             return keys, dist, (float(closest), int(s), pair)
@@ -152,7 +153,7 @@ class SafetyMonitor:
         distances in numpy took 40 % of a batched paper run, every pair at every sample compiled
         half a large team's monitor)."""
         reach = max(2 * self.r, self.d or 0.0)
-        xy = _kernels.kernel_array(xy)
+        xy = kernel_array(xy)
         pairs, every = self._pairs, self._pairs is not None
         if pairs is None:
             pairs = _kernels.close_pairs(xy[0], reach + 2 * travel)

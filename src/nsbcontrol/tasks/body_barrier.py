@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _kernels
+from .._validate import kernel_array
 from ..errors import TaskDefinitionError
 from ..linalg import Damping, pinv
 from ..obstacles import Circle, Obstacle, ObstacleField, Segment
@@ -201,8 +202,8 @@ class BodyBarrier(SetBasedTask):
         unsure[rows.vehicle[slack < SURELY_FEASIBLE]] = True
         if self.moving is not None:
             unsure &= self.moving
-        w = _kernels.kernel_array(w)
-        sel = _kernels.barrier_sets(w, _kernels.kernel_array(rows.a), rows.b, starts, unsure, FEASIBLE_TOL)
+        w = kernel_array(w)
+        sel = _kernels.barrier_sets(w, kernel_array(rows.a), rows.b, starts, unsure, FEASIBLE_TOL)
         return rows, starts, sel
 
     def active_sets(self, p: FloatArray, w: FloatArray) -> tuple[Rows, list[NDArray[np.intp]]]:
@@ -216,7 +217,7 @@ class BodyBarrier(SetBasedTask):
         n = len(p)
         w = self.demand(p, w_below).reshape(n, 2)
         rows, starts, sel = self._selection(p, w)
-        out = _kernels.barrier_meet(_kernels.kernel_array(w), _kernels.kernel_array(rows.a),
+        out = _kernels.barrier_meet(kernel_array(w), kernel_array(rows.a),
                                     rows.b, starts, sel)
         change = (w - w_below.reshape(n, 2)).reshape(-1)
 
@@ -224,7 +225,7 @@ class BodyBarrier(SetBasedTask):
             sets = _sets(sel, starts, n)
 
             def velocity() -> FloatArray:
-                vel: FloatArray = _kernels.barrier_meet(np.zeros((n, 2)), _kernels.kernel_array(rows.a),
+                vel: FloatArray = _kernels.barrier_meet(np.zeros((n, 2)), kernel_array(rows.a),
                                                         rows.b, starts, sel)
                 return vel.reshape(-1) + _project_sets(rows, sets, change.reshape(n, 2)).reshape(-1)
 
@@ -306,7 +307,7 @@ def meet_rows(A: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:
     change, when k > 2 or they are dependent); one vehicle of :func:`~nsbcontrol._kernels.barrier_meet`."""
     k = len(b)
     out: FloatArray = _kernels.barrier_meet(
-        _kernels.kernel_array(w).reshape(1, 2), _kernels.kernel_array(A),
+        kernel_array(w).reshape(1, 2), kernel_array(A),
         np.asarray(b, dtype=np.float64), np.array([0, k], dtype=np.intp), np.ones(k, dtype=np.bool_))[0]
     return out
 
@@ -332,8 +333,8 @@ def active_set(w: FloatArray, A: FloatArray, b: FloatArray) -> NDArray[np.intp]:
     optimal outright when it satisfies the others), or on the corner of two (both multipliers ≥ 0);
     if nothing is feasible, the violated rows (met in least squares). One vehicle of
     :func:`~nsbcontrol._kernels.barrier_sets`, which every path uses."""
-    sel = _kernels.barrier_sets(_kernels.kernel_array(w).reshape(1, 2),
-                                _kernels.kernel_array(A), _kernels.kernel_array(b),
+    sel = _kernels.barrier_sets(kernel_array(w).reshape(1, 2),
+                                kernel_array(A), kernel_array(b),
                                 np.array([0, len(b)], dtype=np.intp), np.ones(1, dtype=np.bool_),
                                 FEASIBLE_TOL)
     return np.flatnonzero(sel).astype(np.intp)

@@ -45,7 +45,7 @@ def local_centroids(p: FloatArray, radius: float) -> tuple[FloatArray, NDArray[n
     """Centroid (n, 2) of each robot's neighbours within ``radius`` (itself excluded), and which
     robots have any."""
     n = len(p)
-    pairs = _kernels.close_pairs(_kernels.kernel_array(p), radius)
+    pairs = _kernels.close_pairs(v.kernel_array(p), radius)
     total = np.zeros((n, 2))
     count = np.zeros(n)
     if len(pairs):

@@ -228,7 +228,7 @@ class ObstacleAvoidance(SetBasedTask):
         pk = self._packed
         if pk is None:
             return self.reference_candidates(p)
-        q = _kernels.kernel_array(p)
+        q = v.kernel_array(p)
         ints, flts, _ = _kernels.candidates(q, self.d, pk.shapes, pk.params, pk.edges, *self._neighbours(q))
         return Candidates(ints, flts)
 
@@ -300,7 +300,7 @@ class ObstacleAvoidance(SetBasedTask):
         With ``use_active`` only the rows flagged active are applied; otherwise all are, or those
         the advancing rule keeps (the flags are then updated).
         """
-        out: FloatArray = _kernels.nest(_kernels.kernel_array(w), c.ints, c.floats, self.d,
+        out: FloatArray = _kernels.nest(v.kernel_array(w), c.ints, c.floats, self.d,
                                         self.lambda_o, speed, advancing, use_active, with_task)
         return out
 
@@ -338,9 +338,9 @@ class ObstacleAvoidance(SetBasedTask):
             w = self._escaped(p, c, w)
             out = self._nest(c, w, speed, advancing)
         else:
-            q = _kernels.kernel_array(p)
+            q = v.kernel_array(p)
             ints, flts, out = _kernels.avoid(
-                q, _kernels.kernel_array(w), self.d, self.lambda_o, speed,
+                q, v.kernel_array(w), self.d, self.lambda_o, speed,
                 advancing, pk.shapes, pk.params, pk.edges, *self._neighbours(q))
             c = Candidates(ints, flts)
         escaped = not np.array_equal(w, w_below.reshape(n, 2))
@@ -429,8 +429,8 @@ def vehicle_rank(vehicle: IntArray, normal: FloatArray, tol: float = 1e-9) -> in
     2 if two of them are not (the rows of different vehicles are independent)."""
     if len(vehicle) == 0:
         return 0
-    return int(_kernels.vehicle_rank(_kernels.kernel_array(vehicle, np.intp),
-                                     _kernels.kernel_array(normal), float(tol)))
+    return int(_kernels.vehicle_rank(v.kernel_array(vehicle, np.intp),
+                                     v.kernel_array(normal), float(tol)))
 
 
 def _identity(w: FloatArray) -> FloatArray:
