@@ -85,6 +85,28 @@ PARALLEL_MIN = 2048
 
 
 @njit(nogil=True, inline="always")
+def _grown(params, d):
+    """Each obstacle's bounding box grown by ``d`` (m, 4: x_lo, y_lo, x_hi, y_hi) and their union:
+    a point outside an obstacle's is farther than d from it. Once a call, not once a robot: the
+    obstacle level at 200 robots and one segment, 3 600 fewer instructions of 77 000 (3 %)."""
+    m = params.shape[0]
+    grown = np.empty((m, 4))
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    for k in range(m):
+        grown[k, 0], grown[k, 1] = params[k, 3] - d, params[k, 4] - d
+        grown[k, 2], grown[k, 3] = params[k, 5] + d, params[k, 6] + d
+        x0, y0 = min(x0, grown[k, 0]), min(y0, grown[k, 1])
+        x1, y1 = max(x1, grown[k, 2]), max(y1, grown[k, 3])
+    return grown, (x0, y0, x1, y1)
+
+
+@njit(nogil=True, inline="always")
+def _outside(px, py, box):
+    """Whether (``px``, ``py``) lies outside ``box`` (x_lo, y_lo, x_hi, y_hi)."""
+    return px < box[0] or py < box[1] or px > box[2] or py > box[3]
+
+
+@njit(nogil=True, inline="always")
 def _vehicles(fill, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx, all_pairs,
               vptr, ints, flts):
     """Every vehicle's candidates: counted into ``vptr[i + 1]``, or (``fill``) written from row
@@ -93,13 +115,14 @@ def _vehicles(fill, p, d, shapes, params, edges, avoid_robots, nbr_ptr, nbr_idx,
     n = p.shape[0]
     m = shapes.shape[0]
     d2 = d * d
+    grown, union = _grown(params, d)
     for i in prange(n):
         first = vptr[i] if fill else 0
         c = first
         px, py = p[i, 0], p[i, 1]
-        for k in range(m):
-            if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
-                    or py > params[k, 6] + d):
+        for k0 in range(0 if _outside(px, py, union) else m):
+            k = np.uintp(k0)
+            if _outside(px, py, (grown[k, 0], grown[k, 1], grown[k, 2], grown[k, 3])):
                 continue    # outside the bounding box grown by d: farther than d
             s, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
                                            params[k, 2], shapes[k, 1], shapes[k, 2], edges)
@@ -290,22 +313,53 @@ def _near(fill, sp, keys, head, dense, ncx, r2, order, ptr, idx):
 DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
 
 
+@njit(nogil=True, inline="always")
+def _box(p):
+    """The bounding box (xmin, ymin, xmax, ymax) of the rows of ``p`` (n, 2)."""
+    xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(p.shape[0]):
+        xmin, xmax = min(xmin, p[i, 0]), max(xmax, p[i, 0])
+        ymin, ymax = min(ymin, p[i, 1]), max(ymax, p[i, 1])
+    return xmin, ymin, xmax, ymax
+
+
+@njit(nogil=True, inline="always")
+def _scan(p):
+    """One pass over the rows of ``p`` (n, 2): whether every coordinate is finite and within
+    POSITION_LIMIT, the mean row summed in order (as :func:`_mean`) and the bounding box (as
+    :func:`_box`). In one loop the box's compares wait on nothing the sums do not already wait
+    on: 3 200 fewer instructions a call at 200 robots than three passes (0.15-0.24 µs). False
+    (for the caller to check the positions) with no rows too: they have no mean."""
+    n = p.shape[0]
+    sx, sy = 0.0, 0.0
+    xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        x, y = p[i, 0], p[i, 1]
+        if not (abs(x) <= POSITION_LIMIT and abs(y) <= POSITION_LIMIT):
+            return False, 0.0, 0.0, (xmin, ymin, xmax, ymax)
+        sx += x
+        sy += y
+        xmin, xmax = min(xmin, x), max(xmax, x)
+        ymin, ymax = min(ymin, y), max(ymax, y)
+    if n == 0:
+        return False, 0.0, 0.0, (xmin, ymin, xmax, ymax)
+    return True, sx / n, sy / n, (xmin, ymin, xmax, ymax)
+
+
 @njit(inline="always")
-def _sorted_cells(p, r):
+def _sorted_cells(p, r, box):
     """The robots sorted by cell of a grid of side ``r`` (m), row by row: ``order`` (sorted slot ->
     robot), the sorted positions ``sp``, their cell ``keys``, the dense grid's ``head`` (cell ->
     first slot; one entry when not ``dense``), the grid's width ``ncx`` and the most robots in
     one cell. The three cells of a row next to a robot are then one run of slots.
 
     A counting sort over a dense grid; a sort of the cell keys when the robots are too spread
-    out for one. Each cell's robots keep ascending index order (the sort is stable).
+    out for one. Each cell's robots keep ascending index order (the sort is stable). ``box``: the
+    robots' bounding box, as :func:`_box`.
     """
     n = p.shape[0]
     h = r if r > 0.0 else 1.0
-    xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
-    for i in range(n):
-        xmin, xmax = min(xmin, p[i, 0]), max(xmax, p[i, 0])
-        ymin, ymax = min(ymin, p[i, 1]), max(ymax, p[i, 1])
+    xmin, ymin, xmax, ymax = box
     # cells a hair (1 ppm) wider than r, at most 2^24 along a side: the keys take a product
     # (cheaper than a division) and, rounded either way (< 1e-8 of a cell), still put robots
     # within r in the same or next cells. Finite positions (POSITION_LIMIT) keep the spans finite.
@@ -442,7 +496,7 @@ def _neighbours(p, r):
     ptr = np.zeros(n + 1, np.intp)
     if n == 0:
         return ptr, np.empty(0, np.intp)
-    order, sp, keys, head, dense, ncx, _ = _sorted_cells(p, r)
+    order, sp, keys, head, dense, ncx, _ = _sorted_cells(p, r, _box(p))
     r2 = r * r
     idx = np.empty(0, np.intp)
     _near(False, sp, keys, head, dense, ncx, r2, order, ptr, idx)
@@ -964,7 +1018,7 @@ def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo,
 
 
 @njit(nogil=True, inline="always")
-def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots):
+def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, box):
     """The obstacle level of eq. (6) on ``w`` (n, 2) in place, its candidates not kept: each
     vehicle's candidates found into its chunk's buffer (a pair of robots measured once, by the
     robot sorted first), sorted and nested at once. The same candidates, order and arithmetic as
@@ -982,7 +1036,7 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         return
     d2 = d * d
     if avoid_robots:
-        order, sp, keys, head, dense, ncx, most = _sorted_cells(p, d)
+        order, sp, keys, head, dense, ncx, most = _sorted_cells(p, d, box)
     else:
         order, sp, keys, head, dense, ncx, most = _NO_SLOTS, p, _NO_KEYS, _NO_SLOTS, False, 0, 0
     cap = m + 9 * most          # a vehicle's candidates: the obstacles and its 9 cells' robots
@@ -997,6 +1051,7 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         ws = w
     back = 5 * most             # the robots of a cell's left, own and lower 3 cells sorted before
     chunks = min(NEST_CHUNKS, max(1, n // NEST_CHUNK_MIN))
+    grown, union = _grown(params, d)
     for c in prange(chunks):
         first, stop = c * n // chunks, (c + 1) * n // chunks
         cand = np.empty((cap, 4))       # distance, tie key (exact in a float), r̂x, r̂y
@@ -1018,9 +1073,9 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
             i = order[us] if avoid_robots else s
             cnt = 0
             px, py = sp[us, 0], sp[us, 1]
-            for k in range(m):
-                if (px < params[k, 3] - d or py < params[k, 4] - d or px > params[k, 5] + d
-                        or py > params[k, 6] + d):
+            for k0 in range(0 if _outside(px, py, union) else m):
+                k = np.uintp(k0)
+                if _outside(px, py, (grown[k, 0], grown[k, 1], grown[k, 2], grown[k, 3])):
                     continue
                 sig, nx, ny = _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1],
                                                  params[k, 2], shapes[k, 1], shapes[k, 2], edges)
@@ -1117,25 +1172,27 @@ def _fold_with(p, w, codes, scal, offsets, d, lam, speed, advancing, shapes, par
     Returns whether w holds the velocities and, with ``keep``, the obstacle level's candidates
     (ints, floats, their active flags set; empty without one or without ``keep``), which the
     batched simulator logs; without ``keep``, False when a coordinate of p is not finite or
-    beyond POSITION_LIMIT.
+    beyond POSITION_LIMIT, or p has no rows.
     """
     n = p.shape[0]
     ints = np.empty((0, 5), np.intp)
     flts = np.empty((0, 3))
-    if not keep:
+    if keep:
+        mx, my = _mean(p)
+        box = (np.inf, np.inf, -np.inf, -np.inf)
+    else:
         # unchecked positions (the hot path of nsb_velocity): none NaN, infinite or beyond
         # POSITION_LIMIT, or no rows, for the caller to check them (a grid of NaN has no cells)
-        for i in range(n):
-            if not (abs(p[i, 0]) <= POSITION_LIMIT and abs(p[i, 1]) <= POSITION_LIMIT):
-                return False, ints, flts
-    mx, my = _mean(p)
+        ok, mx, my, box = _scan(p)
+        if not ok:
+            return False, ints, flts
     for i in range(n):
         w[i, 0], w[i, 1] = 0.0, 0.0
     lowest = codes.shape[0] - 1
     for L in range(lowest, -1, -1):
         code = codes[L]
         if code == FOLD_AVOID and not keep:
-            _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots)
+            _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid_robots, box)
             continue
         if code == FOLD_AVOID:
             if threads:
