@@ -10,6 +10,7 @@ from nsbcontrol import (
     CompositionError,
     NSBError,
     TaskDefinitionError,
+    compose,
     formations,
     nsb_velocity,
 )
@@ -72,6 +73,9 @@ def test_robot_inside_a_solid_is_pushed_out(path: str, obstacle) -> None:  # typ
     (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), composition="best"), "composition"),  # type: ignore[arg-type]
     (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), path="gpu"), "path"),  # type: ignore[arg-type]
     (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), t=np.inf), "t: expected a finite time"),
+    (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), t=10**400), "t: expected a finite time"),
+    (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), t="1.0"), "t: expected a finite time"),  # type: ignore[arg-type]
+    (lambda: compose(_paper_like(2), np.zeros((2, 2)), t=None), "t: expected a finite time"),  # type: ignore[arg-type]
     (lambda: nsb_velocity(_paper_like(2), np.zeros((2, 2)), damping=-1.0), "damping.mu"),
     (lambda: Barycenter((0, 0), gain=-1), "Barycenter.gain: expected a finite number > 0"),
     (lambda: Barycenter((0, 0), gain=[1, -2]), "Barycenter.gain: expected gains > 0"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -504,6 +505,18 @@ def strict_scheme(tasks: list[Task], p: FloatArray, t: float, damping: Damping |
     return Composed(w, rows, _by_vehicle(active), "dense")
 
 
+def _time(t: Any) -> float:
+    """``t`` (s) as a float, or an ArgumentError naming it: a real number (not a string that
+    reads as one), finite."""
+    try:
+        finite = isinstance(t, numbers.Real) and math.isfinite(t)
+    except OverflowError:       # an int beyond a float
+        finite = False
+    if not finite:
+        raise ArgumentError("t", "a finite time in s", v.describe(t))
+    return float(t)
+
+
 def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str,
          damping: Damping | float | None, path: str, report: bool) -> tuple[
              FloatArray, Composed, Damping | None]:
@@ -511,13 +524,16 @@ def _run(stack: Sequence[Task], positions: ArrayLike, t: float, composition: str
     tasks = _check_stack(stack, p)
     composer = _check_options(composition, path)
     damp = as_damping(damping)
-    t = float(t)
-    if not math.isfinite(t):
-        raise ArgumentError("t", "a finite time in s", repr(t))
+    t = _time(t)
     return p, composer(tasks, p, t, damp, path, report), damp
 
 
 _FLOAT64 = np.dtype(np.float64)
+#: numpy's array type and allocator as module names: the control step looks them up on every call
+_ndarray, _empty = np.ndarray, np.empty
+#: Integer times the control step takes as floats: within ±2^53, exact (beyond, the checked path
+#: converts or names them)
+_INT_FLOAT = 2**53
 
 
 def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
@@ -531,17 +547,17 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     last, shape, same = _CHECKED
     # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
     # takes the checked path): 0.1 µs less than comparing it with the type on every call
-    if (type(p) is not np.ndarray or p.dtype is not _FLOAT64 or p.shape != shape
+    if (type(p) is not _ndarray or p.dtype is not _FLOAT64 or p.shape != shape
             or not p.flags.carray or type(stack) not in (list, tuple) or not same(stack)):
         return None
     if type(t) is not float:
-        if type(t) is not int:
+        if type(t) is not int or not -_INT_FLOAT <= t <= _INT_FLOAT:
             return None
         t = float(t)
-    if not math.isfinite(t):
+    if t - t != 0.0:        # not finite (inf - inf and nan - nan are nan): math.isfinite's call costs more
         return None
     kept, kernel, args = _HOT
-    w = np.empty(shape)           # not empty_like: 0.15 µs of numpy's array-function dispatch
+    w = _empty(shape)             # not empty_like: 0.15 µs of numpy's array-function dispatch
     if kept is last:
         # the kernel's compiled entry: p is what the guard above let through, w and args ours
         return w if kernel(p, w, *args) else None
