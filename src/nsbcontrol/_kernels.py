@@ -314,22 +314,13 @@ DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
 
 
 @njit(nogil=True, inline="always")
-def _box(p):
-    """The bounding box (xmin, ymin, xmax, ymax) of the rows of ``p`` (n, 2)."""
-    xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
-    for i in range(p.shape[0]):
-        xmin, xmax = min(xmin, p[i, 0]), max(xmax, p[i, 0])
-        ymin, ymax = min(ymin, p[i, 1]), max(ymax, p[i, 1])
-    return xmin, ymin, xmax, ymax
-
-
-@njit(nogil=True, inline="always")
 def _scan(p):
     """One pass over the rows of ``p`` (n, 2): whether every coordinate is finite and within
-    POSITION_LIMIT, the mean row summed in order (as :func:`_mean`) and the bounding box (as
-    :func:`_box`). In one loop the box's compares wait on nothing the sums do not already wait
-    on: 3 200 fewer instructions a call at 200 robots than three passes (0.15-0.24 µs). False
-    (for the caller to check the positions) with no rows too: they have no mean."""
+    POSITION_LIMIT, the mean row summed in order (as :func:`_mean`) and the bounding box
+    (xmin, ymin, xmax, ymax; up to the first bad row when there is one). In one loop the box's
+    compares wait on nothing the sums do not already wait on: 3 200 fewer instructions a call at
+    200 robots than three passes (0.15-0.24 µs). False (for the caller to check the positions)
+    with no rows too: they have no mean."""
     n = p.shape[0]
     sx, sy = 0.0, 0.0
     xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
@@ -355,7 +346,7 @@ def _sorted_cells(p, r, box):
 
     A counting sort over a dense grid; a sort of the cell keys when the robots are too spread
     out for one. Each cell's robots keep ascending index order (the sort is stable). ``box``: the
-    robots' bounding box, as :func:`_box`.
+    robots' bounding box, as :func:`_scan` takes it.
     """
     n = p.shape[0]
     h = r if r > 0.0 else 1.0
@@ -496,7 +487,7 @@ def _neighbours(p, r):
     ptr = np.zeros(n + 1, np.intp)
     if n == 0:
         return ptr, np.empty(0, np.intp)
-    order, sp, keys, head, dense, ncx, _ = _sorted_cells(p, r, _box(p))
+    order, sp, keys, head, dense, ncx, _ = _sorted_cells(p, r, _scan(p)[3])
     r2 = r * r
     idx = np.empty(0, np.intp)
     _near(False, sp, keys, head, dense, ncx, r2, order, ptr, idx)
