@@ -25,13 +25,13 @@ import numpy as np
 
 from nsbcontrol.io.emulator import KheperaEmulator
 from nsbcontrol.io.khepera2 import Khepera2
-from nsbcontrol.io.robot_io import SerialRobots
+from nsbcontrol.io.serial_robots import SerialRobots
 from nsbcontrol.io.udp import PoseStreamer, UdpPoseSource
 from nsbcontrol.live import LiveRunner, RobotsFile
 from nsbcontrol.mission import load_example
+from nsbcontrol.robotio import Delivery, RobotIO
 from nsbcontrol.robots import Command
-from nsbcontrol.sim.engine import start_poses
-from nsbcontrol.world import Delivery, RobotIO
+from nsbcontrol.sim.result import start_poses
 
 
 class OneAfterAnother(SerialRobots):

@@ -28,7 +28,7 @@ import pandas as pd
 
 from nsbcontrol import simulate, study
 from nsbcontrol.mission import load_example
-from nsbcontrol.sim.batch import simulate_batch
+from nsbcontrol.sim.batched.planner import simulate_batch
 from nsbcontrol.studies import parse_seeds
 
 

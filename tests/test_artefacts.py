@@ -14,11 +14,11 @@ import pytest
 from nsbcontrol.errors import NSBError
 from nsbcontrol.mission import example_text, loads_mission
 from nsbcontrol.obstacles import Circle, Obstacle, ObstacleField, Polygon, Segment
-from nsbcontrol.rundir import RunData, write_run
+from nsbcontrol.run.folder import RunData, write_run
+from nsbcontrol.run.log import COLUMNS, Log
+from nsbcontrol.run.metrics import DENSE_PAIRS_MAX, FloatArray, SafetyMonitor
+from nsbcontrol.run.summary import SUMMARY_SCHEMA_VERSION, RunSummary, reached_at, stall_episodes
 from nsbcontrol.sim import simulate
-from nsbcontrol.sim.log import COLUMNS, Log
-from nsbcontrol.sim.metrics import DENSE_PAIRS_MAX, FloatArray, SafetyMonitor
-from nsbcontrol.summary import SUMMARY_SCHEMA_VERSION, RunSummary, reached_at, stall_episodes
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_arrow_arrays_from_buffers_equal_pyarrows_own(dtype: type) -> None:
     without nulls, of lengths that do not fill the last byte of a bitmap, from a strided view."""
     import pyarrow as pa
 
-    from nsbcontrol.sim.log import arrow_array, arrow_strings
+    from nsbcontrol.run.log import arrow_array, arrow_strings
 
     rng = np.random.default_rng(5)
     for n in (0, 1, 7, 8, 9, 1001):
@@ -260,7 +260,7 @@ def test_a_small_teams_obstacle_monitor_against_numpy_over_blocks() -> None:
     """Robots random-walking among three obstacles, fed in three blocks that cut the kernel's
     windows of samples: the closest (robot, obstacle) sample and every pair's contact and intrusion
     episodes, counted from the obstacles' own numpy distances at every sample."""
-    from nsbcontrol.sim.metrics import OBSTACLE_WINDOW
+    from nsbcontrol.run.metrics import OBSTACLE_WINDOW
 
     n, S, dt, r, d, tol = 6, 7 * OBSTACLE_WINDOW + 5, 0.01, 0.04, 0.16, 0.01
     xy, obstacles = _walk_past_obstacles(3, n, S)

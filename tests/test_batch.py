@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from nsbcontrol.mission import Mission, example_text, load_example, loads_mission
-from nsbcontrol.sim import batch, simulate
-from nsbcontrol.sim.batch import NotBatchable, batch_reason, simulate_batch
-from nsbcontrol.sim.engine import SimulationResult
+from nsbcontrol.sim import simulate
+from nsbcontrol.sim.batched import planner as batch
+from nsbcontrol.sim.batched.planner import NotBatchable, batch_reason, simulate_batch
+from nsbcontrol.sim.result import SimulationResult
 from nsbcontrol.studies.runner import metrics_row, run_chunk
 
 #: Rounding: the compiled trigonometry and sums may differ from numpy's in the last bits.
@@ -261,10 +262,12 @@ def test_the_compiled_command_check_equals_the_safety_layer_when_it_slows_robots
     check slows many robots down over several rounds (a re-check looks again only at the slowed
     robots and their pairs). Its commands equal ``SafetyLayer.check``'s, all pairs (12 robots) and
     from the cell grid (90)."""
-    from nsbcontrol import _batch
+    from nsbcontrol.control.safe.check import SafetyLayer
     from nsbcontrol.obstacles import Circle, ObstacleField, Segment
-    from nsbcontrol.robots import PointRobot, khepera2
-    from nsbcontrol.safety import SafetyLayer
+    from nsbcontrol.robots import PointRobot, kernel_model, khepera2
+    from nsbcontrol.sim.batched import kernels as _batch
+    from nsbcontrol.sim.batched.records import CheckRecord
+    from nsbcontrol.sim.batched.records import packed as pack_record
 
     rng = np.random.default_rng(n)
     model = PointRobot(body_radius=0.04, max_speed=0.3) if point else khepera2()
@@ -284,8 +287,8 @@ def test_the_compiled_command_check_equals_the_safety_layer_when_it_slows_robots
     assert packed is not None
     wheels, v, om = cmd.actuators.copy(), cmd.v.copy(), cmd.omega.copy()
     units = np.zeros((len(poses), 2), dtype=np.int64) if cmd.units is None else cmd.units.copy()
-    check = np.array([layer.radius, layer.margin, layer.period, 1.0, 8.0, 1.0])
-    _batch._check(poses, batch._model_row(model), model.has_units, check, packed.shapes, packed.params,
+    check = pack_record(CheckRecord(layer.radius, layer.margin, layer.period, 1.0, 8.0, 1.0))[0]
+    _batch._check(poses, pack_record(kernel_model(model))[0], model.has_units, check, packed.shapes, packed.params,
                   packed.edges, wheels, units, v, om, 64)
     assert np.array_equal(wheels, want.actuators) and np.array_equal(v, want.v)
     assert not np.array_equal(want.actuators, cmd.actuators)     # it did slow robots down

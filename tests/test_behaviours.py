@@ -17,8 +17,8 @@ from nsbcontrol.errors import MissionError
 from nsbcontrol.mission import load_example, parse_mission
 from nsbcontrol.mission.build import build_obstacles
 from nsbcontrol.obstacles import ObstacleField
+from nsbcontrol.run.summary import reached_at
 from nsbcontrol.sim import simulate
-from nsbcontrol.summary import reached_at
 from nsbcontrol.tasks import Cohesion, Escort, KeepIn, Migration, SpreadLimit, Variance
 from nsbcontrol.trajectories import TrajectorySpec
 
@@ -469,7 +469,7 @@ def test_barycenter_accepts_one_target_kind_only() -> None:
 
 def test_regions_of_the_keep_in_and_arena_tasks_are_drawn(tmp_path: Path) -> None:
     """The figures draw what the set-based region tasks keep the robots in (their outlines)."""
-    from nsbcontrol.rundir import RunData, write_run
+    from nsbcontrol.run.folder import RunData, write_run
     from nsbcontrol.tasks.set_based import ArenaSpec
 
     m = load_example("patrol").model_copy(update={"duration": 2.0, "events": []})

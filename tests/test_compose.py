@@ -612,8 +612,9 @@ def test_positions_in_any_layout_take_the_kernels_compiled_for_plain_arrays() ->
     kernel gains a specialization."""
     from numba.core.dispatcher import Dispatcher
 
-    from nsbcontrol import _batch, _kernels
+    from nsbcontrol import _kernels
     from nsbcontrol.obstacles import ObstacleField
+    from nsbcontrol.sim.batched import kernels as _batch
 
     def specializations() -> dict[str, int]:
         return {f"{mod.__name__}.{name}": len(obj.signatures) for mod in (_kernels, _batch)

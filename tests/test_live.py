@@ -24,15 +24,15 @@ import yaml
 from nsbcontrol.errors import RobotIOError
 from nsbcontrol.io.emulator import KheperaEmulator
 from nsbcontrol.io.khepera2 import Khepera2
-from nsbcontrol.io.robot_io import SerialRobots
+from nsbcontrol.io.serial_robots import SerialRobots
 from nsbcontrol.io.udp import PoseStreamer, UdpPoseSource, decode, encode
 from nsbcontrol.live import LiveRunner, RobotsFile
 from nsbcontrol.mission import load_example
+from nsbcontrol.robotio import FakeClock, PoseSample, RobotIO
 from nsbcontrol.robots import Command
+from nsbcontrol.run.summary import RunSummary
 from nsbcontrol.sim import simulate
-from nsbcontrol.sim.engine import start_poses
-from nsbcontrol.summary import RunSummary
-from nsbcontrol.world import FakeClock, PoseSample, RobotIO
+from nsbcontrol.sim.result import start_poses
 
 from .cases import wait_until
 
@@ -579,8 +579,8 @@ import numpy as np
 from pathlib import Path
 import nsbcontrol.live as live
 from nsbcontrol.mission import load_example
-from nsbcontrol.world import FakeClock, PoseSample, RobotIO
-from nsbcontrol.sim.engine import start_poses
+from nsbcontrol.robotio import FakeClock, PoseSample, RobotIO
+from nsbcontrol.sim.result import start_poses
 
 class Still(RobotIO):
     n = 5
@@ -658,7 +658,7 @@ import sys, tempfile
 sys.modules["termios"] = sys.modules["fcntl"] = sys.modules["tty"] = None   # import raises ImportError
 import nsbcontrol
 from nsbcontrol.mission import load_example
-from nsbcontrol.rundir import write_run
+from nsbcontrol.run.folder import write_run
 m = load_example("paper").model_copy(update={"duration": 2.0})
 result = nsbcontrol.simulate(m)
 write_run(result, tempfile.mkdtemp())

@@ -121,7 +121,7 @@ def test_controller_composition_and_damping_reach_the_composer() -> None:
     m = loads_mission(_short_paper("controller: {composition: strict, damping: {mu: 0.2, epsilon: 0.5}, "
                                    "law: paper}\n").replace("controller: {law: safe}\n", ""))
     result = simulate(m)
-    from nsbcontrol.sim.controller import MissionController
+    from nsbcontrol.control.controller import MissionController
 
     ctrl = MissionController(m)
     p = ctrl.mission.robots.build_model().control_points(result.log.measured[0])

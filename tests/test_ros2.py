@@ -19,8 +19,8 @@ import pytest
 import yaml
 
 from nsbcontrol.mission import load_example
-from nsbcontrol.sim.engine import start_poses
-from nsbcontrol.summary import RunSummary
+from nsbcontrol.run.summary import RunSummary
+from nsbcontrol.sim.result import start_poses
 
 from .cases import wait_until
 

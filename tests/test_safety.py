@@ -10,13 +10,13 @@ import pytest
 from scipy.optimize import minimize
 
 from nsbcontrol import compose, formations
+from nsbcontrol.control.safe.barrier import BodyBarrier, active_set, meet_rows
+from nsbcontrol.control.safe.check import noise_margin
 from nsbcontrol.mission import load_example, parse_mission
 from nsbcontrol.obstacles import Segment
 from nsbcontrol.robots import khepera2
-from nsbcontrol.safety import noise_margin
 from nsbcontrol.sim import simulate
 from nsbcontrol.tasks import Barycenter, RigidFormation
-from nsbcontrol.tasks.body_barrier import BodyBarrier, active_set, meet_rows
 
 
 def _project(w: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -93,8 +93,8 @@ def test_the_command_check_predicts_the_wheels_lag() -> None:
     """A robot at 0.2 m/s heading for a wall 6 cm of clearance away: with a 0.3 s wheel lag, a zero
     command still coasts it about 0.2 · 0.3 (1 − e^(−T/0.3)) ≈ 3 cm in the period — into the
     margin — which the check sees only when it starts the wheels from what they run now."""
+    from nsbcontrol.control.safe.check import SafetyLayer
     from nsbcontrol.robots import Command
-    from nsbcontrol.safety import SafetyLayer
 
     model = khepera2(wheel_lag=0.3)
     r = model.body_radius
@@ -111,8 +111,8 @@ def test_the_command_check_predicts_the_wheels_lag() -> None:
 def test_the_command_check_of_a_large_team_follows_only_robots_that_can_reach_an_obstacle() -> None:
     """From 64 robots on, only the robots whose predicted path can reach an obstacle are followed
     along it; the check judges (and slows) every robot as following all of them does."""
+    from nsbcontrol.control.safe.check import SafetyLayer
     from nsbcontrol.obstacles import Circle
-    from nsbcontrol.safety import SafetyLayer
 
     rng = np.random.default_rng(12)
     model = khepera2()
@@ -162,7 +162,7 @@ def test_the_escape_looks_only_where_it_can_act(name: str, monkeypatch: pytest.M
     """The escape screens the obstacle task's candidates in one pass before its per-vehicle rules;
     a run equals one where every candidate goes through those rules (robots pressed together in
     circle_100, a trap in narrow_passage)."""
-    from nsbcontrol.tasks.escape import Escape
+    from nsbcontrol.control.safe.escape import Escape
 
     m = load_example(name)
     screened = simulate(m)

@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 from nsbcontrol.mission import example_text, loads_mission
-from nsbcontrol.rundir import write_run
+from nsbcontrol.run.folder import write_run
 from nsbcontrol.sim import simulate
 from nsbcontrol.viz import FIGURES, RunData, build_report, render
 from nsbcontrol.viz.animate import animate

@@ -5,14 +5,6 @@ Public API: :func:`nsb_velocity`, :func:`compose`, the :mod:`~nsbcontrol.tasks`,
 :func:`simulate`, :func:`study` (Monte Carlo studies on Dask), the registries and the errors.
 """
 
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _version
-
-try:
-    __version__ = _version("nsbcontrol")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
-    __version__ = "0.0.0+unknown"
-
 from . import formations, obstacles, tasks
 from .compose import CompositionResult, LevelReport, compose, nsb_velocity
 from .errors import ArgumentError, CompositionError, MissionError, NSBError, RobotIOError, TaskDefinitionError
@@ -20,6 +12,7 @@ from .linalg import Damping
 from .mission import Mission, load_mission
 from .sim import simulate
 from .studies import StudyResult, study
+from .version import __version__
 
 __all__ = [
     "ArgumentError",

@@ -2,8 +2,8 @@
 
 These loops implement exactly what :mod:`nsbcontrol.obstacles` and
 :meth:`nsbcontrol.tasks.ObstacleAvoidance.reference_candidates` compute with numpy; the numpy
-versions are the reference the tests hold these to. Compiled because a call for the paper's five
-robots costs a few microseconds here against ~250 µs of numpy call overhead (see ``bench/``).
+versions are the reference the tests hold these to. Compiled because at the paper's five robots
+numpy's per-call overhead, not the arithmetic, is the cost of a step (``bench/`` measures both).
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ Array = NDArray[Any]
 
 # In the fold's hottest loops an index computed from data (a sorted slot, a cell's first slot, a
 # count) is cast to np.uintp: numba wraps a negative signed index as Python does, a compare, mask
-# and add on every such access, and the casts leave them out (the fold kernel at 200 robots:
-# 86 000 -> 78 000 instructions a call; 2 000 robots: -11 %). Those indices are never negative: cells
+# and add on every such access, and the casts leave them out. Those indices are never negative: cells
 # carry a padding cell on every side, counts and slots start at 0.
 
 # obstacle kinds in the packed representation
@@ -87,8 +86,7 @@ PARALLEL_MIN = 2048
 @njit(nogil=True, inline="always")
 def _grown(params, d):
     """Each obstacle's bounding box grown by ``d`` (m, 4: x_lo, y_lo, x_hi, y_hi) and their union:
-    a point outside an obstacle's is farther than d from it. Once a call, not once a robot: the
-    obstacle level at 200 robots and one segment, 3 600 fewer instructions of 77 000 (3 %)."""
+    a point outside an obstacle's is farther than d from it. Once a call, not once a robot."""
     m = params.shape[0]
     grown = np.empty((m, 4))
     x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
@@ -307,9 +305,8 @@ def _near(fill, sp, keys, head, dense, ncx, r2, order, ptr, idx):
 
 
 #: A counting sort over a dense grid of up to this many cells per robot (and DENSE_CELLS_MAX in
-#: all) beats sorting the cell keys: at 6 cells a robot (10 000 robots scattered over 50 x 50 m,
-#: cells of 0.2 m) the dense grid takes 0.56 ms, the sort 5.3 ms; at 22 (10^5 robots), 26 ms
-#: against 60 ms (bench_nsb_velocity.py --neighbours measures the shipped layouts).
+#: all) beats sorting the cell keys, whose sort grows as n log n while the counts grow with the
+#: cells (``bench_nsb_velocity.py --neighbours`` measures both on the shipped layouts).
 DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
 
 
@@ -317,10 +314,9 @@ DENSE_CELLS, DENSE_CELLS_MAX = 32.0, float(2**23)
 def _scan(p):
     """One pass over the rows of ``p`` (n, 2): whether every coordinate is finite and within
     POSITION_LIMIT, the mean row summed in order (as :func:`_mean`) and the bounding box
-    (xmin, ymin, xmax, ymax; up to the first bad row when there is one). In one loop the box's
-    compares wait on nothing the sums do not already wait on: 3 200 fewer instructions a call at
-    200 robots than three passes (0.15-0.24 µs). False (for the caller to check the positions)
-    with no rows too: they have no mean."""
+    (xmin, ymin, xmax, ymax; up to the first bad row when there is one). One loop, not three:
+    the box's compares wait on nothing the sums do not already wait on. False (for the caller to
+    check the positions) with no rows too: they have no mean."""
     n = p.shape[0]
     sx, sy = 0.0, 0.0
     xmin, ymin, xmax, ymax = np.inf, np.inf, -np.inf, -np.inf
@@ -375,7 +371,7 @@ def _sorted_cells(p, r, box):
         head = np.zeros(cells + 1, np.intp)
         for i in range(n):
             head[np.uintp(key[i] + 1)] += 1
-        for c in range(cells):      # a pass of its own over the counts: 0.1 µs less at 200 robots
+        for c in range(cells):      # a pass of its own over the counts, which vectorizes
             most = max(most, head[c + 1])
         for c in range(cells):
             head[c + 1] += head[c]
@@ -954,6 +950,8 @@ def point_paths(poses, actuators, dt):
 
 
 FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID = 0, 1, 2
+#: The codes a task's fold op may carry; any other is refused before the kernel sees it.
+FOLD_CODES = (FOLD_BARYCENTER, FOLD_FORMATION, FOLD_AVOID)
 #: The fold's obstacle level without kept candidates works through the vehicles in chunks of at
 #: least NEST_CHUNK_MIN vehicles, at most NEST_CHUNKS of them, each with its own small buffer
 #: (threads take chunks; a small team is one chunk, one buffer).
@@ -981,8 +979,8 @@ def _measure(cand, cnt, pend, waiting, ring, sp, order, px, py, i, m, d, d2, lo,
     candidates ``cand`` from row ``cnt`` on; returns the new count. ``forward``: the other robots'
     halves wait in the ``ring`` for their turn (those of the chunk, before ``stop``).
 
-    One call a run (rather than a loop over the runs choosing each run's bounds): the robot's
-    loop keeps its values in registers, 0.3 µs (4 %) less a call at 200 robots."""
+    One call a run (rather than a loop over the runs choosing each run's bounds), inlined, so
+    that the robot's loop keeps its values in registers."""
     for q0 in range(lo, hi):
         q = np.uintp(q0)
         dx, dy = px - sp[q, 0], py - sp[q, 1]
@@ -1017,9 +1015,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
     arrays or a counting pass (``nsb_velocity`` at 10⁵ robots allocated 8 MB a call for them).
 
     Robot neighbours come straight off the cell grid of :func:`_sorted_cells`, the vehicles
-    visited in cell order, with no lists: against lists then nesting, 11.7 -> 7.4 µs at 200
-    robots, 1.2-1.3x at 10⁴-10⁵ on threads. A vehicle's candidates are sorted by (distance, tie
-    key), a total order, so where they were found does not change them.
+    visited in cell order, with no neighbour lists to build and read back. A vehicle's candidates
+    are sorted by (distance, tie key), a total order, so where they were found does not change them.
     """
     n = p.shape[0]
     m = shapes.shape[0]
@@ -1032,7 +1029,7 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         order, sp, keys, head, dense, ncx, most = _NO_SLOTS, p, _NO_KEYS, _NO_SLOTS, False, 0, 0
     cap = m + 9 * most          # a vehicle's candidates: the obstacles and its 9 cells' robots
     # a large team's velocities in the cell order its vehicles are visited in: in robot order
-    # every vehicle's read and write waited on memory (10⁵ robots: the level 7.7 -> 6.4-6.7 ms)
+    # every vehicle's read and write of w would wait on memory
     cell = avoid_robots and n >= CELL_ORDER_MIN
     if cell:
         ws = np.empty((n, 2))
@@ -1049,8 +1046,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
         # Each pair of robots is measured once, by the robot sorted first, which looks only
         # forward (the rest of its row's run, the run of the row above); the other robot's half,
         # negated (the same bits as measured from there), waits in a ring of slots for its turn.
-        # A pair across the chunk's start is measured from this side. Half the distances:
-        # nsb_velocity at 10⁵ robots 4.9-6.6 -> 4.1-4.2 ms, 10⁶ 57 -> 49 ms, 2000 65 -> 59 µs.
+        # A pair across the chunk's start is measured from this side: half the distances, and
+        # chunks stay independent on threads.
         # from a helper: the same max loop written out in this prange body gave other results on
         # threads (and crashed): numba shared between chunks a variable of the body it could not
         # see written before it was read
@@ -1084,7 +1081,8 @@ def _avoid_in_place(w, p, d, lam, speed, advancing, shapes, params, edges, avoid
                         pend[r, e, 0], pend[r, e, 1], pend[r, e, 2], pend[r, e, 3])
                     cnt += 1
                 waiting[r] = 0
-                # the cells' first slots written out: through a helper, the level took 1.7x as long
+                # the cells' first slots written out: a helper would pay numba's reference counts
+                # of its array arguments on every call
                 if dense:
                     rest, above, top = (head[np.uintp(key + 2)], head[np.uintp(key + ncx - 1)],
                                         head[np.uintp(key + ncx + 2)])
@@ -1194,7 +1192,7 @@ def _fold_with(p, w, codes, scal, offsets, d, lam, speed, advancing, shapes, par
                                                       nbr_ptr, nbr_idx, all_pairs)
             _nest_into(w, ints, flts, vptr, d, lam, speed, advancing, False, True)
             continue
-        # the lowest level's w is 0: its mean is too, and 200 robots' sum in order costs 0.3 µs
+        # the lowest level's w is 0, so its mean is too: no sum to take
         wx, wy = (0.0, 0.0) if lowest == L else _mean(w)
         if code == FOLD_BARYCENTER:
             f = scal[L, 6]
@@ -1217,7 +1215,7 @@ def _fold(p, w, scal, offsets, knobs, ints, threads):
     neighbours from its own grid (no lists to pass); returns its flag (False: p not finite).
 
     Six arrays in, a flag out: a numba call's dispatch grows with its arguments, and boxing a
-    returned array costs about 0.6 µs (the kernel's call at 5 robots 1.9 -> 1.6 µs)."""
+    returned array costs more than numpy's allocation of the one the caller passes."""
     L, m, e = ints[0], ints[1], ints[2]
     codes = ints[3:3 + L]
     shapes = ints[3 + L:3 + L + 3 * m].reshape((m, 3))
@@ -1246,8 +1244,8 @@ def entry(kernel: Any, *args: Any) -> Any:
     """The compiled entry of ``kernel`` for the types of ``args`` (its dispatcher's own, which
     it has compiled or loaded for them), or ``kernel`` itself when numba has none to give.
 
-    The entry skips the dispatcher's typing of every argument on every call (6 arrays: 0.54 ->
-    0.37 µs), but checks nothing: call it only with arguments of exactly those types (dtype,
+    The entry skips the dispatcher's typing of every argument on every call, but checks
+    nothing: call it only with arguments of exactly those types (dtype,
     dimensions, layout, flags), as :func:`~nsbcontrol._validate.kernel_array` makes them."""
     try:
         return kernel.overloads[tuple(typeof(a) for a in args)].entry_point

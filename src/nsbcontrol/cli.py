@@ -11,10 +11,10 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from . import __version__
 from .errors import NSBError
 from .mission import Mission, example_names, example_text, load_example, load_mission
-from .summary import RunSummary, summary_sections
+from .run.summary import RunSummary, summary_sections
+from .version import __version__
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Null-Space-based Behavioral control of multi-robot teams.")
@@ -72,7 +72,7 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
     from . import _kernels
 
     if elsewhere:
-        from . import _batch
+        from .sim.batched import kernels as _batch
 
         if _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
                             _kernels.episode_block, _kernels._fold_serial):
@@ -80,7 +80,7 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
     threads = m.robots.count >= _kernels.PARALLEL_MIN
     in_batch = False
     if batched:
-        from .sim import batch
+        from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
     note = threading.Timer(1.0, lambda: err_console.print(
@@ -125,9 +125,10 @@ def run(
     set_: SetOption = None,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
-    from .rundir import default_run_dir, render, write_run
+    from .run.folder import default_run_dir, write_run
     from .sim import simulate
     from .sim.engine import ENGINES
+    from .viz.render import render
 
     if video not in ("gif", "mp4"):
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
@@ -186,7 +187,8 @@ def report_cmd(
 ) -> None:
     """Rebuild every figure, report.html and log.mcap of a run folder from its saved log."""
     from .registry import load_plugin
-    from .rundir import RunData, render
+    from .run.folder import RunData
+    from .viz.render import render
 
     for p in plugin or ():
         load_plugin(p)
@@ -224,7 +226,7 @@ def study_cmd(
 
     from rich.progress import MofNCompleteColumn, TimeRemainingColumn
 
-    from .rundir import default_run_dir
+    from .run.folder import default_run_dir
     from .studies import parse_seeds, study
 
     m = _mission(mission, plugin)
@@ -245,13 +247,16 @@ def study_cmd(
                                                                       failures=fails))
     table = Table(title=f"{m.name}: {len(seed_list)} seeds per variant (success: {_rule(m)})")
     table.add_column("variant", no_wrap=True)
-    for col in ("success (95 % interval)", "contact runs", "first phase not reached", "errors"):
+    checked = any(s.get("infeasible_runs") for s in result.stats) or m.layout or m.metrics.check_feasibility
+    cols = ["success (95 % interval)", "contact runs", "first phase not reached", "errors"]
+    for col in cols + (["infeasible runs (apart)"] if checked else []):
         table.add_column(col, justify="right")
     for s in result.stats:
         lo, hi = s["interval_95"]
         table.add_row(s["label"], f"{s['successes']}/{s['runs']} = {100 * (s['success_rate'] or 0):.1f} % "
                                   f"({100 * lo:.1f}–{100 * hi:.1f} %)",
-                      str(s["contact_runs"]), str(s["phase0_not_reached"]), str(s["errors"]))
+                      str(s["contact_runs"]), str(s["phase0_not_reached"]), str(s["errors"]),
+                      *([str(s.get("infeasible_runs", 0))] if checked else []))
     console.print(table)
     if result.commands:
         console.print(f"{len(result.commands)} failing runs; to reproduce one: {result.commands[0]}",
@@ -305,7 +310,7 @@ def robots_check(
 
     from .io.labcheck import check_link, listen
     from .io.udp import UdpPoseSource
-    from .live import load_robots_file
+    from .robots_file import load_robots_file
 
     cfg = load_robots_file(robots)
     if cfg.ros2:
@@ -364,7 +369,7 @@ def robots_emulate(
     from .io.udp import PoseStreamer
     from .live import stop_on_signals
     from .mission.build import build_obstacles
-    from .sim.engine import start_poses
+    from .sim.result import start_poses
 
     poses = np.zeros((count, 3))
     poses[:, 0] = 0.3 * np.arange(count)
@@ -408,11 +413,12 @@ def live(
 ) -> None:
     """Run a mission on real robots (or emulators): poses over UDP, wheel speeds over serial."""
     from .io.khepera2 import Khepera2
-    from .io.robot_io import RobotIO, SerialRobots
+    from .io.serial_robots import RobotIO, SerialRobots
     from .io.udp import UdpPoseSource
-    from .live import LiveRunner, load_robots_file
+    from .live import LiveRunner
     from .mission.build import build_model
-    from .rundir import default_run_dir
+    from .robots_file import load_robots_file
+    from .run.folder import default_run_dir
 
     m = _mission(mission)
     cfg = load_robots_file(robots, m.robots.count)
@@ -452,7 +458,7 @@ def live(
         io.close()
     if summary.duration > 0:    # a run halted before its first step has no log to report on
         try:
-            from .rundir import render
+            from .viz.render import render
 
             render(folder)
         except NSBError as exc:     # the run is over and its files are safe; say why there is no report
@@ -474,11 +480,24 @@ def live(
 @app.command()
 def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.")],
              plugin: PluginOption = None) -> None:
-    """Check a mission file; print its summary or the first problem."""
+    """Check a mission file; print its summary or the first problem, and whether every slot can
+    be reached with the clearance d from its seed's start (exit code 1 when one cannot)."""
+    from .control.guidance import check
+    from .mission.build import resolve_layout
+    from .sim.result import run_streams, start_poses
+
     m = _mission(mission, plugin)
+    drawn = resolve_layout(m, run_streams(m, None)[3])
+    extra = len(drawn.obstacles) - len(m.obstacles)
     console.print(f"[green]ok[/green]: {mission}: {m.name!r}, {m.robots.count} {m.robots.model} robots, "
-                  f"{len(m.tasks)} tasks, {len(m.obstacles)} obstacles, {len(m.events)} events, "
-                  f"{m.duration:g} s")
+                  f"{len(m.tasks)} tasks, {len(drawn.obstacles)} obstacles"
+                  + (f" ({extra} drawn from the layout at seed {m.seed})" if m.layout else "")
+                  + f", {len(m.events)} events, {m.duration:g} s")
+    found = check(drawn, start_poses(m))
+    if not found.feasible:
+        console.print(f"[yellow]{found.message()}[/yellow]")
+        raise typer.Exit(1)
+    console.print(found.message())
 
 
 @app.command()

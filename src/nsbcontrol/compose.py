@@ -20,9 +20,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels
 from . import _validate as v
-from .errors import ArgumentError, CompositionError
+from .errors import ArgumentError, CompositionError, RegistryError, TaskDefinitionError
 from .linalg import Damping, as_damping, pinv, stacked_rank
-from .registry import COMPOSERS, RegistryError
+from .registry import COMPOSERS, register_composer
 from .tasks.base import ActiveObstacle, DenseLevel, FoldOp, LevelDetails, Task, resolved
 
 FloatArray = NDArray[np.float64]
@@ -55,17 +55,6 @@ class Composed(NamedTuple):
 
 
 Composer = Callable[[list[Task], FloatArray, float, "Damping | None", str, bool], Composed]
-
-
-def register_composer(name: str, description: str | None = None) -> Callable[[Composer], Composer]:
-    """Decorator: register a composition scheme under ``name`` (``compose(..., composition=name)``,
-    ``controller.composition`` in mission files)."""
-
-    def deco(fn: Composer) -> Composer:
-        COMPOSERS.add(name, None, fn, fn, description)
-        return fn
-
-    return deco
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -168,8 +157,8 @@ def _same(xs: Sequence[object], ys: Sequence[object]) -> bool:
 
 
 def _matcher(ys: tuple[object, ...]) -> Callable[[Sequence[object]], bool]:
-    """:func:`_same` against ``ys``, written out for the short stacks a control loop composes:
-    at three tasks about 0.1 µs, against 0.25 µs for ``all(map(operator.is_, ...))``."""
+    """:func:`_same` against ``ys``, written out for the short stacks a control loop composes,
+    where a generic ``all(map(operator.is_, ...))`` costs more than the test itself."""
     if len(ys) == 1:
         (a,) = ys
         return lambda xs: len(xs) == 1 and xs[0] is a
@@ -279,7 +268,7 @@ _PAD = (0.0,) * 7
 _CODES: dict[tuple[int, ...], NDArray[np.intp]] = {}
 
 
-_TRUSTED: dict[type, bool] = {}
+_TRUSTED: dict[tuple[type, str], bool] = {}
 #: The last ops packed and their arguments: tasks hand back the same op while it holds (a fixed
 #: target, no damping), and a control loop folds the same stack every step. The ops are held, so
 #: their ids stay theirs.
@@ -293,17 +282,19 @@ _HOT: tuple[tuple[Task, ...] | None, Callable[..., bool], tuple[Any, ...]] = (
 _KNOBS: tuple[tuple[Any, ...], tuple[Any, ...]] = ((), ())
 
 
-def _trusts_fold_op(cls: type[Task]) -> bool:
-    """A class's fold op describes its level only when the class defining ``level`` defines it."""
-    trusted = _TRUSTED.get(cls)
+def trusts_op(cls: type[Task], op: str = "fold_op") -> bool:
+    """A class's compiled op (``fold_op``, ``escape_op``) describes its level only when the class
+    defining ``level`` defines it."""
+    key = (cls, op)
+    trusted = _TRUSTED.get(key)
     if trusted is None:
         trusted = False
         for base in cls.__mro__:
-            has_level, has_op = "level" in base.__dict__, "fold_op" in base.__dict__
+            has_level, has_op = "level" in base.__dict__, op in base.__dict__
             if has_level or has_op:
                 trusted = has_level and has_op
                 break
-        _TRUSTED[cls] = trusted
+        _TRUSTED[key] = trusted
     return trusted
 
 
@@ -320,11 +311,16 @@ def fold_args(tasks: Sequence[Task], p: FloatArray, t: float, damping: Damping |
     top = len(tasks)
     while top > 0:
         task = tasks[top - 1]
-        trusted = _TRUSTED.get(type(task))
+        trusted = _TRUSTED.get((type(task), "fold_op"))
         if trusted is None:
-            trusted = _trusts_fold_op(type(task))
+            trusted = trusts_op(type(task))
         op = task.fold_op(p, t, damping) if trusted else None
-        if op is None or (op.code != _kernels.FOLD_BARYCENTER and kinds >> op.code & 1):
+        if op is None:
+            break
+        if op.code not in _kernels.FOLD_CODES:
+            raise TaskDefinitionError(f"{task.name}.fold_op",
+                                      f"a code of the compiled fold {_kernels.FOLD_CODES}", op.code)
+        if op.code != _kernels.FOLD_BARYCENTER and kinds >> op.code & 1:
             break
         ops.append(op)
         kinds |= 1 << op.code
@@ -546,7 +542,7 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     global _HOT
     last, shape, same = _CHECKED
     # the dtype by identity (numpy's float64 descriptor is one object; an equal one that is not
-    # takes the checked path): 0.1 µs less than comparing it with the type on every call
+    # takes the checked path), which is cheaper than comparing it with the type on every call
     if (type(p) is not _ndarray or p.dtype is not _FLOAT64 or p.shape != shape
             or not p.flags.carray or type(stack) not in (list, tuple) or not same(stack)):
         return None
@@ -557,7 +553,7 @@ def _control_step(stack: Sequence[Task], p: Any, t: Any) -> FloatArray | None:
     if t - t != 0.0:        # not finite (inf - inf and nan - nan are nan): math.isfinite's call costs more
         return None
     kept, kernel, args = _HOT
-    w = _empty(shape)             # not empty_like: 0.15 µs of numpy's array-function dispatch
+    w = _empty(shape)             # not empty_like, which goes through numpy's array-function dispatch
     if kept is last:
         # the kernel's compiled entry: p is what the guard above let through, w and args ours
         return w if kernel(p, w, *args) else None

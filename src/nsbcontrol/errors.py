@@ -51,6 +51,14 @@ class RobotIOError(NSBError):
         super().__init__(f"{who}: {message}" if who else message)
 
 
+class RegistryError(NSBError):
+    """An unknown name, a name registered twice, or a plug-in that cannot be loaded."""
+
+
+class NotBatchable(NSBError):
+    """The mission has something the batched simulator does not run (the message says what)."""
+
+
 class NSBWarning(UserWarning):
     """Base class of nsbcontrol's warnings."""
 

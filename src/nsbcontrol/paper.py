@@ -15,7 +15,7 @@ def mission() -> Mission:
 def stack(inverted: bool = False) -> list[Task]:
     """The paper's stack: 1) obstacle avoidance, 2) barycenter, 3) rigid formation; ``inverted``
     gives the second step (robot i takes robot n−1−i's slot)."""
-    from .sim.controller import MissionController
+    from .control.controller import MissionController
 
     m = mission()
     ctrl = MissionController(m)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.util
+import pkgutil
 import sys
 import types
 from collections.abc import Callable, Iterator
@@ -34,13 +35,14 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-from .errors import NSBError
+from .errors import NSBError, RegistryError
+
+__all__ = ["COMPOSERS", "LAYOUTS", "OBSTACLES", "ROBOTS", "SCHEMES", "TASKS", "Entry", "Registry",
+           "RegistryError", "load_plugin", "register_composer", "register_layout", "register_obstacle",
+           "register_robot", "register_scheme", "register_task"]
 
 T = TypeVar("T")
-
-
-class RegistryError(NSBError):
-    """An unknown name, a name registered twice, or a plug-in that cannot be loaded."""
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,8 @@ class Registry(Generic[T]):
     """Names → :class:`Entry`; built-ins are imported on first use, plug-ins found by entry point."""
 
     def __init__(self, what: str, group: str, builtins: tuple[str, ...]) -> None:
+        """``builtins``: the modules (or packages, every module of which) that register the
+        built-in kinds, imported on first use."""
         self.what = what
         self.group = group
         self._builtins = builtins
@@ -112,8 +116,11 @@ class Registry(Generic[T]):
     def _ensure(self) -> None:
         if not self._loaded:
             self._loaded = True
-            for module in self._builtins:
-                importlib.import_module(module)
+            for name in self._builtins:
+                module = importlib.import_module(name)
+                # a package's every module registers its kinds: a built-in is its module alone
+                for info in pkgutil.iter_modules(getattr(module, "__path__", ())):
+                    importlib.import_module(f"{name}.{info.name}")
             self.load_plugins()
 
     def load_plugins(self) -> None:
@@ -168,6 +175,8 @@ OBSTACLES: Registry[Any] = Registry("obstacle shape", "nsbcontrol.obstacles", ("
 ROBOTS: Registry[Any] = Registry("robot model", "nsbcontrol.robots", ("nsbcontrol.robots",))
 #: Composition schemes of the NSB law (``controller.composition``).
 COMPOSERS: Registry[Any] = Registry("composition", "nsbcontrol.composers", ("nsbcontrol.compose",))
+#: Layout families: obstacles drawn from each run's seed (``layout:`` entries).
+LAYOUTS: Registry[Any] = Registry("layout family", "nsbcontrol.layouts", ("nsbcontrol.mission.layouts",))
 #: Controller schemes: NSB and the baselines it is compared with (``controller.scheme``).
 SCHEMES: Registry[Any] = Registry("controller scheme", "nsbcontrol.schemes", ("nsbcontrol.schemes",))
 
@@ -185,6 +194,30 @@ def register_obstacle(cls: Any) -> Any:
 def register_robot(cls: Any) -> Any:
     """Register a robot model for mission files (``kind``, ``Spec`` of its overrides, ``from_spec``)."""
     return ROBOTS.register(cls)
+
+
+def register_layout(cls: Any) -> Any:
+    """Register a layout family (``kind``, ``Spec``, ``from_spec`` and ``generate(spec, rng)``
+    returning obstacle entries) for mission files' ``layout:``."""
+    return LAYOUTS.register(cls)
+
+
+def register_composer(name: str, description: str | None = None) -> Callable[[F], F]:
+    """Register a composition scheme of the NSB law under ``name`` (function decorator):
+    ``fn(stack, p, t, damping, path, report) -> Composed``, chosen by ``compose(..., composition=name)``
+    and ``controller.composition`` in mission files."""
+
+    def deco(fn: F) -> F:
+        COMPOSERS.add(name, None, fn, fn, description)
+        return fn
+
+    return deco
+
+
+def register_scheme(cls: Any) -> Any:
+    """Register a controller scheme (a :class:`~nsbcontrol.schemes.Scheme` subclass: a baseline beside
+    NSB) for mission files (``controller.scheme``; class decorator)."""
+    return SCHEMES.register(cls)
 
 
 def load_plugin(ref: str) -> types.ModuleType:

@@ -31,7 +31,7 @@ import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,8 +41,8 @@ from . import _kernels
 from .compose import CompositionResult, LevelReport, Row, compose, nsb_velocity
 from .errors import MissionError, NSBError
 from .linalg import Damping
-from .obstacles import Circle, Obstacle, ObstacleField, Point, Polygon, Polyline, Segment
-from .registry import SCHEMES
+from .obstacles import Obstacle, ObstacleField
+from .registry import SCHEMES, register_scheme
 from .spec import NonNegative, Positive, Strict, validate_spec
 from .tasks import ObstacleAvoidance, Task
 
@@ -101,19 +101,28 @@ def _row(task: Task, p: FloatArray, t: float, damping: Damping | None,
          contribution: Callable[[], FloatArray]) -> Row:
     """A task's report row: its error and active obstacles; its own velocity, contribution and
     rank computed when read."""
-    if isinstance(task, ObstacleAvoidance):
-        c = task.candidates(p)      # every obstacle within d
+    avoid = _avoider(task)
+    if avoid is not None:
+        c = avoid.candidates(p)      # every obstacle within d
         return Row(task, lambda: task.velocity(p, t, damping), contribution,
-                   task.d - c.distance, lambda: task.rank(p), task.report_active(c))
+                   avoid.d - c.distance, lambda: task.rank(p), avoid.report_active(c))
     return Row(task, lambda: task.velocity(p, t, damping), contribution,
                np.asarray(task.sigma_tilde(p, t)), lambda: task.rank(p), ())
 
 
+def _avoider(task: Task) -> ObstacleAvoidance | None:
+    """``task`` if it keeps a clearance (:meth:`~nsbcontrol.tasks.Task.clearance`): the level a
+    baseline replaces by its own avoidance, through the obstacle task's candidates."""
+    return cast(ObstacleAvoidance, task) if task.clearance() is not None else None
+
+
+def _first_avoider(stack: list[Task]) -> ObstacleAvoidance | None:
+    return next((a for task in stack if (a := _avoider(task)) is not None), None)
+
+
 def _split(stack: list[Task]) -> tuple[list[Task], ObstacleAvoidance | None]:
-    """The goal tasks (not set-based), in stack order, and the obstacle task (the first)."""
-    goals = [task for task in stack if not task.set_based]
-    avoid = next((task for task in stack if isinstance(task, ObstacleAvoidance)), None)
-    return goals, avoid
+    """The goal tasks (not set-based), in stack order, and the first task that keeps a clearance."""
+    return [task for task in stack if not task.set_based], _first_avoider(stack)
 
 
 def _nominal(goals: list[Task], p: FloatArray, t: float, damping: Damping | None,
@@ -154,6 +163,7 @@ class WeightedSpec(Strict):
         default_factory=dict, description="Weight of each task by name; 1 for a task not listed.")
 
 
+@register_scheme
 class Weighted(Scheme):
     """Motor schemas: ``u = Σ_k w_k v_k`` with ``v_k`` task k's own eq.-5 velocity; no priorities."""
 
@@ -185,6 +195,7 @@ class CompetitiveSpec(Strict):
         1e-3, description="A goal task is active for a robot while its velocity there exceeds this, m/s.")
 
 
+@register_scheme
 class Competitive(Scheme):
     """Subsumption: robot i takes ``v_k[i]`` of the highest-priority task k active for it — the
     obstacle task while i has an obstacle (or robot) within d, a goal task while ‖v_k[i]‖ exceeds
@@ -208,9 +219,10 @@ class Competitive(Scheme):
         parts = []
         for task in stack:
             v = _own(task, p, t, damping)
-            if isinstance(task, ObstacleAvoidance):
+            avoid = _avoider(task)
+            if avoid is not None:
                 active = np.zeros(n, dtype=bool)
-                active[task.candidates(p).vehicle] = True
+                active[avoid.candidates(p).vehicle] = True
             elif task.set_based:
                 active = np.hypot(v[:, 0], v[:, 1]) > 0.0
             else:
@@ -234,6 +246,7 @@ class CbfQpSpec(Strict):
     solver: str = Field("daqp", description="A qpsolvers back-end (installed: daqp).")
 
 
+@register_scheme
 class CbfQp(Scheme):
     """``min ‖u − û‖²`` s.t. ``−2 (p_i − p_j)ᵀ (u_i − u_j) ≤ γ h_ij³`` for every pair within
     ``reach`` and ``−2 |σ_o| r̂ᵀ u_i ≤ γ h_io³`` for every obstacle within ``reach``, where û is
@@ -321,7 +334,7 @@ def _goal_parts(stack: list[Task], goals: list[Task], p: FloatArray, t: float, d
                              np.hypot(*nominal.T) / np.hypot(*raw.velocity.T), 1.0)
         for task, lv in zip(goals, raw.levels, strict=True):
             parts[id(task)] = lv.contribution * scale[:, None]
-    avoid = next((task for task in stack if isinstance(task, ObstacleAvoidance)), None)
+    avoid = _first_avoider(stack)
     if avoid is not None:
         parts[id(avoid)] = u - nominal
     return [parts[id(task)] for task in stack]
@@ -341,6 +354,7 @@ class OrcaSpec(Strict):
     max_neighbors: int = Field(10, ge=1, description="Agents considered per agent.")
 
 
+@register_scheme
 class Orca(Scheme):
     """The goal tasks' velocity (limited to the top speed) as each agent's preferred velocity, one
     RVO2 step per control period from the robots' positions and their last commanded velocity."""
@@ -413,34 +427,22 @@ def orca_polygons(ob: Obstacle, margin: float) -> list[FloatArray]:
         R = r / np.cos(np.pi / k)        # circumscribed: the ring contains the disc
         return np.column_stack([c[0] + R * np.cos(a), c[1] + R * np.sin(a)])
 
-    if isinstance(ob, Circle):
-        return [disc(np.asarray(ob.center), ob.radius + margin)]
-    if isinstance(ob, Point):
-        return [disc(np.asarray(ob.position), max(margin, 1e-3))]
-    if isinstance(ob, (Segment, Polyline, Polygon)):
-        from shapely.geometry import LineString
-        from shapely.geometry import Polygon as ShapelyPolygon
-        from shapely.geometry.polygon import orient
+    o = ob.outline()
+    if o.radius:
+        return [disc(np.asarray(o.points[0]), o.radius + margin)]
+    if o.radius is not None:        # a dot
+        return [disc(np.asarray(o.points[0]), max(margin, 1e-3))]
+    from shapely.geometry import LineString
+    from shapely.geometry import Polygon as ShapelyPolygon
+    from shapely.geometry.polygon import orient
 
-        pts = np.asarray(ob.vertices)
-        shape = ShapelyPolygon(pts) if isinstance(ob, Polygon) else LineString(pts)
-        grown = shape.buffer(margin, quad_segs=4) if margin > 0 else shape
-        if margin <= 0 and not isinstance(ob, Polygon):
-            return [pts]                 # RVO2 takes a two-vertex obstacle as a line
-        ring = np.asarray(orient(grown, sign=1.0).exterior.coords)[:-1]
-        return [ring]
-    raise NSBError(f"obstacle {ob!r}: the orca scheme knows points, circles, segments, polylines "
-                   "and polygons")
-
-
-def register_scheme(cls: type[Scheme]) -> type[Scheme]:
-    """Register a :class:`Scheme` subclass for mission files (``controller.scheme``)."""
-    SCHEMES.add(cls.kind, cls.Spec, cls.from_spec, cls)
-    return cls
-
-
-for _cls in (Weighted, Competitive, CbfQp, Orca):
-    register_scheme(_cls)
+    pts = np.asarray(o.points)
+    shape = ShapelyPolygon(pts) if o.solid else LineString(pts)
+    grown = shape.buffer(margin, quad_segs=4) if margin > 0 else shape
+    if margin <= 0 and not o.solid:
+        return [pts]                 # RVO2 takes a two-vertex obstacle as a line
+    ring = np.asarray(orient(grown, sign=1.0).exterior.coords)[:-1]
+    return [ring]
 
 
 def build_scheme(name: str, params: Any, ctx: SchemeContext) -> Scheme | None:

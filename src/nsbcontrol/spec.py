@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 import types
 import typing
-from typing import TYPE_CHECKING, Annotated, Any, ClassVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, NamedTuple
 
 from pydantic import (
     BaseModel,
@@ -24,7 +24,8 @@ from pydantic import (
     model_validator,
 )
 
-from .registry import Registry, RegistryError
+from .errors import RegistryError
+from .registry import Registry
 
 if TYPE_CHECKING:
     from .trajectories import TrajectorySpec
@@ -59,11 +60,22 @@ def exactly_one(model: BaseModel, fields: tuple[str, ...]) -> None:
                          f"{', '.join(given) or 'none'})")
 
 
+class Clearance(NamedTuple):
+    """What an avoidance task keeps clear: the safety distance ``distance`` (m) from the mission's
+    obstacles, and from the other robots too when ``robots``."""
+
+    distance: float
+    robots: bool
+
+
 class TaskSpecBase(Strict):
     """What every task spec has: a label, and checks that need the team size."""
 
     #: At most one task of this kind in a stack.
     unique: ClassVar[bool] = False
+    #: The task places the team's barycenter: a ``barycenter`` event changes its target
+    #: (``target``, ``waypoints``, ``trajectory``) and the figures draw that target.
+    places_barycenter: ClassVar[bool] = False
 
     name: str | None = Field(None, description="Label; defaults to the task's kind.")
 
@@ -74,6 +86,22 @@ class TaskSpecBase(Strict):
         """Closed outlines ([[x, y], …], m) of the regions the task keeps the robots in, which the
         figures draw (keep_in, arena); none by default."""
         return []
+
+    def formation(self) -> Any:
+        """The shape (a :class:`~nsbcontrol.tasks.rigid_formation.ShapeSpec`) whose slots this task
+        places the robots in, which ``formation`` events change and failures re-spread; None for
+        a task without slots."""
+        return None
+
+    def clearance(self) -> Clearance | None:
+        """The clearance this task keeps, which the safety monitor, the safe law and the figures
+        measure against; None for a task that avoids nothing."""
+        return None
+
+    def box(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """The box [[x_min, y_min], [x_max, y_max]] (m) the task keeps the team inside (the live
+        runner rejects poses far outside it); None for a task without one."""
+        return None
 
     def path(self) -> TrajectorySpec | None:
         """The moving reference this task tracks (the barycenter's trajectory or waypoints), which

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 from ..files import write_atomic
 
 if TYPE_CHECKING:
-    from ..rundir import RunData
+    from ..run.folder import RunData
 
 
 def write_csv(run: RunData, path: Path | None = None) -> Path:

@@ -15,8 +15,7 @@ import numpy as np
 from mcap_ros2.writer import Writer
 
 from ..files import write_atomic
-from ..obstacles import Circle, Point, Polygon
-from ..rundir import RunData
+from ..run.folder import RunData
 from . import ros_msgs as rm
 
 BLUE = (0.12, 0.47, 0.71, 1.0)
@@ -38,8 +37,9 @@ def _band(run: RunData, k: int) -> list[list[tuple[float, float]]]:
         return []
     ob = run.obstacles[k]
     lo, hi = ob.vertices.min(axis=0) - d - 0.05, ob.vertices.max(axis=0) + d + 0.05
-    if isinstance(ob, Circle):
-        return [_ring(float(ob.center[0]), float(ob.center[1]), ob.radius + d)]
+    o = ob.outline()
+    if o.radius:        # a disc's band is a circle
+        return [_ring(float(o.points[0, 0]), float(o.points[0, 1]), o.radius + d)]
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 160), np.linspace(lo[1], hi[1], 160))
     dist = ob.distance(np.column_stack([gx.ravel(), gy.ravel()])).distance.reshape(gx.shape)
     cs = Figure().subplots().contour(gx, gy, dist, levels=[d])
@@ -58,14 +58,14 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
     s_markers = writer.register_msgdef(*rm.MARKER_ARRAY)
     markers = []
     for k, ob in enumerate(run.obstacles):
-        if isinstance(ob, Circle | Point):
-            c = ob.center if isinstance(ob, Circle) else ob.position
-            dia = 2 * ob.radius if isinstance(ob, Circle) else 0.02
-            markers.append(rm.marker(0.0, "obstacles", k, rm.CYLINDER, center=tuple(c),
+        o = ob.outline()
+        if o.radius is not None:       # a disc, or a dot drawn 2 cm across
+            dia = 2 * o.radius if o.radius else 0.02
+            markers.append(rm.marker(0.0, "obstacles", k, rm.CYLINDER, center=tuple(o.points[0]),
                                      scale=(dia, dia, 0.05), color=BLUE))
         else:
-            v = ob.vertices
-            pts = [*map(tuple, v), tuple(v[0])] if isinstance(ob, Polygon) else list(map(tuple, v))
+            v = o.points
+            pts = [*map(tuple, v), tuple(v[0])] if o.solid else list(map(tuple, v))
             markers.append(rm.marker(0.0, "obstacles", k, rm.LINE_STRIP, points=pts, scale=(0.02, 0, 0),
                                      color=BLUE))
         for b, band in enumerate(_band(run, k)):

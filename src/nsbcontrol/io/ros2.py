@@ -28,11 +28,11 @@ from numpy.typing import NDArray
 
 from ..errors import RobotIOError
 from ..export.ros_msgs import twist
+from ..robotio import PoseSample, RobotIO
 from ..robots import Command
-from ..world import PoseSample, RobotIO
 
 if TYPE_CHECKING:
-    from ..live import QosSpec, RosOptions
+    from ..robots_file import QosSpec, RosOptions
 
 
 def pose_from_msg(msg: Any) -> tuple[float, float, float, float]:
@@ -67,7 +67,7 @@ class Ros2Robots(RobotIO):
 
     def __init__(self, n: int, topics: list[tuple[str, str]] | None = None, options: RosOptions | None = None,
                  ros_args: list[str] | None = None) -> None:
-        from ..live import RosOptions
+        from ..robots_file import RosOptions
 
         try:
             import rclpy

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RobotIOError
-from ..world import PoseSample
+from ..robotio import PoseSample
 
 MAGIC = b"NSBP"
 VERSION = 1

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 from ..errors import MissionError
 from ..obstacles import Obstacle, ObstacleField
 from ..robots import RobotModel
+from .layouts import generate
 from .schema import Mission, Robots
 
 FloatArray = NDArray[np.float64]
@@ -17,6 +18,20 @@ def build_model(robots: Robots) -> RobotModel:
     """The robot model of the mission: its registered preset with the overrides applied."""
     model: RobotModel = robots.build_model()
     return model
+
+
+def resolve_layout(mission: Mission, rng: np.random.Generator) -> Mission:
+    """``mission`` with its layout's obstacles drawn from ``rng`` and listed among its own (its
+    ``layout`` emptied, so the result repeats the run), and the feasibility check on; a mission
+    without a layout as it is."""
+    if not mission.layout:
+        return mission
+    drawn = generate(mission.layout, rng)
+    data = mission.model_dump(mode="json")
+    data["layout"] = []
+    data["obstacles"] = [*data.get("obstacles", []), *drawn]
+    data.setdefault("metrics", {})["check_feasibility"] = True
+    return Mission.model_validate(data)
 
 
 def build_obstacles(mission: Mission) -> list[Obstacle]:
@@ -50,7 +65,7 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
     before = rng.bit_generator.state
     # rejection sampling, uniform among valid placements: candidates drawn in batches (the same
     # numbers as one draw each), their obstacle clearance in one call, the spacing one by one
-    # (a 10 000-robot start took 1.8 s drawing and testing one candidate at a time)
+    # (one candidate at a time is Python's pace, which a 10 000-robot start feels)
     while len(pts) < n and drawn < tries:
         batch = rng.uniform((x0, y0), (x1, y1), (min(tries - drawn, max(64, 2 * (n - len(pts)))), 2))
         clear = (field.distances(batch).min(axis=1) >= 0.5 * spacing if len(field)

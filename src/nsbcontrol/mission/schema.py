@@ -27,6 +27,7 @@ from ..spec import (
 )
 from ..tasks.rigid_formation import ShapeSpec
 from ..trajectories import TrajectorySpec, check_waypoints
+from .layouts import LayoutSpec
 
 __all__ = ["XY", "ControllerSpec", "EventSpec", "FieldIssue", "Finite", "Mission", "NonNegative",
            "ObstacleSpec", "Positive", "Robots", "ShapeSpec", "Strict", "TaskSpec", "describe_error"]
@@ -179,7 +180,7 @@ class CommunicationSpec(Strict):
 
 class DecentralizedSpec(Strict):
     """Each robot computes its own velocity from what it measures, senses and is told
-    (nsbcontrol.decentralized: the controller-observer of Antonelli et al., IEEE TAC 2013)."""
+    (nsbcontrol.control.decentralized: the controller-observer of Antonelli et al., IEEE TAC 2013)."""
 
     communication: CommunicationSpec = Field(description="Who talks to whom, with what delay and loss.")
     sensing_radius: Positive = Field(description="A robot measures the robots within this distance, m.")
@@ -353,6 +354,7 @@ class MetricsSpec(Strict):
     stall_error: Positive = Field(0.05, description="... if its formation error is above this, m ...")
     stall_time: Positive = Field(2.0, description="... for longer than this, s.")
     intrusion_tolerance: NonNegative = Field(0.01, description="Depth into a safety area that counts as an intrusion, m.")
+    check_feasibility: bool = Field(False, description="Record in the summary whether every slot can be reached with the clearance d (a grid search of the arena each run; on for a mission with a layout).")
 
 
 class Mission(Strict):
@@ -368,6 +370,7 @@ class Mission(Strict):
     robots: Robots = Field(description="The team.")
     sensing: Sensing = Field(default_factory=Sensing, description="Pose measurements.")  # type: ignore[arg-type]
     obstacles: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
+    layout: list[LayoutSpec] = Field(default_factory=list, description="Obstacles drawn from each run's seed, by family (discs, wall_gap, pocket, corridor); a run's resolved mission lists them among the obstacles.")
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] = Field(description="The task stack, highest priority first.")
     controller: ControllerSpec = Field(default_factory=ControllerSpec,  # type: ignore[arg-type]
                                        description="Controller scheme (NSB or a baseline), composition and numerics.")
@@ -394,7 +397,6 @@ class Mission(Strict):
             fits = getattr(t.spec, "check_mission", None)
             if fits is not None:
                 fits(self, ("tasks", k, t.kind))
-        kinds = {t.kind for t in self.tasks}
         for k, ev in enumerate(self.events):
             if ev.at is not None and ev.at > self.duration:
                 raise FieldIssue(("events", k, "at"), f"{ev.at:g} s is after the end ({self.duration:g} s)")
@@ -422,9 +424,10 @@ class Mission(Strict):
                     ev.formation.shape.check_team(n)
                 except FieldIssue as issue:
                     raise FieldIssue(("events", k, "formation", "shape", *issue.loc), str(issue)) from None
-            needs = {"formation": "rigid_formation", "barycenter": "barycenter"}.get(ev.kind)
-            if needs is not None and needs not in kinds:
-                raise FieldIssue(("events", k), f"the stack has no {needs} task to change")
+            if ev.kind == "formation" and not any(t.spec.formation() is not None for t in self.tasks):
+                raise FieldIssue(("events", k), "the stack has no formation task (one with slots) to change")
+            if ev.kind == "barycenter" and not any(t.spec.places_barycenter for t in self.tasks):
+                raise FieldIssue(("events", k), "the stack has no barycenter task to change")
         self._check_decentralized()
         if self.robots.initial.random is not None:
             (x0, y0), (x1, y1) = self.robots.initial.random.region
@@ -470,12 +473,11 @@ class Mission(Strict):
                              f"{dec.observer_gain:g} 1/s makes the consensus unstable for {n} robots at "
                              f"T = {T:g} s; expected below 1/(T n) = {1.0 / (T * n):g}")
         for t in self.tasks:
-            d = getattr(t.spec, "safety_distance", None)
-            if t.kind == "obstacle_avoidance" and getattr(t.spec, "avoid_robots", False) and d is not None \
-                    and dec.sensing_radius <= d:
+            clear = t.spec.clearance()
+            if clear is not None and clear.robots and dec.sensing_radius <= clear.distance:
                 raise FieldIssue((*loc, "sensing_radius"),
                                  f"{dec.sensing_radius:g} m; a robot must sense farther than the safety "
-                                 f"distance ({d:g} m) to avoid the others")
+                                 f"distance ({clear.distance:g} m) to avoid the others")
 
 
 class NoSuchField(FieldIssue):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,45 @@ class Command:
     saturated_omega: NDArray[np.bool_]
 
 
+#: Heading controllers of :attr:`KernelModel.controller`.
+HEADING, POINT_AHEAD, ROBOTARIUM = 0, 1, 2
+#: Robot kinds of :attr:`KernelModel.kind`: a differential drive, a holonomic point.
+UNICYCLE, POINT = 0, 1
+
+
+class KernelModel(NamedTuple):
+    """A robot model as the compiled simulator reads it: what :meth:`RobotModel.command`,
+    :meth:`~RobotModel.integrate` and :meth:`~RobotModel.slowed` compute, as numbers (floats, so
+    that the kernels take one record type; codes as above).
+
+    ``controller`` and ``gain`` (1/s), ``look_ahead`` (m) the heading controller's; ``max_speed``
+    (m/s) and ``max_turn`` (rad/s) the limits, ``clip`` 1 to clip each, 0 to scale both;
+    ``wheel_base`` (m); ``unit`` (m/s) and ``max_units`` the wheel units (0 for none); ``kind``."""
+
+    controller: float
+    gain: float
+    look_ahead: float
+    max_speed: float
+    max_turn: float
+    clip: float
+    wheel_base: float
+    unit: float
+    max_units: float
+    kind: float
+
+
+def kernel_model(model: RobotModel) -> KernelModel | None:
+    """``model``'s compiled form, trusted only when the class that gives it also defines the
+    ``command`` and ``integrate`` it stands for (a subclass that changes either loses it)."""
+    for base in type(model).__mro__:
+        if "kernel_model" in base.__dict__:
+            if "command" in base.__dict__ and "integrate" in base.__dict__:
+                record = model.kernel_model()
+                return None if record is None else KernelModel(*(float(x) for x in record))
+            return None
+    return None
+
+
 class RobotModel(ABC):
     """A robot kind: poses are (n, 3) arrays ``[x, y, theta]`` (m, m, rad, REP 103)."""
 
@@ -46,6 +86,10 @@ class RobotModel(ABC):
     @abstractmethod
     def command(self, poses: FloatArray, u: FloatArray) -> Command:
         """Turn desired point velocities ``u`` (n, 2) into actuator commands at ``poses``."""
+
+    def kernel_model(self) -> KernelModel | None:
+        """The model as the compiled simulator runs it, or None (default: the Python loop runs it)."""
+        return None
 
     def stop(self, n: int) -> Command:
         """The all-zero command (robots stopped)."""

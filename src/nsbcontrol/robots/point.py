@@ -11,7 +11,7 @@ from .. import _kernels
 from .. import _validate as val
 from ..registry import register_robot
 from ..spec import NonNegative, Positive, Strict
-from .base import Command, FloatArray, RobotModel
+from .base import HEADING, POINT, Command, FloatArray, KernelModel, RobotModel
 
 
 class PointOverrides(Strict):
@@ -54,6 +54,9 @@ class PointRobot(RobotModel):
         vel = u * scale[:, None]
         return Command(vel, np.hypot(vel[:, 0], vel[:, 1]), np.zeros(len(u)), None, sat,
                        np.zeros(len(u), dtype=bool))
+
+    def kernel_model(self) -> KernelModel:
+        return KernelModel(HEADING, 0.0, 0.0, self.max_speed, np.inf, 0.0, 0.0, 0.0, 0.0, POINT)
 
     def integrate(self, poses: FloatArray, actuators: FloatArray, state: FloatArray,
                   dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -13,7 +13,20 @@ from .. import _validate as val
 from ..errors import ArgumentError
 from ..registry import register_robot
 from ..spec import NonNegative, Positive, Strict
-from .base import BoolArray, Command, FloatArray, RobotModel, wrap_angle
+from .base import (
+    HEADING,
+    POINT_AHEAD,
+    ROBOTARIUM,
+    UNICYCLE,
+    BoolArray,
+    Command,
+    FloatArray,
+    KernelModel,
+    RobotModel,
+    wrap_angle,
+)
+
+_CONTROLLER_CODES = {"heading": HEADING, "point_ahead": POINT_AHEAD, "robotarium": ROBOTARIUM}
 
 HEADING_CONTROLLERS = ("heading", "point_ahead", "robotarium")
 SATURATIONS = ("scale", "clip")
@@ -100,6 +113,13 @@ class Unicycle(RobotModel):
                 raise ArgumentError(f"{name}.max_units", "an integer >= 1", repr(self.max_units))
         if self.wheel_lag is not None:
             val.positive_scalar(self.wheel_lag, f"{name}.wheel_lag")
+
+    def kernel_model(self) -> KernelModel | None:
+        if self.wheel_lag is not None:      # the compiled arcs have no wheel lag
+            return None
+        return KernelModel(_CONTROLLER_CODES[self.heading_controller], self.heading_gain, self.look_ahead,
+                           self.max_speed, self.max_turn_rate, float(self.saturation == "clip"),
+                           self.wheel_base, self.speed_unit or 0.0, float(self.max_units), UNICYCLE)
 
     @property
     def has_units(self) -> bool:  # type: ignore[override]

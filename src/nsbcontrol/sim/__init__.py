@@ -1,7 +1,6 @@
-"""Simulation: the multi-rate engine, the mission controller, the log and the run metrics."""
+"""Simulated worlds behind the RobotIO/Clock boundary, and the engines that run a mission on them."""
 
-from .controller import MissionController
-from .engine import SimulationResult, simulate
-from .log import Log
+from .engine import ENGINES, simulate
+from .result import SimulationResult, start_poses
 
-__all__ = ["Log", "MissionController", "SimulationResult", "simulate"]
+__all__ = ["ENGINES", "SimulationResult", "simulate", "start_poses"]

@@ -225,11 +225,20 @@ def _table(rows: list[dict[str, Any]], vs: list[Variant], settings: list[Setting
 
 
 def _variant_stats(v: Variant, rows: pd.DataFrame) -> dict[str, Any]:
+    """A variant's success over its feasible runs (all its runs where feasibility is not checked),
+    the infeasible ones counted apart."""
+    infeasible = 0
+    if "feasible" in rows:
+        checked = rows["feasible"].notna()
+        bad = checked & ~rows["feasible"].fillna(True).astype(bool)
+        infeasible = int(bad.sum())
+        rows = rows[~bad]
     n = len(rows)
     k = int(rows["success"].sum())
     lo, hi = wilson(k, n)
     out: dict[str, Any] = {
         "variant": v.index, "label": v.label(), "settings": dict(v.values), "runs": n,
+        "infeasible_runs": infeasible,
         "successes": k, "success_rate": k / n if n else None, "interval_95": [lo, hi],
         "errors": int(rows["error"].notna().sum()) if "error" in rows else 0,
         "contact_runs": int((rows.get("contacts", 0) > 0).sum()) if "contacts" in rows else 0,
@@ -248,8 +257,8 @@ def _write(result: StudyResult, mission: Mission, report: bool) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .. import __version__
-    from ..rundir import write_mission
+    from ..run.folder import write_mission
+    from ..version import __version__
 
     folder = result.out
     assert folder is not None    # only called with an output folder

@@ -14,10 +14,10 @@ import numpy as np
 
 from ..heap import keep_heap
 from ..mission import Mission, parse_mission
+from ..run.summary import RunSummary
 from ..sim import simulate
-from ..sim.batch import simulate_batch
-from ..sim.engine import SimulationResult
-from ..summary import RunSummary
+from ..sim.batched.planner import simulate_batch
+from ..sim.result import SimulationResult
 
 
 def metrics_row(result: SimulationResult) -> dict[str, Any]:
@@ -56,6 +56,10 @@ def metrics_row(result: SimulationResult) -> dict[str, Any]:
         row["observer_converged_at"] = s.observer.get("converged_at")
         sent = s.observer.get("messages", {}).get("sent", 0)
         row["messages_lost"] = s.observer.get("messages", {}).get("lost", 0) / max(sent, 1)
+    # a run whose slots cannot all be reached with clearance d is counted apart from the others
+    f = s.feasibility
+    row["feasible"] = bool(f["feasible"]) if f else None
+    row["narrowest_way"] = f.get("narrowest") if f else None
     row["fail_x"], row["fail_y"] = _failure_positions(result, ok)
     return row
 

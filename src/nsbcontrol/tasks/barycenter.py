@@ -23,6 +23,7 @@ class BarycenterSpec(TaskSpecBase):
     """The barycenter task in a mission file (section III-A)."""
 
     unique: ClassVar[bool] = True
+    places_barycenter: ClassVar[bool] = True
 
     target: XY | None = Field(None, description="σ_b,d, m (or give waypoints or trajectory).")
     gain: Gain = Field(1.0, description="Λ_b: scalar or [λx, λy], 1/s.")

@@ -25,11 +25,12 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as v
 from ..errors import ArgumentError, TaskDefinitionError
 from ..linalg import Damping, pinv
+from ..spec import Clearance
 
 if TYPE_CHECKING:
+    from ..control.safe.escape import Escape
     from ..obstacles import Obstacle
     from ..trajectories import Heading
-    from .escape import Escape
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -180,13 +181,17 @@ class FoldOp(NamedTuple):
 
     ``fixed``: the task gives this op at every time for a team of this size without damping
     (a fixed target, a shape that does not turn), so a control loop may keep it instead of
-    asking again; the op itself must not depend on the positions' values."""
+    asking again; the op itself must not depend on the positions' values.
+
+    ``sigma_d`` (n, 2): the shape the level's error is measured against, where it differs from
+    ``offsets`` (a turning formation folds its rate into its offsets)."""
 
     code: int
     scalars: tuple[float, ...] = ()
     offsets: FloatArray | None = None
     avoid: tuple[Any, ...] | None = None
     fixed: bool = False
+    sigma_d: FloatArray | None = None
 
 
 class Level:
@@ -350,6 +355,16 @@ class Task(ABC):
         it has none; a composer fuses the lowest levels that have one into one compiled pass. It
         must compute exactly what :meth:`level` does (a subclass that overrides ``level`` loses
         the fold: the composer only trusts an op defined by the class that defines ``level``)."""
+        return None
+
+    def escape_op(self, damping: Damping | None = None) -> FoldOp | None:
+        """This level as a compiled operation that reshapes the demand with the trap escape before
+        it nests (the batched simulator runs it), or None (default). Trusted as :meth:`fold_op` is."""
+        return None
+
+    def clearance(self) -> Clearance | None:
+        """The clearance this task keeps (its safety distance, from the other robots too?), which
+        the safety monitor measures; None (default) for a task that avoids nothing."""
         return None
 
     def details(self, p: FloatArray, t: float, damping: Damping | None = None) -> LevelDetails:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,10 +16,12 @@ from ..errors import TaskDefinitionError
 from ..linalg import Damping
 from ..obstacles import Obstacle, pack
 from ..registry import register_task
-from ..spec import Positive, TaskSpecBase
+from ..spec import Clearance, Positive, TaskSpecBase
 from .base import ActiveObstacle, DenseLevel, Desired, FoldOp, Level, LevelDetails, TaskContext
-from .escape import Escape
 from .set_based import ACTIVATIONS, Activation, SetBasedTask
+
+if TYPE_CHECKING:
+    from ..control.safe.escape import Escape
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -88,6 +90,9 @@ class ObstacleAvoidanceSpec(TaskSpecBase):
     avoid_robots: bool = Field(True, description="Also avoid the other robots.")
     activation: Literal["advancing", "distance"] = Field(
         "advancing", description="Activation rule (see the library).")
+
+    def clearance(self) -> Clearance:
+        return Clearance(self.safety_distance, self.avoid_robots)
 
 
 @register_task
@@ -174,7 +179,7 @@ class ObstacleAvoidance(SetBasedTask):
         if n < KDTREE_MIN_ROBOTS:
             i, j = np.triu_indices(n, 1)
         else:
-            # imported here: with the package it cost every `nsb` process 0.4 s
+            # imported here, where it is needed: at import it would slow every `nsb` process
             from scipy.spatial import cKDTree
 
             pairs = cKDTree(p).query_pairs(self.d, output_type="ndarray")
@@ -367,8 +372,16 @@ class ObstacleAvoidance(SetBasedTask):
         return Level(self, out.reshape(-1), details)
 
     def fold_op(self, p: FloatArray, t: float, damping: Damping | None = None) -> FoldOp | None:
+        if self.escape is not None:    # the escape reshapes the demand in Python
+            return None
+        return self._kernel_op(damping)
+
+    def escape_op(self, damping: Damping | None = None) -> FoldOp | None:
+        return None if self.escape is None else self._kernel_op(damping)
+
+    def _kernel_op(self, damping: Damping | None) -> FoldOp | None:
         pk = self._packed
-        if pk is None or self.escape is not None:    # the escape reshapes the demand in Python
+        if pk is None:
             return None
         if damping is None and self._op is not None:
             return self._op
@@ -380,6 +393,9 @@ class ObstacleAvoidance(SetBasedTask):
         if damping is None:
             self._op = op
         return op
+
+    def clearance(self) -> Clearance:
+        return Clearance(self.d, self.avoid_robots)
 
     def velocity(self, p: FloatArray, t: float = 0.0, damping: Damping | None = None) -> FloatArray:
         """Eq. (9) for every candidate, nested closest first (all candidates active)."""

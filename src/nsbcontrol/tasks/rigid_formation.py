@@ -90,6 +90,9 @@ class RigidFormationSpec(TaskSpecBase):
                            "points where the target goes, its turn rate the feed-forward σ̇_f,d "
                            "(needs a barycenter trajectory or waypoints).")
 
+    def formation(self) -> ShapeSpec:
+        return self.shape
+
     @model_validator(mode="after")
     def _one_orientation(self) -> RigidFormationSpec:
         if self.align_with_path and self.rotation_rate_deg:
@@ -277,7 +280,7 @@ class RigidFormation(Task):
             sd, rate = self._rotated(t)
             return FoldOp(_kernels.FOLD_FORMATION,
                           (lam * (1.0 if damping is None else float(damping.factor(1.0))),),
-                          np.ascontiguousarray(sd + rate / lam))
+                          np.ascontiguousarray(sd + rate / lam), sigma_d=sd)
         if damping is None:
             return self._plain_op       # the same op every step
         return FoldOp(_kernels.FOLD_FORMATION, (lam * float(damping.factor(1.0)),), self._fold_offsets)

@@ -174,6 +174,9 @@ class ArenaSpec(SetBasedSpec):
         (x0, y0), (x1, y1) = self.min, self.max
         return [[(x0, y0), (x1, y0), (x1, y1), (x0, y1)]]
 
+    def box(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        return self.min, self.max
+
     @model_validator(mode="after")
     def _box(self) -> ArenaSpec:
         if not (self.max[0] > self.min[0] and self.max[1] > self.min[1]):

@@ -12,7 +12,7 @@ from matplotlib.patches import Circle as CirclePatch
 from numpy.typing import NDArray
 
 from ..errors import NSBError
-from ..rundir import RunData
+from ..run.folder import RunData
 from .figures import arena, data_bounds, new_figure, robot_colors
 
 #: Resolution of the animation frames (dots per inch of the 6 × 6 in figure).
@@ -88,7 +88,7 @@ def animate(run: RunData, path: Path | None = None, fps: int = 10, speed: float 
         return [*bodies, *rings, *heads, *trails, stamp]
 
     # The arena (obstacles, safety bands, grid) is drawn once; every frame restores it and draws
-    # only the moving artists on top (blitting onto the Agg buffer): ~10x faster than a redraw.
+    # only the moving artists on top (blitting onto the Agg buffer), instead of redrawing it all.
     moving: list[Artist] = [*trails, *rings, *bodies, *heads, stamp]
     for artist in moving:
         artist.set_animated(True)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..rundir import RunData
+from ..run.folder import RunData
 from .figures import DPI, new_figure
 
 

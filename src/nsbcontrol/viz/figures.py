@@ -13,8 +13,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 
-from ..obstacles import Circle, Obstacle, Point, Polygon
-from ..rundir import RunData
+from ..obstacles import Obstacle
+from ..run.folder import RunData
 
 DPI = 150
 OBSTACLE_COLOR = "tab:blue"
@@ -39,8 +39,9 @@ def data_bounds(run: RunData, margin: float = 0.25) -> tuple[float, float, float
     """(x_min, x_max, y_min, y_max) around every pose and obstacle of the run, m."""
     pts = [run.pose[..., :2].reshape(-1, 2)] + [ob.vertices for ob in run.obstacles] + run.regions
     for ob in run.obstacles:
-        if isinstance(ob, Circle):
-            pts.append(ob.center + np.array([[-ob.radius, -ob.radius], [ob.radius, ob.radius]]))
+        o = ob.outline()
+        if o.radius:
+            pts.append(o.points[0] + np.array([[-o.radius, -o.radius], [o.radius, o.radius]]))
     allp = np.vstack(pts)
     lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
@@ -50,16 +51,16 @@ def draw_obstacle_list(ax: Axes, obstacles: list[Obstacle], d: float | None,
                        bounds: tuple[float, float, float, float]) -> None:
     """Obstacles in blue and, with ``d``, their safety band as a thin blue line."""
     for ob in obstacles:
-        if isinstance(ob, Point):
-            ax.plot(*ob.position, "o", color=OBSTACLE_COLOR, ms=4)
-        elif isinstance(ob, Circle):
-            ax.add_patch(CirclePatch(tuple(ob.center), ob.radius, color=OBSTACLE_COLOR, alpha=0.8))
+        o = ob.outline()
+        v = o.points
+        if o.radius == 0.0:
+            ax.plot(*v[0], "o", color=OBSTACLE_COLOR, ms=4)
+        elif o.radius is not None:
+            ax.add_patch(CirclePatch(tuple(v[0]), o.radius, color=OBSTACLE_COLOR, alpha=0.8))
+        elif o.solid:
+            ax.fill(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, alpha=0.8)
         else:
-            v = ob.vertices
-            if isinstance(ob, Polygon):
-                ax.fill(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, alpha=0.8)
-            else:
-                ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="round")
+            ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="round")
     if d is None or not obstacles:
         return
     x0, x1, y0, y1 = bounds
@@ -283,7 +284,7 @@ def fig_commands(run: RunData) -> Figure:
     if vmax is not None and np.isfinite(vmax):
         for s in (-1, 1):
             axes[0].axhline(s * vmax, color="tab:red", ls="--", lw=0.8)
-    if wmax is not None and run.model.kind != "point":
+    if wmax is not None:
         for s in (-1, 1):
             axes[1].axhline(s * np.rad2deg(wmax), color="tab:red", ls="--", lw=0.8)
     axes[0].set_ylabel("v (m/s)")

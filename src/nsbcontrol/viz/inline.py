@@ -7,11 +7,11 @@ import html
 import io
 from typing import TYPE_CHECKING
 
-from ..summary import summary_sections
+from ..run.summary import summary_sections
 from .figures import DPI, fig_formation_errors, fig_paths, fig_task_errors
 
 if TYPE_CHECKING:
-    from ..sim.engine import SimulationResult
+    from ..sim.result import SimulationResult
 
 
 def _png(fig: object) -> str:
@@ -23,7 +23,7 @@ def _png(fig: object) -> str:
 def result_html(result: SimulationResult) -> str:
     """HTML for ``SimulationResult._repr_html_``: verdict, the summary sections, Figs. 5, 6 and the
     task errors."""
-    from ..rundir import RunData
+    from ..run.folder import RunData
 
     run = RunData.from_result(result)
     s, m = result.summary, result.mission

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from ..files import write_atomic
 from ..mission.loader import dump_mission
-from ..rundir import RunData
-from ..summary import summary_sections
+from ..run.folder import RunData
+from ..run.summary import summary_sections
 from .figures import FIGURES
 
 

@@ -16,11 +16,10 @@ FloatArray = NDArray[np.float64]
 _NO_CODES = np.zeros(0, dtype=np.intp)
 #: Up to this many robots, every pair is watched; beyond, the pairs a cell grid finds for each block.
 DENSE_PAIRS_MAX = _kernels.GRID_MIN_PAIRS
-#: Samples per window whose obstacle distances a bound may skip (the paper's run: 16 0.51 ms, 32-128
-#: 0.34-0.39 ms, every sample 3.2 ms).
+#: Samples per window whose obstacle distances a bound may skip: longer windows skip more of a
+#: far robot's samples, shorter ones measure less of a near robot's (``bench_simulation.py``).
 OBSTACLE_WINDOW = 32
-#: The same for robot pairs (a block of grid_10000's: 4 samples 3.5 ms, 8-10 3.2 ms, 20 3.5 ms,
-#: against 6.1-7.4 ms measuring every pair at every sample).
+#: The same for robot pairs, whose distances change with both robots' motion, so sooner.
 PAIR_WINDOW = 8
 
 
@@ -149,9 +148,8 @@ class SafetyMonitor:
         """A block's robot pairs: every pair of a small team; of a large one, the pairs that can
         come within reach during the block, from one cell grid at its first sample grown by twice
         the farthest ``travel`` in it. Either way only the windows of samples in which a pair can
-        come close are measured (:func:`~nsbcontrol._kernels.pair_block`: a small team's (S, P)
-        distances in numpy took 40 % of a batched paper run, every pair at every sample compiled
-        half a large team's monitor)."""
+        come close are measured (:func:`~nsbcontrol._kernels.pair_block`), since measuring every
+        pair at every sample would cost more than the run it watches."""
         reach = max(2 * self.r, self.d or 0.0)
         xy = kernel_array(xy)
         pairs, every = self._pairs, self._pairs is not None
@@ -166,7 +164,7 @@ class SafetyMonitor:
         if every or near <= reach:      # then the closest pair is among these
             closest, pair, t = float(near), (int(pairs[k, 0]), int(pairs[k, 1])), t0 + (at + 1) * dt
         else:                                        # everybody far apart: ask a tree per sample
-            # imported here: with the package it cost every `nsb` process 0.4 s
+            # imported here, where it is needed: at import it would slow every `nsb` process
             from scipy.spatial import cKDTree
 
             for at in range(xy.shape[0]):

@@ -5,7 +5,7 @@ load a transport: serial (termios), UDP sockets and ROS 2 live in :mod:`nsbcontr
 imported when a live run asks for them.
 
 * :class:`RobotIO` — n robots: their latest timestamped poses, and their commands.
-* :class:`Clock` — the time base of the loop driver (:func:`nsbcontrol.sim.loop.run_loop`): the
+* :class:`Clock` — the time base of the loop driver (:func:`nsbcontrol.control.loop.run_loop`): the
   simulator is its own clock (waiting integrates the physics), a live run waits on the wall clock
   (:class:`WallClock`), a test on a :class:`FakeClock`.
 """

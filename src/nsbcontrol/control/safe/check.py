@@ -4,7 +4,7 @@ The paper's obstacle task keeps the *steered points* d apart and acts at the con
 still touch (a point 4 cm ahead of each axle, 0.2 m/s against T = 0.2 s and an 8 cm margin between d
 and contact). Two layers make contact impossible between commands (``docs/safety.md`` derives them):
 
-1. **Barrier**, the top level of the stack: :class:`~nsbcontrol.tasks.body_barrier.BodyBarrier`, a
+1. **Barrier**, the top level of the stack: :class:`~nsbcontrol.control.safe.barrier.BodyBarrier`, a
    set-based task on the body centres that meets every constraint of a vehicle at once.
 2. **Command check** (here; after the heading controller, on what the robots will really do): each
    robot's exact arc under its (quantized) wheel speeds over the next period is predicted with the
@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels
-from .obstacles import Obstacle, ObstacleField
-from .robots import Command, RobotModel
+from ... import _kernels
+from ...obstacles import Obstacle, ObstacleField
+from ...robots import Command, RobotModel
 
 FloatArray = NDArray[np.float64]
 

@@ -3,13 +3,13 @@
 One run here is what :func:`nsbcontrol.sim.simulate`'s Python loop does for a mission of point
 robots or differential drives whose stack folds (:func:`nsbcontrol.compose.fold_args`) under the
 safe law's layers, step for step in the same order of operations: the multi-rate world of
-:class:`~nsbcontrol.sim.world.SimulatedRobots` (commands held after the latency, exact arcs at the
+:class:`~nsbcontrol.sim.kinematic.SimulatedRobots` (commands held after the latency, exact arcs at the
 physics step, the newest measurement of a period with its pre-drawn noise), the controller step of
-:class:`~nsbcontrol.sim.loop.ControlLoop` (the bodies predicted for when the command acts, the
+:class:`~nsbcontrol.control.loop.ControlLoop` (the bodies predicted for when the command acts, the
 steered points, the fold of :mod:`nsbcontrol._kernels`, the obstacle task's trap escape and
 nesting, the barrier on the bodies, the model's command, saturation and wheel units, the command
 check) and what its log records. The parts of the plan that do not depend on the run (the stack
-at every step after its timed events, packed by :mod:`nsbcontrol.sim.batch`) come in as arrays;
+at every step after its timed events, packed by :mod:`nsbcontrol.sim.batched.planner`) come in as arrays;
 runs go on threads with ``run_threads``.
 """
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._kernels import (
+from ..._kernels import (
     FOLD_AVOID,
     FOLD_BARYCENTER,
     FOLD_FORMATION,
@@ -30,14 +30,11 @@ from ._kernels import (
     barrier_meet,
     barrier_sets,
 )
-from .safety import RETREAT, SLOWDOWN
-from .tasks.body_barrier import FEASIBLE_TOL, SURELY_FEASIBLE
-from .tasks.escape import BLOCKED_AT, CLOSING, CLOSING_AT, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
+from ...control.safe.barrier import FEASIBLE_TOL, SURELY_FEASIBLE
+from ...control.safe.check import RETREAT, SLOWDOWN
+from ...control.safe.escape import BLOCKED_AT, CLOSING, CLOSING_AT, HOLD, KEEP, LEAVE, RELEASE, TRIGGER
+from ...robots.base import HEADING, POINT, POINT_AHEAD
 
-#: Heading controllers, by code (``Unicycle.heading_controller``).
-HEADING, POINT_AHEAD, ROBOTARIUM = 0, 1, 2
-#: Robot models, by code (``model[9]``): a differential drive, a holonomic point.
-UNICYCLE, POINT = 0, 1
 #: Levels above the fold, by code (beside ``_kernels.FOLD_*``): the obstacle task with its trap
 #: escape, and the safe law's barrier.
 AVOID_ESCAPE, BARRIER = 3, 4
@@ -107,17 +104,17 @@ def _steps(start, first, rest, switch, S, dt, out, traj, k0, keep):
 @njit(nogil=True)
 def _integrate(model, start, first, rest, switch, S, dt, out):
     """The model's ``integrate`` (no lag): poses after each of S steps into ``out[:S]``."""
-    if model[9] == POINT:
+    if model.kind == POINT:
         _steps(start, first, rest, switch, S, dt, out, out, 0, False)
     else:
-        _arcs(start, first, rest, switch, S, dt, model[6], out)
+        _arcs(start, first, rest, switch, S, dt, model.wheel_base, out)
 
 
 @njit(nogil=True)
 def _advance(true, running, pending, k0, S, latency, dt, model, traj, block):
     """Integrate S physics steps from tick ``k0``: ``running`` for the latency, then ``pending``;
     the positions go to ``traj[k0 + s]``, the poses to ``block[s]``; ``true`` becomes the last."""
-    if model[9] == POINT:       # most of a large team's step: one pass, no copy
+    if model.kind == POINT:       # most of a large team's step: one pass, no copy
         _steps(true, running, pending, latency, S, dt, block, traj, k0, True)
         true[:, :] = block[S - 1]
         return
@@ -154,9 +151,9 @@ def _points(poses, controller, look_ahead, out):
 def _command(poses, u, model, units_on, out_wheels, out_units, out_v, out_om, sat_v, sat_w):
     """The model's command: a point's velocity limited to its top speed (direction kept); a
     unicycle's heading controller, saturation and wheels (quantized to units)."""
-    controller, gain, look_ahead = int(model[0]), model[1], model[2]
-    max_speed, max_turn, clip = model[3], model[4], model[5] != 0.0
-    if model[9] == POINT:
+    controller, gain, look_ahead = int(model.controller), model.gain, model.look_ahead
+    max_speed, max_turn, clip = model.max_speed, model.max_turn, model.clip != 0.0
+    if model.kind == POINT:
         for i in range(poses.shape[0]):
             ux, uy = u[i, 0], u[i, 1]
             speed = np.hypot(ux, uy)
@@ -194,7 +191,7 @@ def _command(poses, u, model, units_on, out_wheels, out_units, out_v, out_om, sa
 @njit(nogil=True, inline="always")
 def _wheel(i, v, om, model, units_on, out_wheels, out_units, out_v, out_om):
     """Robot i's (v, ω) as wheel speeds, quantized to the robot's units where it takes them."""
-    wheel_base, unit, max_units = model[6], model[7], model[8]
+    wheel_base, unit, max_units = model.wheel_base, model.unit, model.max_units
     half = 0.5 * wheel_base * om
     left, right = v - half, v + half
     if units_on:
@@ -409,7 +406,8 @@ def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, trav
     ``everyone`` judges everybody and makes the neighbour lists, which are returned for the
     re-checks (their radius bounds the faster paths they were made for)."""
     n = present.shape[0]
-    radius, margin, period, avoid_robots, K = check[0], check[1], check[2], check[3] != 0.0, int(check[4])
+    radius, margin, period = check.radius, check.margin, check.period
+    avoid_robots, K = check.robots != 0.0, int(check.samples)
     path[0] = present
     _integrate(model, present, wheels, wheels, K, K, period / K, path[1:])
     m = shapes.shape[0]
@@ -420,7 +418,8 @@ def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, trav
         for i in range(n):
             if everyone or focus[i]:
                 rp[i, s, 0], rp[i, s, 1] = path[s, i, 0], path[s, i, 1]
-    # the farthest sample from the first (hypot, ~13 ns, only on the farthest: it bounds a search)
+    # the farthest sample from the first (hypot only on the farthest, by squared distance: it
+    # bounds a search and need not be exact on the others)
     for i in range(n):
         bad[i] = False
         if not (everyone or focus[i]):
@@ -491,7 +490,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
     """``SafetyLayer.check``: the command (wheels, units, v, ω, changed in place) with the linear
     speed of robots about to touch scaled down, ω kept, down to turning in place."""
     n = present.shape[0]
-    K = int(check[4])
+    K = int(check.samples)
     path = np.empty((K + 1, n, 3))
     rp = np.empty((n, K + 1, 2))
     travel = np.zeros(n)
@@ -522,7 +521,7 @@ def _check(present, model, units_on, check, shapes, params, edges, wheels, units
 def _slowed(i, f, model, units_on, v0, om0, act0, wheels, units, v, om):
     """``RobotModel.slowed`` for robot i: a point's velocity scaled by ``f``; a unicycle's linear
     speed scaled, ω kept, re-quantized."""
-    if model[9] == POINT:
+    if model.kind == POINT:
         wheels[i, 0], wheels[i, 1] = act0[i, 0] * f, act0[i, 1] * f
         v[i], om[i] = v0[i] * f, om0[i]
     else:
@@ -560,18 +559,27 @@ def _errors(q, t_index, codes, scal, offsets, L_count, err, rerr, with_robots):
 @njit(nogil=True)
 def _run(r, inputs, outputs, state, j0, j1):
     """Control steps ``j0:j1`` of run ``r`` (then, when ``j1`` is the last, the rest of the
-    physics): ``inputs``, ``outputs`` and ``state`` are the tuples :func:`run_serial` documents."""
-    (start, draws, scale, noisy, model, units_on, timing, seg, tops, codes, scal, offsets, off_rows, avoid,
-     robots, shapes, params, edges, verts, vptr, safe, check) = inputs
-    (traj, pose, measured, u, v, omega, wheels, units, sat_v, sat_w, age, err, rerr, terr, trerr, act,
-     act_dist, act_count) = outputs
-    true, meas, running, pending, latch, counters = (state[0][r], state[1][r], state[2][r], state[3][r],
-                                                     state[4][r], state[5][r])
-    dt = timing[0]
-    per_control, per_measure, latency, total = int(timing[1]), int(timing[2]), int(timing[3]), int(timing[4])
-    latency_s = timing[5]
-    grid_min, pair_grid = int(timing[6]), int(timing[7])
-    escape_on, check_on = safe[0] != 0.0, check[5] != 0.0
+    physics): ``inputs``, ``outputs`` and ``state`` as :func:`run_serial` takes them."""
+    start, draws, scale, noisy = inputs.start, inputs.draws, inputs.scale, inputs.noisy
+    model, units_on, timing = inputs.model[0], inputs.units_on, inputs.timing[0]
+    seg, tops, codes = inputs.seg, inputs.tops, inputs.codes
+    scal, offsets, off_rows, avoid = inputs.scal, inputs.offsets, inputs.off_rows, inputs.avoid
+    shapes, params, edges, verts, vptr = inputs.shapes, inputs.params, inputs.edges, inputs.verts, inputs.vptr
+    safe, check = inputs.safe[0], inputs.check[0]
+    traj, pose, measured, u, v, omega = (outputs.traj, outputs.pose, outputs.measured, outputs.u, outputs.v,
+                                         outputs.omega)
+    wheels, units, age = outputs.wheels, outputs.units, outputs.age
+    sat_v, sat_w = outputs.sat_v, outputs.sat_w
+    err, rerr, terr, trerr = outputs.err, outputs.rerr, outputs.terr, outputs.trerr
+    act, act_dist, act_count = outputs.act, outputs.act_dist, outputs.act_count
+    true, meas, running, pending = state.true[r], state.measured[r], state.running[r], state.pending[r]
+    latch, counters = state.latch[r], state.counters[r]
+    dt = timing.physics_step
+    per_control, per_measure = int(timing.per_control), int(timing.per_measure)
+    latency, total = int(timing.latency), int(timing.total)
+    latency_s = timing.latency_s
+    grid_min, pair_grid = int(timing.grid_min), int(timing.pair_grid)
+    escape_on, check_on = safe.escape != 0.0, check.on != 0.0
     steps = pose.shape[1]
     n = start.shape[1]
     L_count = codes.shape[1]
@@ -611,7 +619,7 @@ def _run(r, inputs, outputs, state, j0, j1):
         s = seg[j]
         top = tops[s]
         age_now = (tick - measured_tick) * dt
-        _points(meas, int(model[0]), model[2], p)
+        _points(meas, int(model.controller), model.look_ahead, p)
         # where the bodies are when this command takes effect: the measurement moved on by the
         # command they still run, for its age and the latency (ControlLoop.step)
         present = meas
@@ -619,15 +627,17 @@ def _run(r, inputs, outputs, state, j0, j1):
         if j > 0 and ahead > 0.0:
             _integrate(model, meas, pending, pending, 4, 4, ahead / 4, ahead_poses)
             present = ahead_poses[3]
-        d, lam, speed, advancing = avoid[s, 0], avoid[s, 1], avoid[s, 2], avoid[s, 3] != 0.0
+        here = avoid[s]
+        d, lam, speed, advancing = here.d, here.gain, here.speed, here.advancing != 0.0
+        avoid_robots = here.robots != 0
         # robot neighbours as the obstacle task finds them: all pairs, or a cell grid from GRID_MIN_ROBOTS on
         nbr_ptr, nbr_idx, all_pairs = none, none, True
-        if robots[s] != 0 and n >= grid_min:
+        if avoid_robots and n >= grid_min:
             nbr_ptr, nbr_idx = _neighbours_serial(p, d)
             all_pairs = False
         w = np.empty((n, 2))
         _, ints, flts = _fold_with(p, w, codes[s, top:], scal[j, top:], offsets[off_rows[j, 0]], d, lam,
-                                   speed, advancing, shapes, params, edges, robots[s] != 0, nbr_ptr,
+                                   speed, advancing, shapes, params, edges, avoid_robots, nbr_ptr,
                                    nbr_idx, all_pairs, False, True)
         oa_level = -1
         for L in range(top, L_count):
@@ -635,15 +645,16 @@ def _run(r, inputs, outputs, state, j0, j1):
                 oa_level = L
         for L in range(top - 1, -1, -1):
             if codes[s, L] == AVOID_ESCAPE:
-                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, robots[s] != 0, nbr_ptr,
+                ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
                                                       nbr_idx, all_pairs)
                 if escape_on:
                     _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
                 _nest_into(w, ints, flts, cptr, d, lam, speed, advancing, False, True)
                 oa_level = L
             else:
-                w, level_error = _barrier(w, p, p - present[:, :2], safe[1], safe[2], safe[3], safe[4],
-                                          safe[5] != 0.0, shapes, params, edges, pair_grid)
+                w, level_error = _barrier(w, p, p - present[:, :2], safe.radius, safe.margin, safe.period,
+                                          safe.max_speed, safe.robots != 0.0, shapes, params, edges,
+                                          pair_grid)
                 err[r, j, L] = level_error
         _command(meas, w, model, units_on, pending, units_now, v[r, j], omega[r, j], sat_v[r, j],
                  sat_w[r, j])
@@ -657,7 +668,7 @@ def _run(r, inputs, outputs, state, j0, j1):
         units[r, j] = units_now
         age[r, j, :] = age_now
         _errors(p, j, codes[s], scal, offsets[off_rows[j, 1]], L_count, err[r, j], rerr[r, j], True)
-        _points(true, int(model[0]), model[2], q)
+        _points(true, int(model.controller), model.look_ahead, q)
         _errors(q, j, codes[s], scal, offsets[off_rows[j, 1]], L_count, terr[r, j], trerr[r, j], True)
         if oa_level >= 0:
             total_sq = 0.0
@@ -685,25 +696,16 @@ def run_serial(inputs, outputs, state, j0, j1):
     ``outputs`` and carrying ``state`` in place (call it with consecutive ranges from 0; the last
     range also integrates the physics to the end).
 
-    ``inputs`` = (start poses (R, n, 3), noise draws (R, D, n, 3), noise scale (3,), noisy, model
-    row, wheel units on, timing, each step's stack (J,), per stack the levels above the fold (G,),
-    level codes (G, L), per step the fold scalars (J, L, 7), the formation offsets (per stack, then
-    two per step of a turning formation) and per step the rows the fold and the errors read (J, 2),
-    per stack the obstacle task (G, 4) and whether it avoids robots (G,), the packed obstacles
-    (shapes, params, edges), their vertices and pointers, the safe law's barrier and command check);
-    ``outputs`` = (this call's trajectory (R, ticks, n, 2), the log's pose, measured, u, v, ω,
-    wheels, units, saturation flags and age, the level errors (R, J, L) and per robot (R, J, L, n) on
-    the measured and the true points, this call's active records (R, room, 5), their distances and
-    counts (R,)); ``state`` = (true and measured poses (R, n, 3), the running and the pending
-    command (R, n, 2), the escape's latches (R, n, 4), counters (R, 4): tick, measurement tick,
-    draws used, this call's first tick), as :func:`nsbcontrol.sim.batch.simulate_batch` makes them.
+    ``inputs``, ``outputs`` and ``state`` are the records of :mod:`.records`
+    (:class:`~.records.Inputs`, :class:`~.records.Outputs`, :class:`~.records.State`), as
+    :func:`nsbcontrol.sim.batched.planner.simulate_batch` makes them.
     """
-    for r in range(inputs[0].shape[0]):
+    for r in range(inputs.start.shape[0]):
         _run(r, inputs, outputs, state, j0, j1)
 
 
 @njit(cache=True, nogil=True, parallel=True)
 def run_threads(inputs, outputs, state, j0, j1):
     """:func:`run_serial` with the runs on threads."""
-    for r in prange(inputs[0].shape[0]):
+    for r in prange(inputs.start.shape[0]):
         _run(r, inputs, outputs, state, j0, j1)

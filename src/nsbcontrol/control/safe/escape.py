@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from ..obstacles import Obstacle
+    from ...obstacles import Obstacle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

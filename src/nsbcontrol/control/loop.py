@@ -2,7 +2,7 @@
 
 :class:`ControlLoop` is the controller side of a step (due events, the NSB step on the newest
 measured poses, the robots' commands, the log row); :func:`run_loop` drives it on any
-:class:`~nsbcontrol.world.RobotIO` with any :class:`~nsbcontrol.world.Clock` — the simulator
+:class:`~nsbcontrol.robotio.RobotIO` with any :class:`~nsbcontrol.robotio.Clock` — the simulator
 (simulated time), real robots (wall time) or a fake clock in tests — on one time base,
 ``t_j = j · control_period``.
 """
@@ -16,22 +16,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..mission.schema import EventSpec, Mission
+from ..robotio import Clock, PoseSample, RobotIO
 from ..robots import Command, RobotModel
-from ..tasks import ObstacleAvoidance
-from ..world import Clock, PoseSample, RobotIO
+from ..run.log import Log
+from ..run.metrics import SafetyMonitor
+from ..run.summary import RunSummary, summarize
 from .controller import MissionController
-from .log import Log
-from .metrics import SafetyMonitor
+from .guidance import feasibility_record
 
 FloatArray = NDArray[np.float64]
 
 
 def monitor_args(ctrl: MissionController, model: RobotModel) -> tuple[Any, ...]:
     """The :class:`SafetyMonitor` of a mission whose controller is ``ctrl``, as its arguments: the
-    safety distance and robots of its stack's obstacle-avoidance task (as it stands: call it at the start)."""
-    oa = next((t for t in ctrl.stack() if isinstance(t, ObstacleAvoidance)), None)
-    return (ctrl.obstacles, ctrl.n, model.body_radius, oa.d if oa else None,
-            ctrl.mission.metrics.intrusion_tolerance, bool(oa and oa.avoid_robots))
+    clearance of its stack's first task that keeps one (as the stack stands: call it at the start)."""
+    clear = next((c for t in ctrl.stack() if (c := t.clearance()) is not None), None)
+    return (ctrl.obstacles, ctrl.n, model.body_radius, clear.distance if clear else None,
+            ctrl.mission.metrics.intrusion_tolerance, bool(clear and clear.robots))
 
 
 class ControlLoop:
@@ -168,3 +169,14 @@ def run_loop(loop: ControlLoop, world: RobotIO, clock: Clock, monitor: SafetyMon
     if clock.wait_until(end):
         observe(end, None)
     return done
+
+
+def summarize_loop(control: ControlLoop, monitor: SafetyMonitor, start: FloatArray, wall: float,
+                   **live: Any) -> RunSummary:
+    """The :class:`~nsbcontrol.run.summary.RunSummary` of a loop that has run (simulated or live);
+    ``live`` adds the live run's fields (live, loop, halted, stop_failures)."""
+    obs = control.ctrl.observer
+    return summarize(control.mission, control.log, monitor.report(), control.phase_starts,
+                     [int(i) for i in control.ctrl.failed], control.model.kind, start, wall,
+                     None if obs is None else obs.messages,
+                     feasibility=feasibility_record(control.mission, start), **live)

@@ -36,13 +36,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _kernels
-from .._validate import kernel_array
-from ..errors import TaskDefinitionError
-from ..linalg import Damping, pinv
-from ..obstacles import Circle, Obstacle, ObstacleField, Segment
-from .base import DenseLevel, Level, LevelDetails
-from .set_based import SetBasedTask
+from ... import _kernels
+from ..._validate import kernel_array
+from ...errors import TaskDefinitionError
+from ...linalg import Damping, pinv
+from ...obstacles import Circle, Obstacle, ObstacleField, Segment
+from ...tasks.base import DenseLevel, Level, LevelDetails
+from ...tasks.set_based import SetBasedTask
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -1,26 +1,29 @@
 """The mission's controller: the task stack of a Mission, its timed events, and one NSB step.
 
-Shared by the simulator and (later) the live runner, so both run the same per-step code.
+Shared by the simulator and the live runner, so both run the same per-step code.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..compose import CompositionResult, compose
-from ..decentralized import DistributedObserver
 from ..errors import MissionError
 from ..mission.build import build_obstacles
 from ..mission.schema import ConditionSpec, EventSpec, Mission, ShapeSpec, TaskSpec, with_changes
 from ..obstacles import Circle, Obstacle, ObstacleField, Point
 from ..robots import RobotModel
-from ..safety import SafetyLayer, noise_margin
 from ..schemes import Scheme, SchemeContext, build_scheme
 from ..spec import FieldIssue
 from ..tasks import Task, TaskContext
-from ..tasks.body_barrier import BodyBarrier
-from ..tasks.escape import Escape
+from .decentralized import DistributedObserver
+from .safe.barrier import BodyBarrier
+from .safe.check import SafetyLayer, noise_margin
+from .safe.escape import Escape
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -48,8 +51,8 @@ class MissionController:
         self.obstacles: list[Obstacle] = build_obstacles(mission)
         self._obstacle_field: ObstacleField | None = None
         self.failed: dict[int, FloatArray] = {}
-        formation = self._of_kind("rigid_formation")
-        self.shape: ShapeSpec | None = formation.spec.shape if formation else None
+        formation = self._offering(lambda spec: spec.formation() is not None)
+        self.shape: ShapeSpec | None = formation.spec.formation() if formation else None
         self.explicit: FloatArray | None = None
         if self.shape is not None:
             self.slot_offsets = self.shape.offsets_for(self.n)
@@ -80,9 +83,9 @@ class MissionController:
         # the check of the commands below it.
         self.barrier: BodyBarrier | None = None
         self.command_check: SafetyLayer | None = None
-        avoidance = self._of_kind("obstacle_avoidance")
-        if model is not None and avoidance is not None and safe:
-            avoid_robots = bool(getattr(avoidance.spec, "avoid_robots", True))
+        clearance = next((k for t in mission.tasks if (k := t.spec.clearance()) is not None), None)
+        if model is not None and clearance is not None and safe:
+            avoid_robots = clearance.robots
             if c.safety.barrier:
                 self.barrier = BodyBarrier(model.body_radius, self.margin, T, (), avoid_robots,
                                            float(getattr(model, "max_speed", np.inf)))
@@ -95,13 +98,13 @@ class MissionController:
         c, noise = self.mission.controller, self.mission.sensing.noise
         return c.safety.margin if c.safety.margin is not None else noise_margin(noise.kind, noise.position)
 
-    def _of_kind(self, kind: str) -> TaskSpec | None:
-        return next((t for t in self.specs.values() if t.kind == kind), None)
+    def _offering(self, offers: Callable[[Any], bool]) -> TaskSpec | None:
+        """The first task (in file order) whose current spec ``offers`` a role."""
+        return next((t for t in self.specs.values() if offers(t.spec)), None)
 
-    def _update(self, kind_or_name: str, **changes: object) -> None:
-        entry = self.specs.get(kind_or_name) or self._of_kind(kind_or_name)
+    def _update(self, entry: TaskSpec | None, what: str, **changes: object) -> None:
         if entry is None:   # the schema checks that the task exists
-            raise MissionError(f"no task {kind_or_name!r} to change", field="events")
+            raise MissionError(f"no task {what} to change", field="events")
         try:    # validated again: the schema checked each event on the mission's own specs
             spec = with_changes(entry.spec, changes, self.n, entry.name)
         except FieldIssue as issue:
@@ -216,13 +219,14 @@ class MissionController:
             self._reform(event)
         elif event.barycenter is not None:
             b = event.barycenter
-            self._update("barycenter", target=b.target, waypoints=b.waypoints, trajectory=b.trajectory)
+            self._update(self._offering(lambda spec: spec.places_barycenter), "placing the barycenter",
+                         target=b.target, waypoints=b.waypoints, trajectory=b.trajectory)
         elif event.gain is not None:
-            self._update(event.gain.task, gain=event.gain.gain)
+            self._update(self.specs.get(event.gain.task), repr(event.gain.task), gain=event.gain.gain)
         elif event.priorities is not None:
             self.order = list(event.priorities)
         elif event.change is not None:
-            self._update(event.change.task, **event.change.set)
+            self._update(self.specs.get(event.change.task), repr(event.change.task), **event.change.set)
         elif event.failure is not None:
             if positions is None:
                 raise MissionError("a failure event needs the robots' positions",
@@ -278,7 +282,7 @@ class MissionController:
         """What the tasks are built from besides their specs, for the robots still working."""
         act = self.active
         extra = tuple(Point(p) for p in self.failed.values())     # a failed robot stays an obstacle
-        bary = self._of_kind("barycenter")
+        bary = self._offering(lambda spec: spec.places_barycenter)
         path = bary.spec.path() if bary is not None else None
         return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
                            self.mission.controller.compiled, self.escape,

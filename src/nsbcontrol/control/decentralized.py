@@ -34,13 +34,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .compose import compose
-from .mission.schema import DecentralizedSpec
-from .tasks import Task
-from .tasks.escape import Escape
+from ..compose import compose
+from ..mission.schema import DecentralizedSpec
+from ..tasks import Task
+from .safe.escape import Escape
 
 if TYPE_CHECKING:
-    from .sim.controller import MissionController
+    from .controller import MissionController
 
 FloatArray = NDArray[np.float64]
 

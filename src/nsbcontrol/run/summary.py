@@ -18,14 +18,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
-from .errors import NSBError
-from .files import json_safe, write_json
+from ..errors import NSBError
+from ..files import json_safe, write_json
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-    from .mission.schema import Mission
-    from .sim.log import Log
+    from ..mission.schema import Mission
+    from .log import Log
 
 #: Version of the summary.json layout; :meth:`RunSummary.load` refuses other versions.
 SUMMARY_SCHEMA_VERSION = 2
@@ -169,6 +169,10 @@ class RunSummary:
     #: estimation error at the end and on average, m), ``converged_at`` (from when it stays below
     #: the tolerance, s) and the network's ``messages`` (sent, lost, delivered).
     observer: dict[str, Any] = field(default_factory=dict)
+    #: Whether every slot can be reached with the clearance d (``metrics.check_feasibility``):
+    #: ``feasible``, ``d``, the ``narrowest`` way's clearance and where, the slots that cannot be
+    #: reached and why (``unreachable``: robot, phase, what, point, why), a ``message``.
+    feasibility: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SUMMARY_SCHEMA_VERSION
 
     # -- reading ---------------------------------------------------------------------------------
@@ -359,7 +363,7 @@ def _final_robot_errors(lv: Any, truth: bool) -> list[float | None]:
 
 
 def _version() -> str:
-    from . import __version__
+    from ..version import __version__
 
     return __version__
 
@@ -391,6 +395,8 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
         ["saturated commands (v / ω)", f"{sat.v} / {sat.omega} of {sat.samples}"],
     ]
     safety += [[f"final error: {name}", _fmt(err, " m")] for name, err in s.final_errors.items()]
+    if s.feasibility:
+        safety.append(["feasibility", str(s.feasibility.get("message", ""))])
     if s.observer:
         o = s.observer
         safety.append(["observer error (largest robot)", f"final {_fmt(o.get('final_error'), ' m')}, mean "

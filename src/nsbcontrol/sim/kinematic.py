@@ -1,7 +1,7 @@
 """The simulated world: true poses integrated at the physics step, noisy pose measurements, held commands.
 
-:class:`SimulatedRobots` is both the :class:`~nsbcontrol.world.RobotIO` and the
-:class:`~nsbcontrol.world.Clock` of a simulation: waiting for the next control time integrates the
+:class:`SimulatedRobots` is both the :class:`~nsbcontrol.robotio.RobotIO` and the
+:class:`~nsbcontrol.robotio.Clock` of a simulation: waiting for the next control time integrates the
 physics up to it, so the loop driver runs simulations and live runs alike.
 """
 
@@ -12,8 +12,8 @@ from numpy.typing import NDArray
 
 from ..errors import RobotIOError
 from ..mission.schema import Mission
+from ..robotio import Clock, PoseSample, RobotIO, Trajectory
 from ..robots import Command, RobotModel, wrap_angle
-from ..world import Clock, PoseSample, RobotIO, Trajectory
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -27,7 +27,7 @@ from ..tasks import Task
 if TYPE_CHECKING:
     import pyarrow as pa
 
-    from .controller import MissionController
+    from ..control.controller import MissionController
 
 FloatArray = NDArray[np.float64]
 
@@ -367,10 +367,6 @@ class Log:
     @property
     def n(self) -> int:
         return int(self.v.shape[1])
-
-    def level_of_kind(self, kind: str) -> LevelLog | None:
-        """The record of the first task of ``kind`` (e.g. the rigid formation), if any."""
-        return next((lv for lv in self.levels.values() if lv.kind == kind), None)
 
     def record(self, j: int, t: float, pose: FloatArray | None, measured: FloatArray, u: FloatArray,
                cmd: Command, failed: NDArray[np.bool_], result: CompositionResult | None,

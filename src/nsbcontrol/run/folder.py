@@ -1,33 +1,34 @@
-"""A run folder: written once by a run (mission.yaml, log.parquet, summary.json), read back, rendered.
+"""A run folder: written once by a run (mission.yaml, log.parquet, summary.json) and read back.
 
 :func:`write_run` writes a simulated run; :class:`RunData` reads any run folder (simulated or
-live) from its files alone; :func:`render` draws every figure, report.html and the exports from
-it — the one pipeline behind ``nsb run``, ``nsb report``, ``nsb live`` and the tests.
+live) from its files alone, which is all that the figures, the report and the exports
+(:func:`nsbcontrol.viz.render.render`) draw on. Nothing here draws or exports.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import NSBError
-from .files import write_atomic
-from .mission import Mission, dump_mission, load_mission
-from .mission.build import build_model, build_obstacles
-from .obstacles import Obstacle
-from .robots import RobotModel
-from .sim.log import Log
-from .spec import TaskSpecBase
+from ..errors import NSBError
+from ..files import write_atomic
+from ..mission import Mission, dump_mission, load_mission
+from ..mission.build import build_model, build_obstacles
+from ..obstacles import Obstacle
+from ..robots import RobotModel
+from ..spec import TaskSpecBase
+from .log import LevelLog, Log
 from .summary import RunSummary
 
 if TYPE_CHECKING:
-    from .sim.engine import SimulationResult
+    from ..sim.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
 
@@ -53,14 +54,14 @@ def make_run_dir(out: str | Path) -> Path:
 
 def write_mission(mission: Mission, path: Path, header: str) -> None:
     """The resolved mission (every default filled in) with the package version, atomically."""
-    from . import __version__
+    from ..version import __version__
 
     write_atomic(path, dump_mission(mission.model_copy(update={"nsbcontrol": __version__}), header))
 
 
 def write_run(result: SimulationResult, out: str | Path) -> Path:
     """Write ``mission.yaml``, ``log.parquet`` and ``summary.json`` into ``out`` (created)."""
-    from . import __version__
+    from ..version import __version__
 
     out = make_run_dir(out)
     write_mission(result.mission, out / "mission.yaml",
@@ -103,6 +104,11 @@ class RunData:
         log = Log.from_table(pq.read_table(folder / "log.parquet"), mission.robots.count)
         return cls(folder, mission, summary, log, build_model(mission.robots), build_obstacles(mission))
 
+    def _level_of(self, offers: Callable[[Any], bool]) -> LevelLog | None:
+        """The log of the first task whose spec ``offers`` a role (slots, the barycenter's target)."""
+        name = next((t.name for t in self.mission.tasks if offers(t.spec)), None)
+        return None if name is None else self.log.levels.get(name)
+
     # -- what the figures draw -------------------------------------------------------------------
     @property
     def n(self) -> int:
@@ -136,7 +142,7 @@ class RunData:
     @property
     def formation_error(self) -> FloatArray:
         """‖σ̃_f,i‖ per robot (J, n) of the rigid formation (true poses where known); NaN without one."""
-        lv = self.log.level_of_kind("rigid_formation")
+        lv = self._level_of(lambda spec: spec.formation() is not None)
         if lv is None:
             return np.full(self.log.v.shape, np.nan)
         return lv.true_robot_error if self.log.truth else lv.robot_error
@@ -144,7 +150,7 @@ class RunData:
     @property
     def barycenter_target(self) -> FloatArray:
         """σ_b,d (J, 2) of the barycenter task; NaN without one."""
-        lv = self.log.level_of_kind("barycenter")
+        lv = self._level_of(lambda spec: spec.places_barycenter)
         if lv is None or "target_x" not in lv.values:
             return np.full((len(self.t), 2), np.nan)
         return np.stack([lv.values["target_x"], lv.values["target_y"]], axis=1)
@@ -152,8 +158,8 @@ class RunData:
     @property
     def safety_distance(self) -> float | None:
         for t in self.mission.tasks:
-            if t.kind == "obstacle_avoidance":
-                return float(t.spec.safety_distance)
+            if (clear := t.spec.clearance()) is not None:
+                return float(clear.distance)
         return None
 
     @property
@@ -176,33 +182,3 @@ class RunData:
         pts = np.stack([self.model.control_points(p) for p in self.pose])
         w = (~self.failed).astype(float)
         return np.asarray((pts * w[..., None]).sum(axis=1) / np.maximum(w.sum(axis=1), 1)[:, None])
-
-
-def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
-           animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
-    """Draw a run folder's figures and report.html (``report``), write log.mcap (``mcap``) and
-    log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files written."""
-    if not (report or mcap or csv) and animation is None:
-        return []           # reading a large run back for nothing took `nsb run` seconds
-    run = RunData.load(folder)
-    written: list[Path] = []
-    if report:
-        from .viz import write_figures, write_report
-
-        written += write_figures(run)
-        written.append(write_report(run))
-    if mcap:
-        from .export.mcap import write_mcap
-
-        written.append(write_mcap(run))
-    if csv:
-        from .export.csv import write_csv
-
-        written.append(write_csv(run))
-    if animation is not None:
-        if animation not in ("gif", "mp4"):
-            raise NSBError(f"--video: expected gif or mp4, got {animation!r}")
-        from .viz.animate import animate
-
-        written.append(animate(run, run.folder / f"animation.{animation}", fps=fps, speed=speed))
-    return written

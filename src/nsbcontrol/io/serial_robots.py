@@ -1,9 +1,9 @@
-"""Khepera II robots on serial links with poses from UDP, as a :class:`~nsbcontrol.world.RobotIO`.
+"""Khepera II robots on serial links with poses from UDP, as a :class:`~nsbcontrol.robotio.RobotIO`.
 
 The links are independent, so a period's commands go out to every robot at once (one I/O thread
 per link) and the loop waits for the replies only until a deadline: a slow link delays nobody
 else. Stops go to the healthy links first, all at once, and only then to the links that failed.
-The simulator (:class:`~nsbcontrol.sim.world.SimulatedRobots`) is the other world the same loop
+The simulator (:class:`~nsbcontrol.sim.kinematic.SimulatedRobots`) is the other world the same loop
 driver runs on.
 """
 
@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RobotIOError
+from ..robotio import Delivery, PoseSample, RobotIO
 from ..robots import Command
-from ..world import Delivery, PoseSample, RobotIO
 from .khepera2 import Khepera2
 from .udp import UdpPoseSource
 

@@ -1,10 +1,10 @@
 """Batched simulation: the seeds of a mission run together in one compiled loop, each equal to its single run.
 
-:func:`simulate_batch` gives the :class:`~nsbcontrol.sim.engine.SimulationResult` of
+:func:`simulate_batch` gives the :class:`~nsbcontrol.sim.result.SimulationResult` of
 :func:`~nsbcontrol.sim.engine.simulate` for every seed, with the same initial poses, noise, physics,
 controller, log, safety monitor and summary, to rounding (the compiled trigonometry may differ
 from numpy's vectorized one in the last bit). What does not depend on the seed is planned once in
-Python, through the mission's own :class:`~nsbcontrol.sim.controller.MissionController`: the stack
+Python, through the mission's own :class:`~nsbcontrol.control.controller.MissionController`: the stack
 at every step after its timed events, packed as the compiled fold's arguments
 (:func:`~nsbcontrol.compose.fold_args`). :func:`batch_reason` says why a mission cannot be batched
 (then simulate it run by run): today the batch covers point robots and differential drives (no
@@ -23,24 +23,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _batch
-from .._kernels import GRID_MIN_PAIRS
-from ..compose import fold_args
-from ..errors import ArgumentError, NSBError
-from ..mission.build import build_model, initial_poses
-from ..mission.schema import Mission
-from ..obstacles import ObstacleField
-from ..robots.point import PointRobot
-from ..robots.unicycle import Unicycle
-from ..summary import summarize
-from ..tasks import Task
-from ..tasks.obstacle_avoidance import GRID_MIN_ROBOTS, ObstacleAvoidance
-from ..tasks.rigid_formation import RigidFormation
-from .controller import MissionController
-from .engine import SimulationResult, _streams, simulate_streams
-from .log import ActiveRecords, LevelLog, Log
-from .loop import monitor_args
-from .metrics import DENSE_PAIRS_MAX, SafetyMonitor
+from ..._kernels import FOLD_AVOID, GRID_MIN_PAIRS
+from ...compose import fold_args, trusts_op
+from ...control.controller import MissionController
+from ...control.guidance import feasibility_record
+from ...control.loop import monitor_args
+from ...errors import ArgumentError, NotBatchable
+from ...mission.build import build_model, initial_poses, resolve_layout
+from ...mission.schema import Mission
+from ...obstacles import ObstacleField
+from ...robots import RobotModel, kernel_model
+from ...run.log import ActiveRecords, LevelLog, Log
+from ...run.metrics import DENSE_PAIRS_MAX, SafetyMonitor
+from ...run.summary import summarize
+from ...tasks import FoldOp, Task
+from ...tasks.obstacle_avoidance import GRID_MIN_ROBOTS
+from ..result import SimulationResult, run_streams
+from ..stepped import simulate_streams
+from . import kernels as _batch
+from .records import AVOIDANCE, BarrierRecord, CheckRecord, Inputs, Outputs, State, Timing
+from .records import packed as pack_record
 
 FloatArray = NDArray[np.float64]
 
@@ -53,11 +55,6 @@ TRAJECTORY_BYTES = 64 * 2**20
 #: The largest team the batch runs (its pairs come from cell grids; the log of a larger one would
 #: hold gigabytes).
 MAX_ROBOTS = 20_000
-_CONTROLLERS = {"heading": _batch.HEADING, "point_ahead": _batch.POINT_AHEAD, "robotarium": _batch.ROBOTARIUM}
-
-
-class NotBatchable(NSBError):
-    """The mission has something the batched simulator does not run (the message says what)."""
 
 
 @dataclass
@@ -65,7 +62,8 @@ class _Plan:
     """What every seed of a mission shares: the timing, the model and the stack at each step."""
 
     mission: Mission
-    model: Unicycle | PointRobot
+    model: RobotModel
+    kernel_model: NDArray[np.void]          # (1,) the packed KernelModel
     steps: int
     seg: NDArray[np.intp]                   # (J,) the stack of each step
     tops: NDArray[np.intp]                  # (G,) per stack, how many levels are above the fold
@@ -73,13 +71,12 @@ class _Plan:
     scal: FloatArray                        # (J, L, 7) per step
     offsets: FloatArray                     # (G + 2 turning steps, n, 2): the formation's offsets
     off_rows: NDArray[np.intp]              # (J, 2) the rows of offsets the fold and the errors read
-    avoid: FloatArray                       # (G, 4): d, λ_o, speed, advancing
-    robots: NDArray[np.int64]               # (G,) the obstacle task avoids robots
+    avoid: NDArray[np.void]                 # (G,) AVOIDANCE: per stack, the obstacle task's arguments
     obstacles: tuple[NDArray[np.intp], FloatArray, FloatArray]
     verts: FloatArray                       # the obstacles' vertices, obstacle k's from vptr[k]
     vptr: NDArray[np.intp]
-    safe: FloatArray                        # escape on; the barrier's r, margin, period, top speed, robots
-    check: FloatArray                       # the command check's radius, margin, period, robots, samples, on
+    safe: NDArray[np.void]                  # (1,) packed BarrierRecord
+    check: NDArray[np.void]                 # (1,) packed CheckRecord
     names: list[list[str]]                  # (G, L) the tasks' names
     levels: dict[str, LevelLog]             # empty records, as the single run makes them
     values: dict[str, dict[str, FloatArray]]    # the tasks' logged values per step
@@ -101,8 +98,10 @@ def _plan(mission: Mission) -> _Plan:
     model = build_model(mission.robots)
     n = mission.robots.count
     c = mission.controller
-    if type(model) is not PointRobot and (not isinstance(model, Unicycle) or model.wheel_lag is not None):
-        raise NotBatchable("the batch runs point robots and differential drives without a wheel lag")
+    compiled = kernel_model(model)
+    if compiled is None:
+        raise NotBatchable(f"the {model.kind!r} robot model has no compiled form (the batch runs point "
+                           "robots and differential drives without a wheel lag)")
     if n > MAX_ROBOTS:
         raise NotBatchable(f"the batch runs teams of up to {MAX_ROBOTS} robots")
     if mission.sensing.feedback != "measured":
@@ -129,7 +128,7 @@ def _plan(mission: Mission) -> _Plan:
     monitor = monitor_args(ctrl, model)
     levels = Log.levels_for(first, steps, n)
     values = {name: {k: np.full(steps, np.nan) for k in lv.values} for name, lv in levels.items()}
-    avoidance: list[ObstacleAvoidance | None] = []
+    avoidance: list[tuple[Any, ...] | None] = []
     # a turning formation (align_with_path, a spin) has offsets of its own at every step: the
     # fold's (σ_f,d + σ̇_f,d / λ, its op's) and the errors' (σ_f,d)
     turning: list[tuple[int, FloatArray, FloatArray]] = []
@@ -144,14 +143,19 @@ def _plan(mission: Mission) -> _Plan:
         stack = ctrl.stack()
         top, args = fold_args(stack, p0, t, ctrl.damping)
         if not stacks or stack is not stacks[-1]:
-            packed.append((top, _above_the_fold(stack[:top], ctrl), args or ()))
+            over = _above_the_fold(stack[:top], ctrl)
+            packed.append((top, [code for code, _ in over], args or ()))
             stacks.append(stack)
-            avoidance.append(next((k for k in stack if isinstance(k, ObstacleAvoidance)), None))
+            ops = [op for _, op in over if op is not None] + [
+                op for task in stack[top:] if (op := task.fold_op(p0, t, ctrl.damping)) is not None]
+            avoidance.append(next((op.avoid for op in ops if op.avoid is not None), None))
         seg[j] = len(stacks) - 1
-        spin = next((k for k in stack[top:] if isinstance(k, RigidFormation) and k.orientation is not None),
-                    None)
-        if spin is not None and args is not None:
-            turning.append((j, args[2], spin.desired(t).sigma_d.reshape(-1, 2)))
+        # a turning formation measures its error against σ_f,d, not against the offsets it folds
+        sigma_d = next((op.sigma_d for task in stack[top:]
+                        if (op := task.fold_op(p0, t, ctrl.damping)) is not None and op.sigma_d is not None),
+                       None)
+        if sigma_d is not None and args is not None:
+            turning.append((j, args[2], sigma_d))
         scal_rows.append(np.zeros((len(stack), 7)) if args is None else
                          np.vstack([np.zeros((top, 7)), args[1]]))
         for task in stack:
@@ -171,17 +175,15 @@ def _plan(mission: Mission) -> _Plan:
     for q, (j, fold_offsets, sigma_d) in enumerate(turning):
         row = len(stacks) + 2 * q
         offsets[row], offsets[row + 1], off_rows[j] = fold_offsets, sigma_d, (row, row + 1)
-    avoid = np.zeros((len(stacks), 4))
-    robots = np.zeros(len(stacks), dtype=np.int64)
+    avoid = np.zeros(len(stacks), dtype=AVOIDANCE).view(np.recarray)
     for g, ((top, above, args), oa) in enumerate(zip(packed, avoidance, strict=True)):
         codes[g, :top] = above
         if args:
             codes[g, top:] = args[0]
             if len(args[2]):
                 offsets[g] = args[2]
-        if oa is not None:
-            avoid[g] = (oa.d, oa.lambda_o, oa._speed(ctrl.damping), float(oa.activation == "advancing"))
-            robots[g] = int(oa.avoid_robots)
+        if oa is not None:     # the obstacle task's kernel arguments: d, λ_o, speed, advancing, …, robots
+            avoid[g] = (oa[0], oa[1], oa[2], float(oa[3]), int(oa[7]))
     if pk is not None:
         obstacles = (pk.shapes, pk.params, pk.edges)
     else:
@@ -189,44 +191,39 @@ def _plan(mission: Mission) -> _Plan:
     verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in ctrl.obstacles]
     vptr = np.cumsum([0] + [len(x) for x in verts]).astype(np.intp)
     b, cc = ctrl.barrier, ctrl.command_check
-    safe = np.array([float(ctrl.escape is not None), b.radius if b else 0.0, b.margin if b else 0.0,
-                     b.period if b else 1.0, b.max_speed if b else np.inf, float(bool(b and b.avoid_robots))])
-    check = np.array([cc.radius if cc else 0.0, cc.margin if cc else 0.0, cc.period if cc else 1.0,
-                      float(bool(cc and cc.avoid_robots)), float(cc.samples if cc else 1),
-                      float(cc is not None)])
+    safe = pack_record(BarrierRecord(
+        float(ctrl.escape is not None), b.radius if b else 0.0, b.margin if b else 0.0,
+        b.period if b else 1.0, b.max_speed if b else np.inf, float(bool(b and b.avoid_robots))))
+    check = pack_record(CheckRecord(
+        cc.radius if cc else 0.0, cc.margin if cc else 0.0, cc.period if cc else 1.0,
+        float(bool(cc and cc.avoid_robots)), cc.samples if cc else 1, float(cc is not None)))
+    tops = np.array([top for top, _, _ in packed], dtype=np.intp)
     return _Plan(
-        mission, model, steps, seg, np.array([top for top, _, _ in packed], dtype=np.intp), codes,
-        np.array(scal_rows), offsets, off_rows, avoid, robots, obstacles,
+        mission, model, pack_record(compiled), steps, seg, tops, codes,
+        np.array(scal_rows), offsets, off_rows, avoid, obstacles,
         np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
         [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
 
 
-def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[int]:
-    """The codes of the levels above the fold: the barrier on top, then the obstacle task with its
-    escape; anything else is not batched (the lowest such level is named: the fold stopped there)."""
-    codes = []
+def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[tuple[int, FoldOp | None]]:
+    """The codes (and ops) of the levels above the fold: the barrier on top, then a level whose
+    op nests with the trap escape (the obstacle task's); anything else is not batched (the
+    lowest such level is named: the fold stopped there)."""
+    codes: list[tuple[int, FoldOp | None]] = []
     for k, task in enumerate(levels):
+        op = (task.escape_op(ctrl.damping) if k == len(levels) - 1 and ctrl.escape is not None
+              and trusts_op(type(task), "escape_op") else None)
         if task is ctrl.barrier and k == 0:
-            codes.append(_batch.BARRIER)
-        elif (type(task) is ObstacleAvoidance and k == len(levels) - 1 and ctrl.escape is not None
-              and task._packed is not None):
-            codes.append(_batch.AVOID_ESCAPE)
+            codes.append((_batch.BARRIER, None))
+        elif op is not None and op.code == FOLD_AVOID:
+            codes.append((_batch.AVOID_ESCAPE, op))
         else:
-            codes.append(-1)
-    if -1 in codes:
-        blocker = levels[len(codes) - 1 - codes[::-1].index(-1)]
+            codes.append((-1, None))
+    if (-1, None) in codes:
+        blocker = levels[len(codes) - 1 - [c for c, _ in codes][::-1].index(-1)]
         raise NotBatchable(f"task {blocker.name!r} has no compiled form (the batch runs the stacks "
                            "whose levels fold, under the safe law's barrier and escape)")
     return codes
-
-
-def _model_row(model: Unicycle | PointRobot) -> FloatArray:
-    """The model's parameters as the kernels read them (``_batch._command``)."""
-    if isinstance(model, PointRobot):
-        return np.array([_batch.HEADING, 0.0, 0.0, model.max_speed, np.inf, 0.0, 0.0, 0.0, 0.0, _batch.POINT])
-    return np.array([_CONTROLLERS[model.heading_controller], model.heading_gain, model.look_ahead,
-                     model.max_speed, model.max_turn_rate, float(model.saturation == "clip"),
-                     model.wheel_base, model.speed_unit or 0.0, float(model.max_units), _batch.UNICYCLE])
 
 
 def _draw_count(total: int, per_control: int, per_measure: int) -> int:
@@ -245,7 +242,18 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
     """``simulate(mission.model_copy(update={"seed": s}))`` for every seed ``s``, in one compiled
     loop (``threads``: the runs on numba's threads); ``rngs``: a generator per run instead of its
     seed's, as ``simulate``'s ``rng``. The runs go in groups of at most :data:`MEMORY` bytes of
-    arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason."""
+    arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason. A mission with
+    a layout has obstacles of its own in every run, so each run is planned on its own."""
+    if mission.layout:
+        _plan(mission)      # what cannot be batched cannot be, whatever the layout
+        out = []
+        for k, s in enumerate(seeds):
+            m = mission.model_copy(update={"seed": int(s)})
+            rng = None if rngs is None else rngs[k]
+            # drawn from a copy: the run itself spawns the same streams from the generator
+            drawn = resolve_layout(m, run_streams(m, None if rng is None else copy.deepcopy(rng))[3])
+            out += simulate_batch(drawn, [int(s)], threads, None if rng is None else [rng])
+        return out
     plan = _plan(mission)
     if rngs is not None and len(rngs) != len(seeds):
         raise ArgumentError("rngs", f"one generator per seed ({len(seeds)})", f"{len(rngs)}")
@@ -303,9 +311,9 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
     draws = np.zeros((R, D, n, 3))
     kept = []
     for r, m in enumerate(runs):
-        streams = _streams(m, None if rngs is None else rngs[r])
+        streams = run_streams(m, None if rngs is None else rngs[r])
         kept.append(copy.deepcopy(streams))     # for a run that must go on the loop after all
-        init_rng, noise_rng, _ = streams
+        init_rng, noise_rng, _, _ = streams
         start[r] = initial_poses(m, init_rng)
         # one call draws what the single run draws one measurement at a time, in the same order
         if noise.kind == "uniform":
@@ -313,12 +321,12 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         elif noise.kind != "none":
             draws[r] = noise_rng.standard_normal((D, n, 3))
     scale = np.array([noise.position, noise.position, np.deg2rad(noise.heading_deg)])
-    timing = np.array([dt, per_control, per_measure, latency, total, mission.timing.command_latency,
-                       GRID_MIN_ROBOTS, GRID_MIN_PAIRS], dtype=np.float64)
+    timing = pack_record(Timing(dt, per_control, per_measure, latency, total, mission.timing.command_latency,
+                           GRID_MIN_ROBOTS, GRID_MIN_PAIRS))
     L = plan.codes.shape[1]
     shapes, params, edges = plan.obstacles
     capacity, segment = _capacity(plan), _segment(plan)
-    out = dict(
+    out = Outputs(
         traj=np.empty((R, (segment + 1) * per_control, n, 2)), pose=np.empty((R, J, n, 3)),
         measured=np.empty((R, J, n, 3)), u=np.empty((R, J, n, 2)), v=np.empty((R, J, n)),
         omega=np.empty((R, J, n)), wheels=np.empty((R, J, n, 2)),
@@ -328,26 +336,26 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         terr=np.full((R, J, L), np.nan), trerr=np.full((R, J, L, n), np.nan),
         act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
         act_count=np.zeros(R, dtype=np.intp))
-    state = (np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
-             np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
-    inputs = (start, draws, scale, noise.kind != "none", _model_row(model), model.has_units, timing,
-              plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.off_rows, plan.avoid,
-              plan.robots, shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
+    state = State(np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
+                  np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
+    inputs = Inputs(start, draws, scale, noise.kind != "none", plan.kernel_model, model.has_units, timing,
+                    plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.off_rows, plan.avoid,
+                    shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
     kernel = _batch.run_threads if threads else _batch.run_serial
     monitors = [SafetyMonitor(*plan.monitor) for _ in range(R)]
     active = [ActiveRecords(J, n) for _ in range(R)]
     overflow = np.zeros(R, dtype=bool)
     for j0 in range(0, J, segment):
-        kernel(inputs, tuple(out.values()), state, j0, min(j0 + segment, J))
+        kernel(inputs, out, state, j0, min(j0 + segment, J))
         for r in range(R):
-            first, now = int(state[5][r, 3]), int(state[5][r, 0])
-            _observe(monitors[r], out["traj"][r, :now - first], first, dt, per_control)
-            count = int(out["act_count"][r])
+            first, now = int(state.counters[r, 3]), int(state.counters[r, 0])
+            _observe(monitors[r], out.traj[r, :now - first], first, dt, per_control)
+            count = int(out.act_count[r])
             overflow[r] |= count > capacity
             if not overflow[r] and count:
-                cols = out["act"][r, :count]       # by step, then robot
+                cols = out.act[r, :count]       # by step, then robot
                 active[r].add_columns(cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3],
-                                      out["act_dist"][r, :count], cols[:, 4])
+                                      out.act_dist[r, :count], cols[:, 4])
     share = (time.perf_counter() - wall) / max(R, 1)
     results = []
     for r, m in enumerate(runs):
@@ -372,7 +380,7 @@ def _observe(monitor: SafetyMonitor, traj: FloatArray, first: int, dt: float, pe
         monitor.observe((first + k) * dt, dt, traj[k:k + per_control])
 
 
-def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[str, NDArray[np.generic]],
+def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: Outputs,
             monitor: SafetyMonitor, active: ActiveRecords, wall: float) -> SimulationResult:
     """Run ``r`` of the batch as the single run's result: its log, monitor and summary."""
     J, n = plan.steps, mission.robots.count
@@ -382,7 +390,7 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
         levels[name] = LevelLog(lv.kind, lv.set_based, lv.per_robot, lv.error.copy(), lv.robot_error.copy(),
                                 lv.true_error.copy(), lv.true_robot_error.copy(),
                                 {k: v.copy() for k, v in plan.values[name].items()})
-    err, rerr, terr, trerr = out["err"][r], out["rerr"][r], out["terr"][r], out["trerr"][r]
+    err, rerr, terr, trerr = out.err[r], out.rerr[r], out.terr[r], out.trerr[r]
     for g, names in enumerate(plan.names):
         rows = np.flatnonzero(plan.seg == g)
         for L, name in enumerate(names):
@@ -396,20 +404,20 @@ def _result(plan: _Plan, mission: Mission, r: int, start: FloatArray, out: dict[
                 rec.true_error[rows] = terr[rows, L]
                 if rec.per_robot:
                     rec.true_robot_error[rows] = trerr[rows, L]
-    units = out["units"][r] if plan.model.has_units else None
+    units = out.units[r] if plan.model.has_units else None
     times = np.asarray(np.arange(J) * per_control * tick_dt, dtype=np.float64)    # ControlLoop.time
-    log = Log(times, out["pose"][r], out["measured"][r], out["u"][r], out["v"][r], out["omega"][r],
-              out["wheels"][r], units, out["sat_v"][r], out["sat_w"][r], np.zeros((J, n), dtype=bool),
-              plan.phase.copy(), active, levels, True, out["age"][r])
+    log = Log(times, out.pose[r], out.measured[r], out.u[r], out.v[r], out.omega[r],
+              out.wheels[r], units, out.sat_v[r], out.sat_w[r], np.zeros((J, n), dtype=bool),
+              plan.phase.copy(), active, levels, True, out.age[r])
     summary = summarize(mission, log, monitor.report(), list(plan.phase_starts), [], plan.model.kind,
-                        start, wall)
+                        start, wall, feasibility=feasibility_record(mission, start))
     return SimulationResult(mission, log, summary, "batch")
 
 
 def warm_up(threads: bool = False) -> None:
     """Compile the batched loop for the argument types the library passes (or load it from numba's
     cache): a two-step batch of the shipped paper mission under the safe law."""
-    from ..mission import load_example
+    from ...mission import load_example
 
     mission = load_example("paper")
     simulate_batch(mission.model_copy(update={"duration": 0.4, "events": []}), [0], threads)

@@ -1,0 +1,135 @@
+"""Free space on a grid: each cell's clearance from the obstacles, and the widest way between points.
+
+The clearance of a point is its distance to the nearest obstacle (negative inside a solid one),
+and, inside an arena box, to the box's walls. A robot keeping a safety distance d can be where
+the clearance is at least d. The widest way from a point to another is the path whose smallest
+clearance is largest (the bottleneck, or maximin, path): it is the path between them in a maximum
+spanning tree of the grid graph whose edges weigh the smaller clearance of their two cells, which
+``scipy.sparse.csgraph`` builds in one call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
+from ...obstacles import Obstacle, ObstacleField
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: At most this many cells: a larger area gets a coarser grid.
+MAX_CELLS = 1_000_000
+
+
+@dataclass(frozen=True)
+class Way:
+    """The widest way from a point to the grid's root: its narrowest clearance (m) and where."""
+
+    clearance: float
+    at: tuple[float, float]
+
+
+@dataclass
+class FreeSpace:
+    """A grid of cells of side ``h`` (m) from ``origin`` over the box [lo, hi] and their clearance.
+
+    ``clearance`` (ny, nx) is the clearance at each cell's centre, m."""
+
+    lo: FloatArray
+    h: float
+    clearance: FloatArray
+    _tree: tuple[IntArray, int] | None = field(default=None, repr=False)
+
+    @classmethod
+    def build(cls, obstacles: Sequence[Obstacle], lo: ArrayLike, hi: ArrayLike, h: float,
+              box: tuple[tuple[float, float], tuple[float, float]] | None = None) -> FreeSpace:
+        """The grid over [lo, hi] at resolution ``h`` (made coarser if it would exceed MAX_CELLS)."""
+        lo_, hi_ = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        extent = np.maximum(hi_ - lo_, h)
+        h = max(h, float(np.sqrt(extent[0] * extent[1] / MAX_CELLS)))
+        nx, ny = (int(np.ceil(e / h)) + 1 for e in extent)
+        xs, ys = lo_[0] + h * np.arange(nx), lo_[1] + h * np.arange(ny)
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        clear = (ObstacleField(obstacles).distances(pts).min(axis=1) if obstacles
+                 else np.full(len(pts), np.inf))
+        if box is not None:
+            (x0, y0), (x1, y1) = box
+            walls = np.minimum.reduce([pts[:, 0] - x0, x1 - pts[:, 0], pts[:, 1] - y0, y1 - pts[:, 1]])
+            clear = np.minimum(clear, walls)
+        # the grid's own edge is not a wall: beyond it the clearance is unknown, not zero
+        return cls(lo_, h, clear.reshape(ny, nx))
+
+    # -- cells and points -------------------------------------------------------------------------
+    def cell(self, p: ArrayLike) -> tuple[int, int]:
+        """The (row, column) of the cell holding point ``p`` (clipped to the grid)."""
+        q = (np.asarray(p, dtype=np.float64) - self.lo) / self.h
+        ny, nx = self.clearance.shape
+        return (int(np.clip(np.rint(q[1]), 0, ny - 1)), int(np.clip(np.rint(q[0]), 0, nx - 1)))
+
+    def point(self, cell: tuple[int, int]) -> tuple[float, float]:
+        return (float(self.lo[0] + self.h * cell[1]), float(self.lo[1] + self.h * cell[0]))
+
+    def clearance_at(self, p: ArrayLike) -> float:
+        return float(self.clearance[self.cell(p)])
+
+    def nearest_free(self, p: ArrayLike, d: float) -> tuple[int, int] | None:
+        """The cell nearest to ``p`` whose clearance is at least ``d`` (None if there is none)."""
+        free = self.clearance >= d
+        if not free.any():
+            return None
+        here = self.cell(p)
+        if free[here]:
+            return here
+        _, idx = ndimage.distance_transform_edt(~free, return_indices=True)
+        return (int(idx[0][here]), int(idx[1][here]))
+
+    # -- the widest ways --------------------------------------------------------------------------
+    def widest_ways(self, root: tuple[int, int], cells: Sequence[tuple[int, int]]) -> list[Way]:
+        """For each cell, the widest way between it and ``root``: its narrowest clearance and where."""
+        parent = self._parents(root)
+        nx = self.clearance.shape[1]
+        flat = self.clearance.ravel()
+        out = []
+        start = root[0] * nx + root[1]
+        for c in cells:
+            k = c[0] * nx + c[1]
+            low, where = flat[k], k
+            while k != start and k >= 0:
+                k = int(parent[k])
+                if k >= 0 and flat[k] < low:
+                    low, where = flat[k], k
+            if k < 0:            # not in the root's tree: no way at all (a wall of unknown cells)
+                low, where = -np.inf, c[0] * nx + c[1]
+            out.append(Way(float(low), self.point((where // nx, where % nx))))
+        return out
+
+    def _parents(self, root: tuple[int, int]) -> IntArray:
+        """Each cell's parent on its widest way to ``root`` (a maximum spanning tree, rooted)."""
+        ny, nx = self.clearance.shape
+        key = root[0] * nx + root[1]
+        if self._tree is not None and self._tree[1] == key:
+            return self._tree[0]
+        c = self.clearance
+        top = float(np.max(np.where(np.isfinite(c), c, -np.inf), initial=0.0))
+        finite = np.where(np.isfinite(c), c, top + 1.0)      # no obstacle: wider than any other
+        idx = np.arange(ny * nx).reshape(ny, nx)
+        a = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()])
+        b = np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
+        w = np.minimum(finite.ravel()[a], finite.ravel()[b])
+        # a maximum spanning tree as the minimum one of (top − w); weights must stay positive
+        weight = (w.max() + 1.0) - w
+        tree = minimum_spanning_tree(coo_matrix((weight, (a, b)), shape=(ny * nx, ny * nx)).tocsr())
+        _, found = breadth_first_order(tree, key, directed=False, return_predecessors=True)
+        parent: IntArray = np.asarray(found).astype(np.intp)
+        parent[parent < 0] = -1
+        parent[key] = key
+        self._tree = (parent, key)
+        return parent

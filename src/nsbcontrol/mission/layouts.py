@@ -1,0 +1,232 @@
+"""Layouts drawn from the seed: families of obstacles a mission names and a study sweeps.
+
+A mission's ``layout:`` lists families (one key each, a registered family); every run draws its
+obstacles from its own random stream, so a seed gives one layout and a study over seeds sweeps
+many. The drawn obstacles join the mission's own (``resolve_layout``): the run's resolved
+``mission.yaml`` lists them as plain obstacles, so running that file repeats the run exactly.
+A numeric parameter written as ``[low, high]`` is drawn uniformly per run.
+
+Families: ``discs`` (discs scattered in a region, no two closer than a gap), ``wall_gap`` (a wall
+across a region with one gap), ``pocket`` (a cup, an L or a wedge opening towards a direction),
+``corridor`` (two parallel walls).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from ..errors import MissionError
+from ..registry import LAYOUTS, register_layout
+from ..spec import XY, FieldIssue, NonNegative, OneOf, Positive, Strict
+
+#: How many times a jammed placement of discs starts again before the layout is refused.
+RESTARTS = 50
+#: A number, or [low, high] drawn uniformly for each run.
+Ranged = float | Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+def draw(value: Ranged, rng: np.random.Generator) -> float:
+    """``value``, or a uniform draw in [low, high]."""
+    if isinstance(value, list):
+        lo, hi = value
+        return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+    return float(value)
+
+
+def _check_range(value: Ranged, loc: str) -> None:
+    if isinstance(value, list) and value[1] < value[0]:
+        raise FieldIssue((loc,), f"[low, high] with low <= high, got {value}")
+
+
+class Region(Strict):
+    region: tuple[XY, XY] = Field(description="[[x_min, y_min], [x_max, y_max]] the family lies in, m.")
+
+    @model_validator(mode="after")
+    def _box(self) -> Region:
+        (x0, y0), (x1, y1) = self.region
+        if not (x1 > x0 and y1 > y0):
+            raise FieldIssue(("region",), "must be [[x_min, y_min], [x_max, y_max]] with max > min")
+        return self
+
+
+# -- discs --------------------------------------------------------------------------------------
+class DiscsSpec(Region):
+    count: Annotated[int, Field(ge=1, le=10_000)] = Field(description="How many discs.")
+    radius: Ranged = Field(0.05, description="Disc radius (or [low, high] per disc), m.")
+    gap: NonNegative = Field(0.32, description="The narrowest free gap between two discs, m.")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> DiscsSpec:
+        _check_range(self.radius, "radius")
+        return self
+
+
+@register_layout
+class Discs:
+    """``count`` discs uniformly in ``region``, each pair ``gap`` apart at least (rejection sampling)."""
+
+    kind = "discs"
+    Spec = DiscsSpec
+
+    @classmethod
+    def from_spec(cls, spec: DiscsSpec) -> DiscsSpec:
+        return spec
+
+    @staticmethod
+    def generate(spec: DiscsSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
+        (x0, y0), (x1, y1) = spec.region
+        # random sequential placement jams at high densities: start again (from the same stream,
+        # so a seed still gives one layout) rather than give up
+        best: list[tuple[float, float, float]] = []
+        for _ in range(RESTARTS):
+            placed: list[tuple[float, float, float]] = []
+            for _ in range(50 * spec.count + 50):
+                if len(placed) == spec.count:
+                    break
+                r = draw(spec.radius, rng)
+                lo = (min(x0 + r, (x0 + x1) / 2), min(y0 + r, (y0 + y1) / 2))
+                hi = (max(x1 - r, (x0 + x1) / 2), max(y1 - r, (y0 + y1) / 2))
+                c = rng.uniform(lo, hi)
+                if all(np.hypot(c[0] - q[0], c[1] - q[1]) - r - q[2] >= spec.gap for q in placed):
+                    placed.append((float(c[0]), float(c[1]), r))
+            if len(placed) > len(best):
+                best = placed
+            if len(best) == spec.count:
+                return [{"circle": {"center": [x, y], "radius": r}} for x, y, r in best]
+        raise MissionError(f"could place only {len(best)} of {spec.count} discs {spec.gap:g} m apart "
+                           f"in the region in {RESTARTS} tries; enlarge it, or lower count or gap",
+                           field="layout.discs")
+
+
+# -- a wall with a gap --------------------------------------------------------------------------
+class WallGapSpec(Region):
+    y: Ranged = Field(description="Where the wall runs across the region (a horizontal line), m.")
+    width: Ranged = Field(0.4, description="The gap's width, m.")
+    at: Ranged = Field([0.2, 0.8], description="The gap's centre along the wall, as a fraction of the region's width.")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> WallGapSpec:
+        for name in ("y", "width", "at"):
+            _check_range(getattr(self, name), name)
+        return self
+
+
+@register_layout
+class WallGap:
+    """A wall across ``region`` at height ``y``, from its left side to its right, with one gap."""
+
+    kind = "wall_gap"
+    Spec = WallGapSpec
+
+    @classmethod
+    def from_spec(cls, spec: WallGapSpec) -> WallGapSpec:
+        return spec
+
+    @staticmethod
+    def generate(spec: WallGapSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
+        (x0, _), (x1, _) = spec.region
+        y, width = draw(spec.y, rng), draw(spec.width, rng)
+        centre = x0 + draw(spec.at, rng) * (x1 - x0)
+        a, b = max(x0, centre - width / 2), min(x1, centre + width / 2)
+        out = []
+        if a > x0:
+            out.append({"segment": [[x0, y], [a, y]]})
+        if b < x1:
+            out.append({"segment": [[b, y], [x1, y]]})
+        return out
+
+
+# -- pockets ------------------------------------------------------------------------------------
+class PocketSpec(Strict):
+    shape: Literal["cup", "L", "wedge"] = Field("cup", description="A cup (three sides), an L or a wedge (∧).")
+    center: tuple[Ranged, Ranged] = Field(description="Where the pocket's inside is, m (each coordinate or a range).")
+    width: Ranged = Field(0.6, description="Opening width, m.")
+    depth: Ranged = Field(0.4, description="Depth, m.")
+    facing_deg: Ranged = Field(-90.0, description="Where the opening faces, deg (-90: towards -y).")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PocketSpec:
+        for name in ("width", "depth", "facing_deg"):
+            _check_range(getattr(self, name), name)
+        return self
+
+
+@register_layout
+class Pocket:
+    """A pocket on the way: its walls as one polyline, open towards ``facing_deg``."""
+
+    kind = "pocket"
+    Spec = PocketSpec
+
+    @classmethod
+    def from_spec(cls, spec: PocketSpec) -> PocketSpec:
+        return spec
+
+    @staticmethod
+    def generate(spec: PocketSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
+        cx, cy = draw(spec.center[0], rng), draw(spec.center[1], rng)
+        w, dp = draw(spec.width, rng), draw(spec.depth, rng)
+        phi = np.deg2rad(draw(spec.facing_deg, rng))
+        # in the pocket's frame the opening faces +x: the back wall at x = -depth/2
+        if spec.shape == "cup":
+            local = [(dp / 2, w / 2), (-dp / 2, w / 2), (-dp / 2, -w / 2), (dp / 2, -w / 2)]
+        elif spec.shape == "L":
+            local = [(dp / 2, w / 2), (-dp / 2, w / 2), (-dp / 2, -w / 2)]
+        else:
+            local = [(dp / 2, w / 2), (-dp / 2, 0.0), (dp / 2, -w / 2)]
+        c, s = np.cos(phi), np.sin(phi)
+        pts = [[float(cx + c * x - s * y), float(cy + s * x + c * y)] for x, y in local]
+        return [{"polyline": pts}]
+
+
+# -- a corridor ---------------------------------------------------------------------------------
+class CorridorSpec(Strict):
+    start: XY = Field(description="The corridor's entry (its centre line starts here), m.")
+    length: Positive = Field(description="Length, m.")
+    width: Ranged = Field(0.5, description="Free width between the walls, m.")
+    angle_deg: Ranged = Field(90.0, description="Direction of the centre line, deg.")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> CorridorSpec:
+        for name in ("width", "angle_deg"):
+            _check_range(getattr(self, name), name)
+        return self
+
+
+@register_layout
+class Corridor:
+    """Two parallel walls ``width`` apart along a centre line from ``start``."""
+
+    kind = "corridor"
+    Spec = CorridorSpec
+
+    @classmethod
+    def from_spec(cls, spec: CorridorSpec) -> CorridorSpec:
+        return spec
+
+    @staticmethod
+    def generate(spec: CorridorSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
+        w, phi = draw(spec.width, rng), np.deg2rad(draw(spec.angle_deg, rng))
+        (x, y), L = spec.start, spec.length
+        ux, uy = np.cos(phi), np.sin(phi)
+        nx, ny = -uy * w / 2, ux * w / 2
+        return [{"segment": [[x + sx * nx, y + sx * ny], [x + sx * nx + L * ux, y + sx * ny + L * uy]]}
+                for sx in (1.0, -1.0)]
+
+
+class LayoutSpec(OneOf):
+    """One layout family: exactly one key, a registered family (discs, wall_gap, pocket, corridor)."""
+
+    registry = LAYOUTS
+
+
+def generate(layout: list[LayoutSpec], rng: np.random.Generator) -> list[dict[str, Any]]:
+    """The obstacles (as mission-file entries) of ``layout``'s families, drawn from ``rng`` in order."""
+    out: list[dict[str, Any]] = []
+    for entry in layout:
+        family = LAYOUTS.get(entry.kind).target
+        out += family.generate(entry.spec, rng)
+    return out

@@ -1,0 +1,98 @@
+"""Obstacles queried together: packed into flat arrays for the compiled kernels, or on the numpy path."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _kernels
+from .. import _validate as v
+from ..errors import PerformanceWarning
+from .base import FloatArray, KernelShape, Obstacle
+
+
+class Packed(NamedTuple):
+    """Obstacles packed into flat arrays for the compiled kernels (see ``_kernels.py``).
+
+    ``shapes[k] = [code, first edge, end edge]`` (:attr:`~.base.KernelShape.code`); ``params[k]``
+    and the ``edges`` rows are the shapes' :class:`~.base.KernelShape` params and edges.
+    """
+
+    shapes: NDArray[np.intp]
+    params: FloatArray
+    edges: FloatArray
+
+
+def kernel_shape(ob: Obstacle) -> KernelShape | None:
+    """``ob``'s compiled form, trusted only when the class that gives it also defines the
+    :meth:`~.base.Obstacle.distance` it stands for (a subclass that changes it loses the form)."""
+    for base in type(ob).__mro__:
+        if "kernel_shape" in base.__dict__:
+            return ob.kernel_shape() if type(ob).distance is base.__dict__.get("distance", None) else None
+    return None
+
+
+def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
+    """Pack the obstacles that give a :meth:`~.base.Obstacle.kernel_shape`; ``None`` if any does
+    not (the numpy path then, with a :class:`~nsbcontrol.errors.PerformanceWarning` naming it)."""
+    shapes: list[tuple[int, int, int]] = []
+    params: list[tuple[float, ...]] = []
+    edges: list[FloatArray] = []
+    count = 0
+    for ob in obstacles:
+        ks = kernel_shape(ob)
+        if ks is None:
+            warnings.warn(f"obstacle {ob!r} ({type(ob).__name__}) is not a shape the compiled kernels "
+                          "know: every obstacle of this task runs on the numpy path (about 8x slower)",
+                          PerformanceWarning, stacklevel=3)
+            return None
+        k = 0 if ks.edges is None else len(ks.edges)
+        shapes.append((ks.code, count, count + k))
+        params.append(tuple(float(x) for x in ks.params))
+        if ks.edges is not None:
+            edges.append(ks.edges)
+        count += k
+    return Packed(np.array(shapes, dtype=np.intp).reshape(-1, 3),
+                  np.array(params, dtype=np.float64).reshape(-1, 7),
+                  np.ascontiguousarray(np.concatenate(edges) if edges else np.zeros((1, 6))))
+
+
+class ObstacleField:
+    """A fixed set of obstacles queried together, on the compiled kernel when every one is a
+    built-in shape (else on each obstacle's numpy :meth:`~Obstacle.distance`, with a
+    :class:`~nsbcontrol.errors.PerformanceWarning` from :func:`pack`)."""
+
+    def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.obstacles = tuple(obstacles)
+        self.packed = pack(self.obstacles) if self.obstacles else None
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def distances(self, points: FloatArray) -> FloatArray:
+        """Signed distance (P, m) of every point (P, 2) to every obstacle, m."""
+        q = v.kernel_array(points).reshape(-1, 2)
+        if not self.obstacles:
+            return np.zeros((len(q), 0))
+        pk = self.packed
+        if pk is not None:
+            out: FloatArray = _kernels.distances(q, pk.shapes, pk.params, pk.edges)
+            return out
+        return np.stack([ob.distance(q).distance for ob in self.obstacles], axis=1)
+
+    def distances_normals(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Signed distance (P, m) and outward unit normal (P, m, 2) of every point to every obstacle."""
+        q = v.kernel_array(points).reshape(-1, 2)
+        if not self.obstacles:
+            return np.zeros((len(q), 0)), np.zeros((len(q), 0, 2))
+        pk = self.packed
+        if pk is not None:
+            dist, nrm = _kernels.distances_normals(q, pk.shapes, pk.params, pk.edges)
+            return dist, nrm
+        found = [ob.distance(q) for ob in self.obstacles]
+        return (np.stack([f.distance for f in found], axis=1),
+                np.stack([f.normal for f in found], axis=1))

@@ -1,0 +1,53 @@
+"""A finished simulation (mission, log, summary) and the random streams a run draws from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..mission.build import initial_poses, resolve_layout
+from ..mission.schema import Mission
+from ..run.log import Log
+from ..run.summary import RunSummary
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class SimulationResult:
+    """A finished run: the mission, the control-rate log and the summary (metrics).
+
+    In a notebook it shows its verdict, summary and paths inline; :meth:`to_pandas` gives the log
+    as a DataFrame (one row per robot per control step, the columns of log.parquet). ``engine``
+    says which simulator made it: "loop" or "batch".
+    """
+
+    mission: Mission
+    log: Log
+    summary: RunSummary
+    engine: str = "loop"
+
+    def to_pandas(self) -> Any:
+        """The log as a pandas DataFrame (needs pandas)."""
+        return self.log.table().to_pandas()
+
+    def _repr_html_(self) -> str:
+        from ..viz.inline import result_html
+
+        return result_html(self)
+
+
+def run_streams(mission: Mission, rng: np.random.Generator | None) -> list[np.random.Generator]:
+    """Independent streams of a run: [initial poses, measurement noise, message losses, layout]
+    (spawned in that order, so adding a stream leaves the earlier ones unchanged)."""
+    return (np.random.default_rng(mission.seed) if rng is None else rng).spawn(4)
+
+
+def start_poses(mission: Mission, rng: np.random.Generator | None = None) -> FloatArray:
+    """The initial poses (n, 3) that ``simulate(mission, rng)`` starts from — for a dry run of
+    emulated robots that matches the simulation."""
+    streams = run_streams(mission, rng)
+    return initial_poses(resolve_layout(mission, streams[3]), streams[0])

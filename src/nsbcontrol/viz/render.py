@@ -1,0 +1,42 @@
+"""Everything a run folder is drawn and exported as: figures, report.html, log.mcap, log.csv, animations.
+
+:func:`render` is the one pipeline behind ``nsb run``, ``nsb report``, ``nsb live`` and the tests.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import NSBError
+from ..run.folder import RunData
+
+
+def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
+           animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
+    """Draw a run folder's figures and report.html (``report``), write log.mcap (``mcap``) and
+    log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files written."""
+    if not (report or mcap or csv) and animation is None:
+        return []           # reading a large run back for nothing took `nsb run` seconds
+    run = RunData.load(folder)
+    written: list[Path] = []
+    if report:
+        from .figures import write_figures
+        from .report import write_report
+
+        written += write_figures(run)
+        written.append(write_report(run))
+    if mcap:
+        from ..export.mcap import write_mcap
+
+        written.append(write_mcap(run))
+    if csv:
+        from ..export.csv import write_csv
+
+        written.append(write_csv(run))
+    if animation is not None:
+        if animation not in ("gif", "mp4"):
+            raise NSBError(f"--video: expected gif or mp4, got {animation!r}")
+        from .animate import animate
+
+        written.append(animate(run, run.folder / f"animation.{animation}", fps=fps, speed=speed))
+    return written

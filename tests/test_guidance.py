@@ -1,0 +1,189 @@
+"""Layouts drawn from the seed, free space and the feasibility of a mission, against closed forms."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from nsbcontrol import simulate
+from nsbcontrol.control.guidance import FreeSpace, check
+from nsbcontrol.mission import load_example, parse_mission
+from nsbcontrol.mission.build import build_obstacles, resolve_layout
+from nsbcontrol.obstacles import Segment
+from nsbcontrol.sim.result import run_streams, start_poses
+
+from .test_missions import nsb_here
+
+ARENA = [[-0.4, -0.2], [2.0, 2.4]]
+
+
+def _paper(**changes: Any) -> dict[str, Any]:
+    m = load_example("paper").model_dump(mode="json")
+    m.update(copy.deepcopy(changes))
+    return m
+
+
+def _walled(width: float | list[float], at: float = 0.5) -> dict[str, Any]:
+    """The paper's team behind a wall across an arena, with one gap of ``width`` centred at ``at``."""
+    m = _paper(obstacles=[], layout=[{"wall_gap": {"region": ARENA, "y": 1.05, "width": width, "at": at}}])
+    m["tasks"].insert(0, {"arena": {"min": ARENA[0], "max": ARENA[1]}})
+    return m
+
+
+@pytest.mark.parametrize("width", [0.3, 0.5, 0.8])
+def test_the_widest_way_through_a_gap_keeps_half_its_width(width: float) -> None:
+    """Between two points on either side of a wall, the widest way passes the gap at its middle:
+    its narrowest clearance is half the gap (to the grid's resolution)."""
+    h = 0.01
+    wall = (Segment((-1.5, 0.0), (-width / 2, 0.0)), Segment((width / 2, 0.0), (1.5, 0.0)))
+    space = FreeSpace.build(wall, (-1.5, -1.5), (1.5, 1.5), h, box=((-1.5, -1.5), (1.5, 1.5)))
+    # both ends 0.7 m from everything: the gap is the narrowest place
+    (way,) = space.widest_ways(space.cell((0.0, 0.8)), [space.cell((0.0, -0.8))])
+    assert way.clearance == pytest.approx(width / 2, abs=h)
+    assert abs(way.at[1]) <= h and abs(way.at[0]) <= width / 2    # in the gap
+
+
+def test_a_point_sealed_off_has_no_way() -> None:
+    box = ((0.0, 0.0), (1.0, 1.0))
+    wall = (Segment((0.0, 0.5), (1.0, 0.5)),)
+    space = FreeSpace.build(wall, (0.0, 0.0), (1.0, 1.0), 0.02, box=box)
+    (way,) = space.widest_ways(space.cell((0.5, 0.8)), [space.cell((0.5, 0.2))])
+    assert way.clearance <= 0.0 + 1e-9           # the way crosses the wall
+
+
+@pytest.mark.parametrize(("width", "feasible"), [(0.2, False), (0.3, False), (0.34, True), (0.6, True)])
+def test_a_wall_gap_is_feasible_when_it_leaves_d_on_both_sides(width: float, feasible: bool) -> None:
+    """d = 0.16 m: a robot passes a gap at least 2d = 0.32 m wide, and the report names a slot
+    beyond the wall when it cannot."""
+    m = parse_mission(_walled(width))
+    drawn = resolve_layout(m, run_streams(m, None)[3])
+    found = check(drawn, start_poses(m))
+    assert found.feasible is feasible
+    if feasible:
+        assert found.narrowest is not None and found.narrowest >= 0.16
+    else:
+        u = found.unreachable[0]
+        assert u.what == "slot" and u.point[1] > 1.05           # a slot beyond the wall
+        assert "cut off" in u.why
+        assert f"robot {u.robot + 1}'s slot" in found.message()
+
+
+def test_a_slot_inside_an_obstacle_is_named() -> None:
+    m = parse_mission(_paper(obstacles=[{"circle": {"center": [0.8, 1.5], "radius": 0.05}}]))
+    found = check(m, start_poses(m))
+    assert not found.feasible
+    # the middle robot of the line sits on the barycenter target, inside the disc
+    assert any(u.what == "slot" and "inside obstacle 1" in u.why and np.allclose(u.point, (0.8, 1.5), atol=1e-9)
+               for u in found.unreachable)
+
+
+def test_every_shipped_mission_is_feasible() -> None:
+    from nsbcontrol.mission import example_names
+
+    for name in example_names():
+        if name == "grid_10000":
+            continue
+        m = load_example(name)
+        assert check(m, start_poses(m)).feasible, name
+
+
+def test_discs_keep_their_gap_and_count_in_their_region_and_follow_the_seed() -> None:
+    region = [[-0.2, 0.8], [1.8, 1.4]]
+    m = parse_mission(_paper(obstacles=[], layout=[{"discs": {"region": region, "count": 6,
+                                                              "radius": [0.03, 0.06], "gap": 0.2}}]))
+    layouts = []
+    for seed in (0, 0, 1):
+        ms = m.model_copy(update={"seed": seed})
+        drawn = build_obstacles(resolve_layout(ms, run_streams(ms, None)[3]))
+        assert len(drawn) == 6
+        c = np.array([ob.center for ob in drawn])
+        r = np.array([ob.radius for ob in drawn])
+        assert (c - r[:, None] >= np.array(region[0]) - 1e-12).all()
+        assert (c + r[:, None] <= np.array(region[1]) + 1e-12).all()
+        assert ((r >= 0.03) & (r <= 0.06)).all()
+        gaps = np.hypot(*(c[:, None] - c[None]).transpose(2, 0, 1)) - r[:, None] - r[None]
+        np.fill_diagonal(gaps, np.inf)
+        assert gaps.min() >= 0.2
+        layouts.append(c)
+    assert np.array_equal(layouts[0], layouts[1]) and not np.array_equal(layouts[0], layouts[2])
+
+
+def test_a_wall_gap_spans_its_region_with_a_gap_of_the_drawn_width() -> None:
+    m = parse_mission(_walled([0.35, 0.45]))       # a range: drawn per run
+    for seed in range(5):
+        ms = m.model_copy(update={"seed": seed})
+        a, b = build_obstacles(resolve_layout(ms, run_streams(ms, None)[3]))
+        (x0, _), (ax, _) = a.vertices
+        (bx, _), (x1, _) = b.vertices
+        assert (x0, x1) == (ARENA[0][0], ARENA[1][0])
+        assert 0.35 <= bx - ax <= 0.45
+
+
+@pytest.mark.parametrize("shape", ["cup", "L", "wedge"])
+def test_a_pocket_opens_towards_its_facing(shape: str) -> None:
+    m = parse_mission(_paper(obstacles=[], layout=[{"pocket": {"shape": shape, "center": [0.8, 1.0], "width": 0.6,
+                                                               "depth": 0.4, "facing_deg": -90.0}}]))
+    (pocket,) = build_obstacles(resolve_layout(m, run_streams(m, None)[3]))
+    v = pocket.vertices
+    # the open ends are depth/2 towards the facing (-y) from the centre, the back the other way
+    assert np.allclose(v[0], (0.8 + 0.3, 1.0 - 0.2)) or np.allclose(v[0], (0.8 - 0.3, 1.0 - 0.2))
+    assert v[:, 1].max() == pytest.approx(1.2)
+
+
+def test_a_runs_resolved_mission_repeats_the_run_and_records_its_feasibility() -> None:
+    m = parse_mission(_paper(obstacles=[], duration=6.0, events=[],
+                             layout=[{"discs": {"region": [[-0.2, 0.9], [1.8, 1.3]], "count": 4, "gap": 0.3}}]))
+    first = simulate(m)
+    assert first.mission.layout == [] and len(first.mission.obstacles) == 4
+    again = simulate(first.mission)
+    assert np.array_equal(first.log.pose, again.log.pose)
+    assert first.summary.feasibility["feasible"] in (True, False)
+    assert first.summary.feasibility == again.summary.feasibility
+    # the batched engine draws the same layout as the stepped one
+    loop = simulate(m, engine="loop")
+    assert first.engine == "batch"
+    assert [o.model_dump() for o in loop.mission.obstacles] == [o.model_dump() for o in first.mission.obstacles]
+    assert np.allclose(loop.log.pose, first.log.pose, atol=1e-9)
+
+
+def test_a_generator_passed_in_draws_one_layout_whichever_engine_runs() -> None:
+    m = parse_mission(_paper(obstacles=[], duration=2.0, events=[],
+                             layout=[{"discs": {"region": [[-0.2, 0.9], [1.8, 1.3]], "count": 3, "gap": 0.3}}]))
+    runs = [simulate(m, np.random.default_rng(42), engine=e) for e in ("batch", "loop")]
+    assert runs[0].mission.obstacles == runs[1].mission.obstacles
+    assert runs[0].mission.obstacles != simulate(m).mission.obstacles
+
+
+def test_nsb_validate_names_the_unreachable_slot_and_exits_1(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
+    path = tmp_path / "walled.yaml"
+    path.write_text(yaml.safe_dump(_walled(0.2)))
+    code, out, _ = nsb_here(capsys, "validate", str(path))
+    out = " ".join(out.split())          # the console wraps long lines
+    assert code == 1
+    assert "infeasible with clearance d = 0.16 m" in out and "slot in phase" in out
+    assert "2 drawn from the layout" in out
+    path.write_text(yaml.safe_dump(_walled(0.5)))
+    code, out, _ = nsb_here(capsys, "validate", str(path))
+    assert code == 0 and "feasible with clearance d = 0.16 m" in " ".join(out.split())
+
+
+def test_a_study_counts_infeasible_runs_apart_from_its_success_rate() -> None:
+    from nsbcontrol import study
+
+    base = _walled(0.5)
+    base.update(duration=4.0, events=[])
+    m = parse_mission(base)
+    result = study(m, [0, 1, 2], ["layout.0.wall_gap.width=0.2,0.5"], workers=0, report=False)
+    narrow, wide = result.stats
+    assert (narrow["infeasible_runs"], narrow["runs"]) == (3, 0)      # none judged: none feasible
+    assert (wide["infeasible_runs"], wide["runs"]) == (0, 3)
+    table = result.table
+    assert table.loc[table["set.layout.0.wall_gap.width"] == 0.2, "feasible"].eq(False).all()
+    assert (table.loc[table["set.layout.0.wall_gap.width"] == 0.5, "narrowest_way"] >= 0.16).all()
