@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from nsbcontrol import simulate
-from nsbcontrol.control.guidance import FreeSpace, check
+from nsbcontrol.control.guidance import FreeSpace
+from nsbcontrol.control.guidance.feasibility import check
 from nsbcontrol.mission import load_example, parse_mission
 from nsbcontrol.mission.build import build_obstacles, resolve_layout
 from nsbcontrol.obstacles import Segment
@@ -187,3 +188,92 @@ def test_a_study_counts_infeasible_runs_apart_from_its_success_rate() -> None:
     table = result.table
     assert table.loc[table["set.layout.0.wall_gap.width"] == 0.2, "feasible"].eq(False).all()
     assert (table.loc[table["set.layout.0.wall_gap.width"] == 0.5, "narrowest_way"] >= 0.16).all()
+
+
+# -- geodesic references --------------------------------------------------------------------------
+def test_a_stall_is_a_window_of_large_errors_that_barely_fall() -> None:
+    from nsbcontrol.control.guidance.geodesic import StallRule, first_stall, stalled
+
+    rule = StallRule(window=4, error=0.05, progress=0.02, motion=0.05)
+    moving = np.array([[0.5], [0.4], [0.3], [0.2]])           # falls 0.3 over the window
+    stuck = np.array([[0.2], [0.195], [0.19], [0.185]])       # falls 0.015
+    near = np.array([[0.06], [0.05], [0.049], [0.049]])       # below the error at the end
+    still = np.zeros((4, 1, 2))
+    sliding = np.zeros((4, 1, 2))
+    sliding[:, 0, 0] = [0.0, 0.03, 0.06, 0.09]                # moves 9 cm along a wall
+    assert stalled(stuck, still, rule)[0]
+    assert not stalled(moving, still, rule)[0] and not stalled(near, still, rule)[0]
+    assert not stalled(stuck, sliding, rule)[0]                 # it moves: not a stall
+    assert not stalled(stuck[:3], still[:3], rule)[0]           # shorter than the window
+    errors = np.vstack([moving, stuck, stuck])
+    positions = np.zeros((len(errors), 1, 2))
+    phase = np.zeros(len(errors), dtype=np.int64)
+    # windows ending before 7 still hold part of the fall from 0.5; the one of steps 3-6 does not
+    assert first_stall(errors, positions, phase, rule) == 7
+    phase[6:] = 1                                              # a new phase at 6 starts the count again
+    assert first_stall(errors, positions, phase, rule) == 10
+
+
+def test_a_guided_robot_is_led_through_the_gap_not_into_the_wall() -> None:
+    from nsbcontrol.control.guidance.geodesic import Guide
+
+    wall = (Segment((-1.0, 1.0), (0.6, 1.0)), Segment((1.0, 1.0), (2.0, 1.0)))      # gap 0.6–1.0
+    guide = Guide(wall, 0.16, box=((-1.0, 0.0), (2.0, 2.0)))
+    guide.guided[0] = (0.0, 1.6)                   # its slot straight above it, beyond the wall
+    p = np.array([0.0, 0.8])
+    ref = guide.reference(0, p, np.array([[0.0, 0.8], [0.0, 1.6]]))
+    assert ref is not None
+    assert ref[0] > p[0] + 0.1                     # it heads sideways, towards the gap
+    assert np.hypot(*(ref - p)) <= 0.25 + 0.05     # about look_ahead ahead
+    # following the references walks through the gap to the slot, clear of the wall
+    path = [p]
+    for _ in range(60):
+        q = guide.reference(0, path[-1], np.array([[0.0, 0.8], [0.0, 1.6]]))
+        assert q is not None
+        path.append(q)
+        if np.allclose(q, (0.0, 1.6)):
+            break
+    pts = np.array(path)
+    assert np.allclose(pts[-1], (0.0, 1.6))
+    crossing = pts[np.argmin(np.abs(pts[:, 1] - 1.0))]
+    assert 0.6 + 0.16 - 0.03 <= crossing[0] <= 1.0 - 0.16 + 0.03
+
+
+def test_without_a_stall_guidance_changes_nothing() -> None:
+    m = load_example("paper")
+    on = simulate(m, engine="loop")
+    off = simulate(parse_mission(_paper(controller={"law": "safe", "guidance": "none"})), engine="loop")
+    assert np.array_equal(on.log.pose, off.log.pose)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_guidance_takes_the_team_through_a_wall_gap_the_safe_law_alone_cannot_pass(seed: int) -> None:
+    base = _walled(0.4)
+    base.update(seed=seed, events=[], duration=60.0)
+    base["metrics"] = {"success": {"phase_time_limits": [60.0]}}
+    guided = simulate(parse_mission(base))
+    base["controller"] = {"law": "safe", "guidance": "none"}
+    alone = simulate(parse_mission(base))
+    assert guided.summary.feasibility["feasible"]
+    assert guided.summary.judge(guided.mission)[0], guided.summary.judge(guided.mission)
+    assert guided.summary.contacts.count == 0
+    assert not alone.summary.judge(alone.mission)[0]      # today's law parks under the wall
+
+
+@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs"])
+def test_the_layout_examples_are_feasible_at_their_seed_and_run(name: str) -> None:
+    from nsbcontrol.mission import load_mission
+
+    m = load_mission(Path(__file__).parents[1] / "examples" / "layouts" / f"{name}.yaml")
+    drawn = resolve_layout(m, run_streams(m, None)[3])
+    assert check(drawn, start_poses(m)).feasible
+    r = simulate(m.model_copy(update={"duration": 2.0, "events": []}))
+    assert r.summary.feasibility["feasible"] and len(r.mission.obstacles) >= 1
+
+
+def test_a_range_written_high_first_is_refused_naming_the_field() -> None:
+    from nsbcontrol.errors import MissionError
+
+    bad = _walled([0.5, 0.3])                    # type: ignore[arg-type]
+    with pytest.raises(MissionError, match=r"layout.*wall_gap.*width.*low <= high"):
+        parse_mission(bad)

@@ -87,6 +87,14 @@ def imports_of(path: Path, root: Path, modules: set[str]) -> set[str]:
             visit(child)
 
     visit(ast.parse(path.read_text(encoding="utf-8"), str(path)))
+    # importing a.b.c runs the package a.b's __init__ first: that is an import too (the project's
+    # root package aside, which every import runs and which sits on top)
+    for target in list(found):
+        parts = target.split(".")
+        for k in range(2, len(parts)):
+            parent = ".".join(parts[:k])
+            if parent in modules and not name.startswith(parent + ".") and name != parent:
+                found.add(parent)
     found.discard(name)
     return found
 
@@ -187,13 +195,21 @@ def test_the_import_reader_resolves_relative_imports_and_skips_type_checking(tmp
     (root / "__init__.py").write_text("")
     (root / "low.py").write_text("")
     (root / "high.py").write_text("")
-    (root / "sub" / "__init__.py").write_text("")
+    (root / "sub" / "__init__.py").write_text("from . import mod\n")
     (root / "sub" / "mod.py").write_text(
         "from typing import TYPE_CHECKING\n"
         "from .. import low\n"
         "if TYPE_CHECKING:\n    from ..high import X\n"
         "def f():\n    from nsbcontrol.sub import mod\n    import nsbcontrol.high\n")
+    (root / "sub" / "deep").mkdir()
+    (root / "sub" / "deep" / "__init__.py").write_text("")
+    (root / "sub" / "deep" / "leaf.py").write_text("")
+    (root / "high.py").write_text("from .sub.deep import leaf\n")
     graph = import_graph(root)
     assert graph["nsbcontrol.sub.mod"] == {"nsbcontrol.low", "nsbcontrol.high"}
+    # a submodule's import runs its packages' __init__ (the root's aside)
+    assert graph["nsbcontrol.high"] == {"nsbcontrol.sub.deep.leaf", "nsbcontrol.sub.deep", "nsbcontrol.sub"}
     layers = (("low",), ("sub",), ("high",), ("__init__",))
     assert upward(graph, layers) == [("nsbcontrol.sub.mod", "nsbcontrol.high")]
+    # high runs sub's __init__, which imports mod, which imports high (inside a function)
+    assert cycles(graph) == [["nsbcontrol.high", "nsbcontrol.sub", "nsbcontrol.sub.mod"]]

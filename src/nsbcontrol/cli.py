@@ -482,7 +482,7 @@ def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.
              plugin: PluginOption = None) -> None:
     """Check a mission file; print its summary or the first problem, and whether every slot can
     be reached with the clearance d from its seed's start (exit code 1 when one cannot)."""
-    from .control.guidance import check
+    from .control.guidance.feasibility import check
     from .mission.build import resolve_layout
     from .sim.result import run_streams, start_poses
 

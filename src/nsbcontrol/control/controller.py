@@ -21,6 +21,7 @@ from ..schemes import Scheme, SchemeContext, build_scheme
 from ..spec import FieldIssue
 from ..tasks import Task, TaskContext
 from .decentralized import DistributedObserver
+from .guidance.geodesic import Guide
 from .safe.barrier import BodyBarrier
 from .safe.check import SafetyLayer, noise_margin
 from .safe.escape import Escape
@@ -66,6 +67,7 @@ class MissionController:
         self._phase_start = -1.0        # before the first step: the start is a phase like any other
         self._reached_since: float | None = None
         self._stack: list[Task] | None = None
+        self._centre = np.zeros(2)
         #: The team's measured poses (n, 3) of the current step (None until the loop gives them).
         self.poses: FloatArray | None = None
         self._active: IntArray | None = None
@@ -91,6 +93,18 @@ class MissionController:
                                            float(getattr(model, "max_speed", np.inf)))
             if c.safety.command_check:
                 self.command_check = SafetyLayer(tuple(self.obstacles), model, T, self.margin, avoid_robots)
+        #: The geodesic references of the safe law's centralized NSB (None when off, without a model,
+        #: formation, a barycenter task or a clearance to keep).
+        self.guide: Guide | None = None
+        #: This step's references of the guided robots (robot -> point), which their formation
+        #: offsets follow.
+        self.references: dict[int, FloatArray] = {}
+        places = self._offering(lambda spec: spec.places_barycenter) is not None
+        if (model is not None and safe and c.guidance == "geodesic" and c.decentralized is None
+                and clearance is not None and self.shape is not None and places):
+            box = next((b for t in mission.tasks if (b := t.spec.box()) is not None), None)
+            self.guide = Guide(tuple(self.obstacles), float(clearance.distance), box,
+                               extent=_extent(mission))
 
     @property
     def margin(self) -> float:
@@ -124,10 +138,58 @@ class MissionController:
         return self._active
 
     def formation_offsets(self) -> FloatArray | None:
-        """Offsets of the active robots (in index order), or None without a formation task."""
+        """Offsets of the active robots (in index order), or None without a formation task; a
+        guided robot's is its reference's offset from the team's barycenter of this step."""
         if self.shape is None:
             return None
-        return np.asarray(self.slot_offsets[self.slots[self.active]])
+        act = self.active
+        out = np.asarray(self.slot_offsets[self.slots[act]])
+        if self.references:
+            out = out.copy()
+            centre = self._centre
+            for k, i in enumerate(act):
+                ref = self.references.get(int(i))
+                if ref is not None:
+                    out[k] = ref - centre
+        return out
+
+    def slot_points(self, t: float) -> FloatArray:
+        """Each robot's slot (n, 2) at time ``t``: the barycenter target plus its formation offset
+        (nan for a failed robot, or without a formation or a barycenter target)."""
+        out = np.full((self.n, 2), np.nan)
+        bary = self._offering(lambda spec: spec.places_barycenter)
+        if self.shape is None or bary is None:
+            return out
+        task = next(k for k in self.stack() if k.name == bary.name)
+        target = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2]
+        act = self.active
+        out[act] = target + self.slot_offsets[self.slots[act]]
+        return out
+
+    def guide_step(self, t: float, points: FloatArray, errors: FloatArray, positions: FloatArray,
+                   new_phase: bool) -> None:
+        """The geodesic references of this step, from the controlled points ``points`` (n, 2),
+        this phase's formation errors (steps, n) and measured positions (steps, n, 2) so far; the
+        stack follows them."""
+        guide = self.guide
+        if guide is None:
+            return
+        if new_phase:
+            guide.new_phase()
+        before = set(self.references)
+        slots = self.slot_points(t)
+        known = slots[np.isfinite(slots).all(axis=1)]
+        around = np.vstack([points, known])
+        guide.update(errors, positions, slots, points, around)
+        refs: dict[int, FloatArray] = {}
+        for i in guide.guided:
+            ref = guide.reference(i, points[i], around)
+            if ref is not None:
+                refs[i] = ref
+        if refs or before:
+            self._centre = points[self.active].mean(axis=0)
+            self.references = refs
+            self._stack = None          # the formation follows this step's references
 
     # -- events --------------------------------------------------------------------------------
     def due_events(self, t: float) -> list[EventSpec]:
@@ -341,3 +403,45 @@ class MissionController:
         if self.observer is None:
             self.observer = DistributedObserver(self.mission.controller.decentralized, self, points, self.rng)
         return self.observer.step(t, points), result
+
+
+def _extent(mission: Mission) -> FloatArray:
+    """The points a mission's robots and slots span: every phase's slots, the start poses or
+    region (for the grid of its geodesic references)."""
+    init = mission.robots.initial
+    start = (np.asarray(init.random.region, dtype=np.float64) if init.random is not None
+             else np.asarray([q[:2] for q in init.poses or []], dtype=np.float64).reshape(-1, 2))
+    slots = [rows[np.isfinite(rows).all(axis=1)] for rows in phase_slots(mission)]
+    return np.vstack([start.reshape(-1, 2), *slots])
+
+
+def phase_slots(mission: Mission) -> list[FloatArray]:
+    """The slots (n, 2) of every phase, robot by robot: the barycenter target plus the formation's
+    offsets after the phase's events (nan rows for a robot without a slot)."""
+    ctrl = MissionController(mission)
+    times = sorted({0.0, *(e.at for e in mission.events if e.at is not None)})
+    supervised = [e for e in mission.events if e.when is not None and e.failure is None]
+    out: list[FloatArray] = []
+
+    def slots(t: float) -> FloatArray:
+        target = next((np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] for task in ctrl.stack()
+                       if task.name in ctrl.specs and ctrl.specs[task.name].spec.places_barycenter), None)
+        offsets = ctrl.formation_offsets()
+        rows = np.full((ctrl.n, 2), np.nan)
+        if target is None:
+            return rows
+        act = ctrl.active
+        rows[act] = target + (offsets if offsets is not None else 0.0)
+        return rows
+
+    end = mission.duration
+    for k, t in enumerate(times):
+        for ev in ctrl.due_events(t):
+            if ev.failure is None:
+                ctrl.apply(ev)
+        t_end = times[k + 1] if k + 1 < len(times) else end
+        out.append(slots(t_end))
+    for ev in supervised:
+        ctrl.apply(ev)
+        out.append(slots(end))
+    return out

@@ -22,7 +22,7 @@ from ..run.log import Log
 from ..run.metrics import SafetyMonitor
 from ..run.summary import RunSummary, summarize
 from .controller import MissionController
-from .guidance import feasibility_record
+from .guidance.feasibility import feasibility_record
 
 FloatArray = NDArray[np.float64]
 
@@ -57,6 +57,9 @@ class ControlLoop:
         self.phase = 0
         self.phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
         self.reference = model.control_points(measured).copy()   # p_d of the CLIK mode
+        self._phase_step = 0                    # the first step of the current phase
+        #: The formation task whose errors tell the guide who stalls (the task offering slots).
+        self._formation = next((t.name for t in mission.tasks if t.spec.formation() is not None), None)
         self._last: Command | None = None       # the command the robots are running
 
     def time(self, j: int) -> float:
@@ -88,6 +91,11 @@ class ControlLoop:
         if due:     # every event starts a phase; simultaneous events share one
             self.phase += 1
             self.phase_starts.append((t, "+".join(ev.kind for ev in due)))
+            self._phase_step = j
+        if ctrl.guide is not None and self._formation is not None:
+            rows = slice(self._phase_step, j)
+            ctrl.guide_step(t, points, self.log.levels[self._formation].robot_error[rows],
+                            self.log.measured[rows, :, :2], bool(due))
         present = measured
         if ctrl.command_check is not None or ctrl.barrier is not None:
             # where the robots will be when this command takes effect: the measurement moved on by

@@ -13,7 +13,7 @@ across a region with one gap), ``pocket`` (a cup, an L or a wedge opening toward
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -41,7 +41,34 @@ def _check_range(value: Ranged, loc: str) -> None:
         raise FieldIssue((loc,), f"[low, high] with low <= high, got {value}")
 
 
-class Region(Strict):
+class Family:
+    """A layout family: its ``kind`` (the key in ``layout:``), its ``Spec``, and ``generate(spec,
+    rng)``, the obstacles it draws as mission-file entries. The registry builds a family's entry
+    as its spec itself."""
+
+    kind: str
+    Spec: type[Strict]
+
+    @classmethod
+    def from_spec(cls, spec: Any) -> Any:
+        return spec
+
+
+
+class Ranges(Strict):
+    """A spec whose ranged fields (``ranged``) must read [low, high] with low <= high."""
+
+    ranged: ClassVar[tuple[str, ...]] = ()
+
+    @model_validator(mode="after")
+    def _ranges(self) -> Ranges:
+        for name in self.ranged:
+            _check_range(getattr(self, name), name)
+        return self
+
+
+
+class Region(Ranges):
     region: tuple[XY, XY] = Field(description="[[x_min, y_min], [x_max, y_max]] the family lies in, m.")
 
     @model_validator(mode="after")
@@ -54,26 +81,21 @@ class Region(Strict):
 
 # -- discs --------------------------------------------------------------------------------------
 class DiscsSpec(Region):
+    ranged: ClassVar[tuple[str, ...]] = ("radius",)
+
     count: Annotated[int, Field(ge=1, le=10_000)] = Field(description="How many discs.")
     radius: Ranged = Field(0.05, description="Disc radius (or [low, high] per disc), m.")
     gap: NonNegative = Field(0.32, description="The narrowest free gap between two discs, m.")
 
-    @model_validator(mode="after")
-    def _ranges(self) -> DiscsSpec:
-        _check_range(self.radius, "radius")
-        return self
 
 
 @register_layout
-class Discs:
+class Discs(Family):
     """``count`` discs uniformly in ``region``, each pair ``gap`` apart at least (rejection sampling)."""
 
     kind = "discs"
     Spec = DiscsSpec
 
-    @classmethod
-    def from_spec(cls, spec: DiscsSpec) -> DiscsSpec:
-        return spec
 
     @staticmethod
     def generate(spec: DiscsSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
@@ -103,27 +125,21 @@ class Discs:
 
 # -- a wall with a gap --------------------------------------------------------------------------
 class WallGapSpec(Region):
+    ranged: ClassVar[tuple[str, ...]] = ("y", "width", "at")
+
     y: Ranged = Field(description="Where the wall runs across the region (a horizontal line), m.")
     width: Ranged = Field(0.4, description="The gap's width, m.")
     at: Ranged = Field([0.2, 0.8], description="The gap's centre along the wall, as a fraction of the region's width.")
 
-    @model_validator(mode="after")
-    def _ranges(self) -> WallGapSpec:
-        for name in ("y", "width", "at"):
-            _check_range(getattr(self, name), name)
-        return self
 
 
 @register_layout
-class WallGap:
+class WallGap(Family):
     """A wall across ``region`` at height ``y``, from its left side to its right, with one gap."""
 
     kind = "wall_gap"
     Spec = WallGapSpec
 
-    @classmethod
-    def from_spec(cls, spec: WallGapSpec) -> WallGapSpec:
-        return spec
 
     @staticmethod
     def generate(spec: WallGapSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
@@ -140,30 +156,24 @@ class WallGap:
 
 
 # -- pockets ------------------------------------------------------------------------------------
-class PocketSpec(Strict):
+class PocketSpec(Ranges):
+    ranged: ClassVar[tuple[str, ...]] = ("width", "depth", "facing_deg")
+
     shape: Literal["cup", "L", "wedge"] = Field("cup", description="A cup (three sides), an L or a wedge (∧).")
     center: tuple[Ranged, Ranged] = Field(description="Where the pocket's inside is, m (each coordinate or a range).")
     width: Ranged = Field(0.6, description="Opening width, m.")
     depth: Ranged = Field(0.4, description="Depth, m.")
     facing_deg: Ranged = Field(-90.0, description="Where the opening faces, deg (-90: towards -y).")
 
-    @model_validator(mode="after")
-    def _ranges(self) -> PocketSpec:
-        for name in ("width", "depth", "facing_deg"):
-            _check_range(getattr(self, name), name)
-        return self
 
 
 @register_layout
-class Pocket:
+class Pocket(Family):
     """A pocket on the way: its walls as one polyline, open towards ``facing_deg``."""
 
     kind = "pocket"
     Spec = PocketSpec
 
-    @classmethod
-    def from_spec(cls, spec: PocketSpec) -> PocketSpec:
-        return spec
 
     @staticmethod
     def generate(spec: PocketSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
@@ -183,29 +193,23 @@ class Pocket:
 
 
 # -- a corridor ---------------------------------------------------------------------------------
-class CorridorSpec(Strict):
+class CorridorSpec(Ranges):
+    ranged: ClassVar[tuple[str, ...]] = ("width", "angle_deg")
+
     start: XY = Field(description="The corridor's entry (its centre line starts here), m.")
     length: Positive = Field(description="Length, m.")
     width: Ranged = Field(0.5, description="Free width between the walls, m.")
     angle_deg: Ranged = Field(90.0, description="Direction of the centre line, deg.")
 
-    @model_validator(mode="after")
-    def _ranges(self) -> CorridorSpec:
-        for name in ("width", "angle_deg"):
-            _check_range(getattr(self, name), name)
-        return self
 
 
 @register_layout
-class Corridor:
+class Corridor(Family):
     """Two parallel walls ``width`` apart along a centre line from ``start``."""
 
     kind = "corridor"
     Spec = CorridorSpec
 
-    @classmethod
-    def from_spec(cls, spec: CorridorSpec) -> CorridorSpec:
-        return spec
 
     @staticmethod
     def generate(spec: CorridorSpec, rng: np.random.Generator) -> list[dict[str, Any]]:

@@ -202,6 +202,8 @@ class ControllerSpec(Strict):
                             "the paper's law alone (with activation: distance, its literal rule).")
     safety: SafetySpec = Field(default_factory=SafetySpec,  # type: ignore[arg-type]
                                description="The safety layers of the safe law.")
+    guidance: Literal["geodesic", "none"] = Field(
+        "geodesic", description="geodesic: a robot that stalls short of its slot follows the shortest free way there (the safe law's centralized NSB only); none: the references as the file gives them.")
 
     composition: str = Field("nsb", description="Composition scheme, a registered name: nsb (eq. 6) or strict.")
     damping: NonNegative | DampingSpec | None = Field(

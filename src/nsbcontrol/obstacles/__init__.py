@@ -1,19 +1,7 @@
-"""Static obstacles, one shape a module: vectorised distance, unit normal and closest point at once.
+"""Static obstacles, one shape a module: point, circle, segment, polyline, polygon.
 
-Every obstacle answers :meth:`Obstacle.distance` for points ``p`` of shape (k, 2) with an
-:class:`ObstacleDistance` whose
-
-* ``distance`` (k,) is σ_o of section III-C: the distance from the robot centre to the obstacle (to
-  the rim of a circle, to the boundary of a polygon). Solid obstacles (:class:`Circle`,
-  :class:`Polygon`) give a *negative* distance inside, so the avoidance task pushes a robot out;
-* ``normal`` (k, 2) is r̂, the unit vector along which the distance grows fastest — the gradient of
-  ``distance``, hence ``J_o = r̂ᵀ``. Outside it is ``(p − p_o)/‖p − p_o‖``;
-* ``closest`` (k, 2) is p_o, the closest point of the obstacle ("the coordinates of the closest point
-  of the obstacle to the vehicle", section III-C).
-
-Where r̂ is undefined (a robot exactly on a point or on a line), a documented, finite choice is made:
-on a segment or polyline edge, its left normal; on a polygon's boundary, the outward normal of the
-closest edge; on a point, at a circle's centre or on a zero-length segment, ``+x`` (REP 103 forward).
+The contract (distance, normal and closest point, vectorised over points; an outline; a compiled
+form) is :class:`~nsbcontrol.obstacles.base.Obstacle`'s; :class:`ObstacleField` queries many at once.
 """
 
 # isort: skip_file

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from ...mission.build import build_obstacles
 from ...mission.schema import Mission
 from ...obstacles import ObstacleField
+from ..controller import phase_slots
 from .free_space import FreeSpace
 
 FloatArray = NDArray[np.float64]
@@ -73,40 +74,6 @@ class Feasibility:
         which = f"slot in phase {u.phase}" if u.what == "slot" else "start"
         return (f"infeasible with clearance d = {self.d:g} m: robot {u.robot + 1}'s {which} at "
                 f"({u.point[0]:.2f}, {u.point[1]:.2f}) {u.why}{more}")
-
-
-def phase_slots(mission: Mission) -> list[FloatArray]:
-    """The slots (n, 2) of every phase, robot by robot: the barycenter target plus the formation's
-    offsets after the phase's events (nan rows for a robot without a slot)."""
-    from ..controller import MissionController
-
-    ctrl = MissionController(mission)
-    times = sorted({0.0, *(e.at for e in mission.events if e.at is not None)})
-    supervised = [e for e in mission.events if e.when is not None and e.failure is None]
-    out: list[FloatArray] = []
-
-    def slots(t: float) -> FloatArray:
-        target = next((np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] for task in ctrl.stack()
-                       if task.name in ctrl.specs and ctrl.specs[task.name].spec.places_barycenter), None)
-        offsets = ctrl.formation_offsets()
-        rows = np.full((ctrl.n, 2), np.nan)
-        if target is None:
-            return rows
-        act = ctrl.active
-        rows[act] = target + (offsets if offsets is not None else 0.0)
-        return rows
-
-    end = mission.duration
-    for k, t in enumerate(times):
-        for ev in ctrl.due_events(t):
-            if ev.failure is None:
-                ctrl.apply(ev)
-        t_end = times[k + 1] if k + 1 < len(times) else end
-        out.append(slots(t_end))
-    for ev in supervised:
-        ctrl.apply(ev)
-        out.append(slots(end))
-    return out
 
 
 def check(mission: Mission, starts: FloatArray, resolution: float | None = None) -> Feasibility:

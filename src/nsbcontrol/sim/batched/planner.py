@@ -26,7 +26,8 @@ from numpy.typing import NDArray
 from ..._kernels import FOLD_AVOID, GRID_MIN_PAIRS
 from ...compose import fold_args, trusts_op
 from ...control.controller import MissionController
-from ...control.guidance import feasibility_record
+from ...control.guidance.feasibility import feasibility_record
+from ...control.guidance.geodesic import Guide, first_guided
 from ...control.loop import monitor_args
 from ...errors import ArgumentError, NotBatchable
 from ...mission.build import build_model, initial_poses, resolve_layout
@@ -82,6 +83,9 @@ class _Plan:
     values: dict[str, dict[str, FloatArray]]    # the tasks' logged values per step
     phase: NDArray[np.int64]
     monitor: tuple[Any, ...]                # the SafetyMonitor's arguments
+    guided: str | None                      # the formation task whose stalls the guide watches
+    guide: Guide | None                     # the mission's guide, and each step's slots (J, n, 2)
+    slots: FloatArray
     phase_starts: list[tuple[float, str | None]] = field(default_factory=list)
 
 
@@ -123,6 +127,7 @@ def _plan(mission: Mission) -> _Plan:
     stacks: list[list[Task]] = []
     packed: list[tuple[int, list[int], tuple[Any, ...]]] = []
     phase = np.zeros(steps, dtype=np.int64)
+    slots = np.full((steps if ctrl.guide is not None else 0, n, 2), np.nan)
     phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
     first = ctrl.stack()
     monitor = monitor_args(ctrl, model)
@@ -141,6 +146,8 @@ def _plan(mission: Mission) -> _Plan:
             phase_starts.append((t, "+".join(ev.kind for ev in due)))
         phase[j] = len(phase_starts) - 1
         stack = ctrl.stack()
+        if ctrl.guide is not None:
+            slots[j] = ctrl.slot_points(t)
         top, args = fold_args(stack, p0, t, ctrl.damping)
         if not stacks or stack is not stacks[-1]:
             over = _above_the_fold(stack[:top], ctrl)
@@ -202,7 +209,9 @@ def _plan(mission: Mission) -> _Plan:
         mission, model, pack_record(compiled), steps, seg, tops, codes,
         np.array(scal_rows), offsets, off_rows, avoid, obstacles,
         np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
-        [[t.name for t in st] for st in stacks], levels, values, phase, monitor, phase_starts)
+        [[t.name for t in st] for st in stacks], levels, values, phase, monitor,
+        None if ctrl.guide is None else next(t.name for t in mission.tasks if t.spec.formation() is not None),
+        ctrl.guide, slots, phase_starts)
 
 
 def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[tuple[int, FoldOp | None]]:
@@ -361,9 +370,16 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
     for r, m in enumerate(runs):
         if overflow[r]:
             results.append(simulate_streams(m, kept[r]))
-        else:
-            results.append(_result(plan, m, r, start[r], out, monitors[r], active[r],
-                                   time.perf_counter() - share))
+            continue
+        res = _result(plan, m, r, start[r], out, monitors[r], active[r], time.perf_counter() - share)
+        # the batch has no guidance; until a robot stalls guidance does nothing, so a run in which
+        # none stalls is the guided run, and one in which a robot stalls goes on the loop from its start
+        if plan.guide is not None and plan.guided is not None and first_guided(
+                plan.guide, res.log.levels[plan.guided].robot_error, res.log.measured[:, :, :2],
+                np.stack([model.control_points(q) for q in res.log.measured]), plan.slots,
+                res.log.phase) is not None:
+            res = simulate_streams(m, kept[r])
+        results.append(res)
     return results
 
 

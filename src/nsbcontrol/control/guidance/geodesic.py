@@ -1,0 +1,206 @@
+"""Geodesic references: a stalled robot's formation reference moved along the shortest free way to its slot.
+
+The NSB stack is left as it is; only its references change. A robot *stalls* when, over the last
+``window`` control periods of a phase, its formation error stayed above ``error`` and fell by less
+than ``progress`` while it stayed within ``motion`` of where the window began (the local minimum
+of section III-C: an obstacle's null space cancels the demand, or the escape slides along a wall
+that never ends). A stalled robot whose straight way to its slot is blocked (it comes closer than
+d to an obstacle) is guided: until its error falls below ``error`` or the phase ends, its reference
+is a point ``look_ahead`` metres ahead along the shortest way to its slot through free space
+(cells with clearance at least d + ``margin``); the formation task pulls it there, the obstacle
+task and the safe law keep it clear as before. A robot waiting for another, with a free way
+ahead, is left alone. The ways are
+shortest paths on the grid of :class:`~.free_space.FreeSpace` (``scipy.sparse.csgraph.dijkstra``
+from the slot), computed once per slot.
+
+A robot that never stalls is never guided, so a run that does not stall is the run without
+guidance, to the bit; the batched engine relies on it (:func:`first_stall` finds, from a log,
+whether a robot stalled, and such a run goes on the stepped engine, where guidance decides).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ...obstacles import Obstacle
+from .free_space import FreeSpace
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StallRule:
+    """When a robot counts as stalled: over ``window`` control periods its formation error stayed
+    above ``error`` (m) and fell by less than ``progress`` (m), and it stayed within ``motion`` (m)
+    of where the window began (by default wherever it went: a robot that the escape slides to
+    and fro along a wall has stalled too)."""
+
+    window: int = 40
+    error: float = 0.05
+    progress: float = 0.01
+    motion: float = np.inf
+
+
+def stalled(errors: FloatArray, positions: FloatArray, rule: StallRule) -> NDArray[np.bool_]:
+    """Per robot, whether the formation errors ``errors`` (steps, n) and the positions
+    (steps, n, 2) of the steps so far of this phase (oldest first) show a stall at the last one."""
+    if len(errors) < rule.window:
+        return np.zeros(errors.shape[1], dtype=bool)
+    w = errors[-rule.window:]
+    q = positions[-rule.window:]
+    moved = np.hypot(q[..., 0] - q[0, :, 0], q[..., 1] - q[0, :, 1]).max(axis=0)
+    with np.errstate(invalid="ignore"):
+        out: NDArray[np.bool_] = ((w.min(axis=0) > rule.error) & (w[0] - w[-1] < rule.progress)
+                                  & (moved < rule.motion))
+    return out
+
+
+def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray, points: FloatArray,
+                 slots: FloatArray, phase: NDArray[np.int64]) -> int | None:
+    """The first control step at which ``guide`` would guide a robot, from a run's formation
+    errors (steps, n), measured positions (steps, n, 2), controlled points (steps, n, 2), each
+    step's slots (steps, n, 2) and phases; None when it never would (the run is then the run
+    without guidance). While nobody is guided the guide's decisions depend on these alone."""
+    start = 0
+    for j in range(len(errors)):
+        if j and phase[j] != phase[j - 1]:
+            start = j
+        if j - start < guide.rule.window:
+            continue
+        for k in np.flatnonzero(stalled(errors[start:j], positions[start:j], guide.rule)).tolist():
+            if np.isfinite(slots[j, k]).all() and guide.blocked(points[j, k], slots[j, k], points[j]):
+                return j
+    return None
+
+
+def first_stall(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int64],
+                rule: StallRule) -> int | None:
+    """The first control step at which a robot stalls (as :class:`Guide` finds it, step by step,
+    from the formation errors (steps, n), the positions (steps, n, 2) and each step's phase), or
+    None."""
+    start = 0
+    for j in range(len(errors)):
+        if j and phase[j] != phase[j - 1]:
+            start = j
+        if j - start >= rule.window and stalled(errors[start:j], positions[start:j], rule).any():
+            return j
+    return None
+
+
+@dataclass
+class Guide:
+    """The geodesic references of a team in an environment, and which robots they guide now."""
+
+    obstacles: tuple[Obstacle, ...]
+    d: float
+    box: tuple[tuple[float, float], tuple[float, float]] | None = None
+    rule: StallRule = field(default_factory=StallRule)
+    look_ahead: float = 0.25
+    margin: float = 0.02
+    #: Points (k, 2) the grid must cover besides the obstacles and the first step's robots and
+    #: slots: every phase's slots and the start region.
+    extent: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: Robots guided now (robot index in the team -> its slot when it stalled).
+    guided: dict[int, tuple[float, float]] = field(default_factory=dict)
+    _space: FreeSpace | None = field(default=None, repr=False)
+    _ways: dict[tuple[int, int], NDArray[np.int32]] = field(default_factory=dict, repr=False)
+
+    def space(self, around: FloatArray) -> FreeSpace:
+        """The grid of the environment (made once): around :attr:`extent` where it is given, so that
+        the grid depends on the mission alone, else around the points ``around``."""
+        if self._space is None:
+            spans = self.extent if len(self.extent) else np.asarray(around, dtype=np.float64)
+            pts = [spans.reshape(-1, 2)]
+            pts += [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in self.obstacles]
+            allp = np.vstack(pts)
+            if self.box is not None:
+                allp = np.vstack([allp, np.asarray(self.box, dtype=np.float64)])
+            grow = 2 * self.d + 0.5
+            self._space = FreeSpace.build(self.obstacles, allp.min(axis=0) - grow, allp.max(axis=0) + grow,
+                                          self.d / 8, self.box)
+        return self._space
+
+    def update(self, errors: FloatArray, positions: FloatArray, slots: FloatArray, points: FloatArray,
+               around: FloatArray) -> None:
+        """Start guiding the robots that stall with their straight way blocked (``errors``
+        (steps, n) and ``positions`` (steps, n, 2): this phase's formation errors and positions so
+        far; ``slots`` (n, 2): their slots, nan without one; ``points`` (n, 2) where they are now)
+        and stop guiding those that reached theirs (error below the rule's)."""
+        now = errors[-1] if len(errors) else np.full(len(slots), np.nan)
+        for i in list(self.guided):
+            if not now[i] > self.rule.error:
+                del self.guided[i]
+        for k in np.flatnonzero(stalled(errors, positions, self.rule)).tolist():
+            if (k not in self.guided and np.isfinite(slots[k]).all()
+                    and self.blocked(points[k], slots[k], around)):
+                self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
+
+    def blocked(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
+        """Whether the straight way from ``p`` to ``slot`` comes closer than d to an obstacle."""
+        space = self.space(around)
+        steps = max(2, int(np.ceil(np.hypot(*(slot - p)) / space.h)) + 1)
+        way = p + np.linspace(0.0, 1.0, steps)[:, None] * (slot - p)
+        clear = [space.clearance_at(q) for q in way]
+        return bool(min(clear) < self.d)
+
+    def new_phase(self) -> None:
+        """A new phase has new slots: nobody is guided until they stall again."""
+        self.guided.clear()
+
+    def reference(self, i: int, p: FloatArray, around: FloatArray) -> FloatArray | None:
+        """Robot i's reference at ``p`` (2,): ``look_ahead`` along its way to its slot (the slot
+        when nearer), or None when it is not guided or no free way leads there."""
+        slot = self.guided.get(i)
+        if slot is None:
+            return None
+        space = self.space(around)
+        parent = self._way(space, space.cell(slot))
+        here = space.nearest_free(p, self.d + self.margin)
+        if here is None:
+            return None
+        nx = space.clearance.shape[1]
+        k = here[0] * nx + here[1]
+        if parent[k] < 0 and k != space.cell(slot)[0] * nx + space.cell(slot)[1]:
+            return None                  # no free way from here
+        walked, prev = 0.0, np.asarray(space.point((k // nx, k % nx)))
+        goal = space.cell(slot)[0] * nx + space.cell(slot)[1]
+        while k != goal and walked < self.look_ahead:
+            k = int(parent[k])
+            if k < 0:
+                break
+            q = np.asarray(space.point((k // nx, k % nx)))
+            walked += float(np.hypot(*(q - prev)))
+            prev = q
+        if k == goal:
+            return np.asarray(slot, dtype=np.float64)
+        return prev
+
+    def _way(self, space: FreeSpace, slot: tuple[int, int]) -> NDArray[np.int32]:
+        """Each free cell's next cell on its shortest way to ``slot`` (−9999 off the free space)."""
+        found = self._ways.get(slot)
+        if found is not None:
+            return found
+        ny, nx = space.clearance.shape
+        free = (space.clearance >= self.d + self.margin).ravel()
+        free[slot[0] * nx + slot[1]] = True            # the slot itself, even near a wall
+        idx = np.arange(ny * nx).reshape(ny, nx)
+        rows, cols, wts = [], [], []
+        for da, db in ((0, 1), (1, 0), (1, 1), (1, -1)):     # each neighbour pair once
+            c0, c1 = max(0, -db), nx - max(0, db)
+            a = idx[:ny - da, c0:c1].ravel()
+            b = idx[da:, c0 + db:c1 + db].ravel()
+            keep = free[a] & free[b]
+            rows.append(a[keep])
+            cols.append(b[keep])
+            wts.append(np.full(int(keep.sum()), np.hypot(da, db) * space.h))
+        graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(ny * nx, ny * nx)).tocsr()
+        _, pred = dijkstra(graph, directed=False, indices=slot[0] * nx + slot[1], return_predecessors=True)
+        parent: NDArray[np.int32] = np.asarray(pred, dtype=np.int32)
+        self._ways[slot] = parent
+        return parent
