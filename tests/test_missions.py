@@ -142,3 +142,29 @@ tasks: [{rigid_formation: {shape: {offsets: [[-0.01, 0], [0.01, 0]]}}}]   # driv
     fail = nsb("run", str(crash), "--out", str(tmp_path / "b"), "--quiet", "--no-report", "--fail-on-contact")
     assert fail.returncode == 1
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["contacts"]["count"] == 1
+
+
+def test_a_run_never_mixes_with_the_run_already_in_its_folder(tmp_path: Path) -> None:
+    """`nsb run --out` onto a folder that holds a run: refused with exit 2 and the folder as it
+    was; with --replace the folder holds the new run alone, as a fresh folder would."""
+    first = tmp_path / "x"
+    assert nsb("run", "paper", "--seed", "3", "--out", str(first), "--quiet", "--no-mcap").returncode == 0
+    before = {p.name: p.read_bytes() for p in first.iterdir() if p.is_file()}
+    (first / "notes.txt").write_text("mine")
+    refused = nsb("run", "paper", "--seed", "4", "--out", str(first), "--quiet", "--no-report", "--no-mcap")
+    assert refused.returncode == 2
+    assert "holds files already" in refused.stderr and "--replace" in refused.stderr
+    assert "Traceback" not in refused.stderr
+    assert {p.name: p.read_bytes() for p in first.iterdir() if p.is_file() and p.name != "notes.txt"} == before
+    replaced = nsb("run", "paper", "--seed", "4", "--out", str(first), "--quiet", "--no-report", "--no-mcap",
+                   "--replace")
+    assert replaced.returncode == 0
+    fresh = tmp_path / "fresh"
+    assert nsb("run", "paper", "--seed", "4", "--out", str(fresh), "--quiet", "--no-report",
+               "--no-mcap").returncode == 0
+    assert sorted(p.name for p in first.iterdir()) == sorted(p.name for p in fresh.iterdir())
+    assert (first / "log.parquet").read_bytes() == (fresh / "log.parquet").read_bytes()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]     # nothing left beside it
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert nsb("run", "paper", "--out", str(empty), "--quiet", "--no-report", "--no-mcap").returncode == 0

@@ -123,9 +123,12 @@ def run(
              "(the Python control loop, the reference the live runner shares) or batch.")] = "auto",
     plugin: PluginOption = None,
     set_: SetOption = None,
+    replace: Annotated[bool, typer.Option(
+        help="Replace an --out folder that holds files (the new run is written beside it, then "
+             "renamed in its place).")] = False,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
-    from .run.folder import default_run_dir, write_run
+    from .run.folder import claim_run_dir, default_run_dir, replace_run_dir, write_run
     from .sim import simulate
     from .sim.engine import ENGINES
     from .viz.render import render
@@ -138,6 +141,7 @@ def run(
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
     folder = out if out is not None else default_run_dir(m.name)
+    target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
     _compiled(m, batched=engine != "loop")
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                   TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
@@ -145,9 +149,10 @@ def run(
         result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
                                                                   t=f"{t:6.1f} / {total:g} s"),
                           engine=engine)  # type: ignore[arg-type]
-    write_run(result, folder)
-    render(folder, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
+    write_run(result, target)
+    render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
            speed=speed)
+    replace_run_dir(target, folder)
     _report(result.summary, m)
     console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
     if fail_on_contact and result.summary.contacts.count:
@@ -418,7 +423,7 @@ def live(
     from .live import LiveRunner
     from .mission.build import build_model
     from .robots_file import load_robots_file
-    from .run.folder import default_run_dir
+    from .run.folder import claim_run_dir, default_run_dir
 
     m = _mission(mission)
     cfg = load_robots_file(robots, m.robots.count)
@@ -427,6 +432,7 @@ def live(
         raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
                        "after `-- --ros-args`")
     folder = out if out is not None else default_run_dir(f"{m.name}-live")
+    claim_run_dir(folder)       # a folder holding another run is refused before any robot is touched
     _compiled(m)      # before any robot is connected: no compile inside the loop
     io: RobotIO
     if cfg.ros2:

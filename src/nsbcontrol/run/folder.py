@@ -7,7 +7,9 @@ live) from its files alone, which is all that the figures, the report and the ex
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
@@ -40,6 +42,41 @@ def default_run_dir(name: str, root: str | Path = "runs") -> Path:
     out, k = base, 1
     while out.exists():
         out, k = base.with_name(f"{base.name}-{k}"), k + 1
+    return out
+
+
+def claim_run_dir(out: str | Path, replace: bool = False) -> Path:
+    """Where a new run writes its folder ``out``: ``out`` itself when it does not exist or is an
+    empty folder; with ``replace``, a new folder beside it that :func:`replace_run_dir` puts in
+    its place once the run is written whole (so an old run is neither mixed with the new one nor
+    lost to a run that fails); otherwise an :class:`NSBError` that names the folder and what it
+    holds."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NSBError(f"--out {out}: a file is there, not a folder; choose another --out")
+    held = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if not held:
+        return out
+    if not replace:
+        shown = ", ".join(held[:4]) + (f" and {len(held) - 4} more" if len(held) > 4 else "")
+        raise NSBError(f"--out {out}: the folder holds files already ({shown}); choose another --out, "
+                       "or pass --replace to replace it whole")
+    beside = out.with_name(f".{out.name}.new-{os.getpid()}")
+    if beside.exists():
+        shutil.rmtree(beside)
+    return beside
+
+
+def replace_run_dir(written: Path, out: str | Path) -> Path:
+    """Put the finished run folder ``written`` (from :func:`claim_run_dir`) in place of ``out``:
+    the old folder is renamed aside, the new one renamed in, then the old one removed."""
+    out = Path(out)
+    if written == out:
+        return out
+    old = out.with_name(f".{out.name}.old-{os.getpid()}")
+    out.rename(old)
+    written.rename(out)
+    shutil.rmtree(old, ignore_errors=True)
     return out
 
 
