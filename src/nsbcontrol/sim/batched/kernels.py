@@ -204,7 +204,7 @@ def _wheel(i, v, om, model, units_on, out_wheels, out_units, out_v, out_om):
     out_v[i], out_om[i] = v, om
 
 
-# -- the trap escape (tasks/escape.py, one vehicle at a time, latches in arrays) -------------------
+# -- the trap escape (control/safe/escape.py, one vehicle at a time, latches in arrays) -------------------
 @njit(nogil=True, inline="always")
 def _dist(px, py, k, shapes, params, edges):
     return _obstacle_distance(px, py, shapes[k, 0], params[k, 0], params[k, 1], params[k, 2],
@@ -318,7 +318,7 @@ def _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr):
         _escape_vehicle(w, i, src, idx, sigma, rx, ry, p, d, latch, shapes, params, edges, verts, vptr)
 
 
-# -- the barrier on the bodies (tasks/body_barrier.py) ----------------------------------------------
+# -- the barrier on the bodies (control/safe/barrier.py) ---------------------------------------------
 @njit(nogil=True)
 def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, shapes, params, edges, grid_min):
     """``BodyBarrier.level`` for a team without failures: w (n, 2) limited to the top speed, then
@@ -391,7 +391,7 @@ def _barrier(w, p, offsets, radius, margin, period, max_speed, avoid_robots, sha
     return out, np.sqrt(total)
 
 
-# -- the command check (safety.py) -------------------------------------------------------------------
+# -- the command check (control/safe/check.py) --------------------------------------------------------
 @njit(nogil=True)
 def _unsafe(present, wheels, model, check, shapes, params, edges, path, rp, travel, bad, grid_min, focus,
             everyone, nbr_ptr, nbr_idx):
