@@ -20,6 +20,7 @@ whether a robot stalled, and such a run goes on the stepped engine, where guidan
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,31 +52,35 @@ def stalled(errors: FloatArray, positions: FloatArray, rule: StallRule) -> NDArr
     (steps, n, 2) of the steps so far of this phase (oldest first) show a stall at the last one."""
     if len(errors) < rule.window:
         return np.zeros(errors.shape[1], dtype=bool)
-    w = errors[-rule.window:]
-    q = positions[-rule.window:]
-    moved = np.hypot(q[..., 0] - q[0, :, 0], q[..., 1] - q[0, :, 1]).max(axis=0)
-    with np.errstate(invalid="ignore"):
-        out: NDArray[np.bool_] = ((w.min(axis=0) > rule.error) & (w[0] - w[-1] < rule.progress)
-                                  & (moved < rule.motion))
+    out: NDArray[np.bool_] = stall_steps(errors[-rule.window:], positions[-rule.window:],
+                                         np.zeros(rule.window, dtype=np.int64), rule, last=True)[0]
     return out
 
 
-def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray, points: FloatArray,
-                 slots: FloatArray, phase: NDArray[np.int64]) -> int | None:
-    """The first control step at which ``guide`` would guide a robot, from a run's formation
-    errors (steps, n), measured positions (steps, n, 2), controlled points (steps, n, 2), each
-    step's slots (steps, n, 2) and phases; None when it never would (the run is then the run
-    without guidance). While nobody is guided the guide's decisions depend on these alone."""
-    start = 0
-    for j in range(len(errors)):
-        if j and phase[j] != phase[j - 1]:
-            start = j
-        if j - start < guide.rule.window:
-            continue
-        for k in np.flatnonzero(stalled(errors[start:j], positions[start:j], guide.rule)).tolist():
-            if np.isfinite(slots[j, k]).all() and guide.blocked(points[j, k], slots[j, k], points[j]):
-                return j
-    return None
+def stall_steps(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int64], rule: StallRule,
+                last: bool = False) -> NDArray[np.bool_]:
+    """(steps, n): at which control steps which robots stall, the window being the ``rule.window``
+    steps before each step, all of that step's phase (``last``: the one window ending at the last
+    step, inclusive, as :func:`stalled` asks). The same arithmetic as step by step, at once."""
+    W = rule.window
+    J, n = errors.shape
+    out = np.zeros((1 if last else J, n), dtype=bool)
+    if W + (0 if last else 1) > J:
+        return out
+    win = np.lib.stride_tricks.sliding_window_view(errors, W, axis=0)       # (J-W+1, n, W)
+    with np.errstate(invalid="ignore"):
+        hit = (win.min(axis=2) > rule.error) & (win[..., 0] - win[..., -1] < rule.progress)
+    if np.isfinite(rule.motion):
+        q = np.lib.stride_tricks.sliding_window_view(positions, W, axis=0)  # (J-W+1, n, 2, W)
+        moved = np.hypot(q[:, :, 0] - q[:, :, 0, :1], q[:, :, 1] - q[:, :, 1, :1]).max(axis=2)
+        hit &= moved < rule.motion
+    if last:
+        out[0] = hit[-1]
+        return out
+    # step j looks at the window of steps j-W … j-1, which must lie in j's phase
+    same = phase[:J - W] == phase[W:]
+    out[W:] = hit[:J - W] & same[:, None]
+    return out
 
 
 def first_stall(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int64],
@@ -83,11 +88,22 @@ def first_stall(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int
     """The first control step at which a robot stalls (as :class:`Guide` finds it, step by step,
     from the formation errors (steps, n), the positions (steps, n, 2) and each step's phase), or
     None."""
-    start = 0
-    for j in range(len(errors)):
-        if j and phase[j] != phase[j - 1]:
-            start = j
-        if j - start >= rule.window and stalled(errors[start:j], positions[start:j], rule).any():
+    steps = np.flatnonzero(stall_steps(errors, positions, phase, rule).any(axis=1))
+    return int(steps[0]) if len(steps) else None
+
+
+def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
+                 points: Callable[[int], FloatArray], slots: FloatArray,
+                 phase: NDArray[np.int64]) -> int | None:
+    """The first control step at which ``guide`` would guide a robot, from a run's formation
+    errors (steps, n), measured positions (steps, n, 2), its controlled points at a step
+    (``points(j)``, (n, 2)), each step's slots (steps, n, 2) and phases; None when it never would
+    (the run is then the run without guidance). While nobody is guided the guide's decisions
+    depend on these alone."""
+    hits = stall_steps(errors, positions, phase, guide.rule)
+    for j in np.flatnonzero(hits.any(axis=1)).tolist():
+        at = points(j)
+        if any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j]).tolist()):
             return j
     return None
 
@@ -136,9 +152,13 @@ class Guide:
             if not now[i] > self.rule.error:
                 del self.guided[i]
         for k in np.flatnonzero(stalled(errors, positions, self.rule)).tolist():
-            if (k not in self.guided and np.isfinite(slots[k]).all()
-                    and self.blocked(points[k], slots[k], around)):
+            if k not in self.guided and self.takes(points[k], slots[k], around):
                 self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
+
+    def takes(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
+        """Whether a stalled robot at ``p`` is guided to ``slot``: it has one, and its straight way
+        there is blocked."""
+        return bool(np.isfinite(slot).all()) and self.blocked(p, slot, around)
 
     def blocked(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether the straight way from ``p`` to ``slot`` comes closer than d to an obstacle."""

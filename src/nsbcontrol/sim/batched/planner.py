@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -376,11 +377,19 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         # none stalls is the guided run, and one in which a robot stalls goes on the loop from its start
         if plan.guide is not None and plan.guided is not None and first_guided(
                 plan.guide, res.log.levels[plan.guided].robot_error, res.log.measured[:, :, :2],
-                np.stack([model.control_points(q) for q in res.log.measured]), plan.slots,
+                _points_at(model, res.log.measured), plan.slots,
                 res.log.phase) is not None:
             res = simulate_streams(m, kept[r])
         results.append(res)
     return results
+
+
+def _points_at(model: RobotModel, measured: FloatArray) -> Callable[[int], FloatArray]:
+    """A run's controlled points at step j (n, 2), from its measured poses, made when asked for."""
+    def at(j: int) -> FloatArray:
+        points: FloatArray = model.control_points(measured[j])
+        return points
+    return at
 
 
 def _observe(monitor: SafetyMonitor, traj: FloatArray, first: int, dt: float, per_control: int) -> None:
