@@ -89,7 +89,8 @@ def test_every_shipped_mission_is_feasible() -> None:
         if name == "grid_10000":
             continue
         m = load_example(name)
-        assert check(m, start_poses(m)).feasible, name
+        drawn = resolve_layout(m, run_streams(m, None)[3])
+        assert check(drawn, start_poses(m)).feasible, name
 
 
 def test_discs_keep_their_gap_and_count_in_their_region_and_follow_the_seed() -> None:
@@ -260,15 +261,91 @@ def test_guidance_takes_the_team_through_a_wall_gap_the_safe_law_alone_cannot_pa
     assert not alone.summary.judge(alone.mission)[0]      # today's law parks under the wall
 
 
-@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs"])
-def test_the_layout_examples_are_feasible_at_their_seed_and_run(name: str) -> None:
-    from nsbcontrol.mission import load_mission
-
-    m = load_mission(Path(__file__).parents[1] / "examples" / "layouts" / f"{name}.yaml")
+@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs", "mixed"])
+def test_the_layout_missions_are_feasible_at_their_seed_and_succeed(name: str) -> None:
+    m = load_example(name)
     drawn = resolve_layout(m, run_streams(m, None)[3])
     assert check(drawn, start_poses(m)).feasible
-    r = simulate(m.model_copy(update={"duration": 2.0, "events": []}))
+    r = simulate(m)
     assert r.summary.feasibility["feasible"] and len(r.mission.obstacles) >= 1
+    assert r.summary.judge(m)[0], r.summary.judge(m)
+    assert r.summary.contacts.count == 0
+
+
+def _gap_guide() -> Any:
+    from nsbcontrol.control.guidance.geodesic import Guide
+
+    wall = (Segment((-1.0, 1.0), (0.6, 1.0)), Segment((1.0, 1.0), (2.0, 1.0)))      # gap 0.6–1.0
+    return Guide(wall, 0.16, box=((-1.0, 0.0), (2.0, 2.0)))
+
+
+def test_a_robot_pressed_into_a_narrow_corridor_is_led_out_of_its_open_end_not_through_a_wall() -> None:
+    from nsbcontrol.control.guidance.geodesic import Guide
+
+    # a corridor 0.24 m wide (narrower than 2d: no cell in it is free) open only at x = 0.3; the
+    # free space is nearest straight through either wall, 0.3 m away, but the way must go right
+    walls = (Segment((-1.0, 1.0), (0.6, 1.0)), Segment((-1.0, 0.76), (0.3, 0.76)),
+             Segment((-1.0, 0.76), (-1.0, 1.0)))
+    guide = Guide(walls, 0.16, box=((-1.5, 0.0), (1.5, 2.0)))
+    slot = np.array([-0.5, 1.4])
+    guide.guided[0] = (float(slot[0]), float(slot[1]))
+    around = np.array([[-0.5, 0.88], slot])
+    q = np.array([-0.5, 0.88])
+    for _ in range(40):
+        nxt = guide.reference(0, q, around)
+        assert nxt is not None
+        assert 0.76 < nxt[1] < 1.0 or nxt[0] > 0.3          # within the corridor until its end
+        q = nxt
+        if q[0] > 0.3 + 0.16:
+            break
+    assert q[0] > 0.3 + 0.16
+    assert guide.detour(np.array([-0.5, 0.88]), slot, around) > 10      # its way out is through the tight part
+
+
+def test_a_detour_is_the_free_way_over_the_straight_one() -> None:
+    guide = _gap_guide()
+    around = np.array([[0.0, 0.8], [0.0, 1.2]])
+    p, slot = np.array([0.0, 0.8]), np.array([0.0, 1.2])
+    # the way crosses y = 1 in the gap, at least d + margin from its edge at x = 0.6: no shorter
+    # than the two straight legs to (0.78, 1); and no longer than the free way along the grid's
+    # axes, out to x = 0.8, up and back (plus a cell at either end)
+    low = 2 * np.hypot(0.6 + 0.16 + 0.02, 0.2) / 0.4
+    high = (0.8 + 0.4 + 0.8 + 2 * 0.02) / 0.4
+    assert low * 0.99 <= guide.detour(p, slot, around) <= high
+    assert guide.detour(p, np.array([0.3, 0.8]), around) == pytest.approx(1.0, abs=0.1)   # in the open
+
+
+def test_a_long_detour_is_guided_from_the_phase_start_a_short_one_is_not() -> None:
+    guide = _gap_guide()
+    around = np.array([[0.0, 0.8], [0.8, 1.4]])
+    slots = np.array([[0.0, 1.2], [0.7, 1.3], [0.3, 0.5]])
+    points = np.array([[0.0, 0.8], [0.7, 0.7], [0.0, 0.5]])
+    # robot 0 faces the wall far from the gap; robot 1 passes by its edge, a little out of the
+    # straight way; robot 2's way is open
+    assert guide.blocked(points[0], slots[0], around) and guide.blocked(points[1], slots[1], around)
+    assert not guide.blocked(points[2], slots[2], around)
+    empty = np.zeros((0, 3))
+    guide.update(empty, np.zeros((0, 3, 2)), slots, points, around)
+    assert set(guide.guided) == {0}
+    # it is let go once its straight way is clear: in the gap, below its slot
+    guide.update(np.ones((1, 3)), points[None], slots, np.array([[0.0, 1.1], [0.7, 0.7], [0.0, 0.5]]),
+                 around)
+    assert set(guide.guided) == {0}
+    guide.update(np.ones((1, 3)), points[None], slots, np.array([[0.1, 1.19], [0.7, 0.7], [0.0, 0.5]]),
+                 around)
+    assert not guide.guided
+
+
+@pytest.mark.parametrize(("name", "seed", "acts"), [("cup", 0, True), ("paper", 0, False)])
+def test_the_batched_engine_gives_the_guided_run_whether_guidance_acts_or_not(name: str, seed: int,
+                                                                             acts: bool) -> None:
+    m = load_example(name).model_copy(update={"duration": 12.0, "events": []})
+    loop = simulate(m, np.random.default_rng(seed), engine="loop")
+    batch = simulate(m, np.random.default_rng(seed), engine="batch")
+    np.testing.assert_array_equal(batch.log.pose, loop.log.pose)
+    off = m.model_copy(update={"controller": m.controller.model_copy(update={"guidance": "none"})})
+    alone = simulate(off, np.random.default_rng(seed), engine="batch")
+    assert np.array_equal(alone.log.pose, loop.log.pose) is not acts
 
 
 def test_a_range_written_high_first_is_refused_naming_the_field() -> None:
@@ -277,3 +354,78 @@ def test_a_range_written_high_first_is_refused_naming_the_field() -> None:
     bad = _walled([0.5, 0.3])                    # type: ignore[arg-type]
     with pytest.raises(MissionError, match=r"layout.*wall_gap.*width.*low <= high"):
         parse_mission(bad)
+
+
+# -- slots assigned by distance -------------------------------------------------------------------
+def _two_swapped(assign: str) -> dict[str, Any]:
+    """Two point robots, each starting beside the other's slot of a 0.6 m line about the origin."""
+    return {"duration": 10.0, "seed": 0,
+            "timing": {"physics_step": 0.05, "measurement_period": 0.05, "control_period": 0.05},
+            "robots": {"model": "point", "count": 2, "initial": {"poses": [[0.35, 0.05], [-0.35, -0.05]]}},
+            "sensing": {"noise": {"kind": "none"}},
+            "tasks": [{"barycenter": {"target": [0.0, 0.0]}},
+                      {"rigid_formation": {"shape": {"line": {"spacing": 0.6}}, "assign": assign}}]}
+
+
+def test_optimal_slots_are_the_assignment_of_least_total_distance_and_never_cross() -> None:
+    from itertools import permutations
+
+    from nsbcontrol.control.controller import MissionController
+
+    m = parse_mission(_paper(tasks=[t for t in _paper()["tasks"] if "rigid_formation" not in t] + [
+        {"rigid_formation": {"shape": {"line": {"spacing": 0.3, "angle_deg": -25}}, "assign": "optimal"}}],
+        events=[]))
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        ctrl = MissionController(m)
+        points = rng.uniform([0.0, 0.0], [1.6, 1.6], size=(5, 2))
+        ctrl.assign_slots(0.0, points)
+        slots = ctrl.slot_points(0.0)
+        target = np.asarray(m.tasks[-2].spec.target)
+        offsets = ctrl.slot_offsets
+        best = min(sum(np.hypot(*(points[i] - target - offsets[s])) for i, s in enumerate(perm))
+                   for perm in permutations(range(5)))
+        assert np.hypot(*(points - slots).T).sum() == pytest.approx(best, rel=1e-12)
+        assert sorted(ctrl.slots.tolist()) == list(range(5))
+        for i in range(5):
+            for k in range(i + 1, 5):
+                a, b, c, d = points[i], slots[i], points[k], slots[k]
+                def side(p: Any, q: Any, r: Any) -> float:
+                    return float(np.sign((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])))
+                crosses = side(a, b, c) * side(a, b, d) < 0 and side(c, d, a) * side(c, d, b) < 0
+                assert not crosses
+
+
+def test_optimal_slots_keep_swapped_robots_from_crossing() -> None:
+    fixed = simulate(parse_mission(_two_swapped("fixed")))
+    nearest = simulate(parse_mission(_two_swapped("optimal")))
+    gap = lambda r: np.hypot(*(r.log.pose[:, 0, :2] - r.log.pose[:, 1, :2]).T).min()   # noqa: E731
+    # line offsets put slot 0 at -x: fixed slots send the robots through each other
+    np.testing.assert_allclose(fixed.log.pose[-1, :, :2], [[-0.3, 0.0], [0.3, 0.0]], atol=1e-3)
+    assert gap(fixed) < 0.2
+    np.testing.assert_allclose(nearest.log.pose[-1, :, :2], [[0.3, 0.0], [-0.3, 0.0]], atol=1e-3)
+    assert gap(nearest) >= 0.6 - 1e-9
+
+
+def test_a_permutation_of_optimal_slots_is_refused_naming_the_event() -> None:
+    from nsbcontrol.errors import MissionError
+
+    bad = _two_swapped("optimal")
+    bad["events"] = [{"at": 5.0, "formation": {"permute": "reverse"}}]
+    with pytest.raises(MissionError, match=r"events\[0\]\.formation\.permute: no permutation: "
+                                           r"tasks\[1\]\.rigid_formation\.assign is optimal"):
+        parse_mission(bad)
+
+
+def test_each_robot_of_a_decentralized_team_guides_itself_through_the_wall_gap() -> None:
+    m = load_example("wall_gap").model_copy(update={"events": [], "duration": 50.0})
+    spec = load_example("decentralized_paper").controller.decentralized
+    runs = {}
+    for guidance in ("geodesic", "none"):
+        c = m.controller.model_copy(update={"guidance": guidance, "decentralized": spec})
+        mission = m.model_copy(update={"controller": c})
+        runs[guidance] = (mission, simulate(mission, np.random.default_rng(0)))
+    mission, guided = runs["geodesic"]
+    assert guided.summary.judge(mission)[0] and guided.summary.contacts.count == 0
+    mission, alone = runs["none"]
+    assert not alone.summary.judge(mission)[0]

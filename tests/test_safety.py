@@ -351,3 +351,29 @@ def test_the_papers_law_is_one_switch_away_and_unchanged() -> None:
     assert s.min_robot_distance.value == pytest.approx(0.0905145, abs=1e-6)
     assert s.min_robot_distance.t == pytest.approx(52.74)
     assert s.intrusions.count == 19 and s.contacts.count == 0
+
+
+def test_the_escape_leaves_a_guided_robot_alone() -> None:
+    """Two robots pushed head-on into a segment: the escape turns both along it; once robot 0 is
+    exempt (guidance leads it), its demand is its own again and its latch is gone. An exempt
+    robot still turns round another robot it is pushed into."""
+    from nsbcontrol.control.safe.escape import Escape
+    from nsbcontrol.tasks.obstacle_avoidance import ObstacleAvoidance
+
+    wall = (Segment((-1.0, 0.5), (1.0, 0.5)),)
+    escape = Escape()
+    task = ObstacleAvoidance(wall, 0.16, 0.5, False, escape=escape, ids=np.arange(2))
+    p = np.array([[-0.2, 0.37], [0.4, 0.37]])
+    w = np.array([[0.0, 0.1], [0.0, 0.1]])                 # straight into the wall
+    out = task.demand(p, w.reshape(-1)).reshape(-1, 2)
+    assert set(escape.latched) == {0, 1} and np.all(np.abs(out[:, 0]) > 0.05)
+    escape.exempt = frozenset({0})
+    out = task.demand(p, w.reshape(-1)).reshape(-1, 2)
+    assert set(escape.latched) == {1}
+    np.testing.assert_array_equal(out[0], w[0])
+    assert abs(out[1, 0]) > 0.05
+    robots = Escape(exempt=frozenset({0}))
+    pair = ObstacleAvoidance((), 0.16, 0.5, True, escape=robots, ids=np.arange(2))
+    q = np.array([[0.0, 0.0], [0.0, 0.14]])
+    out = pair.demand(q, np.array([[0.0, 0.1], [0.0, -0.1]]).reshape(-1)).reshape(-1, 2)
+    assert robots.latched[0][0] == 1 and abs(out[0, 0]) > 0.05          # round robot 1

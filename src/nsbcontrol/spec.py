@@ -93,6 +93,12 @@ class TaskSpecBase(Strict):
         a task without slots."""
         return None
 
+    def assignment(self) -> str:
+        """How the robots take the slots of :meth:`formation`: ``fixed`` (robot i the slot i, as
+        ``formation`` events permute them) or ``optimal`` (the assignment of least total straight
+        distance, made at the start of every phase)."""
+        return "fixed"
+
     def clearance(self) -> Clearance | None:
         """The clearance this task keeps, which the safety monitor, the safe law and the figures
         measure against; None for a task that avoids nothing."""

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
 
 from ..compose import CompositionResult, compose
 from ..errors import MissionError
@@ -54,6 +55,8 @@ class MissionController:
         self.failed: dict[int, FloatArray] = {}
         formation = self._offering(lambda spec: spec.formation() is not None)
         self.shape: ShapeSpec | None = formation.spec.formation() if formation else None
+        #: How robots take slots: ``fixed``, or ``optimal`` (:meth:`assign_slots`).
+        self.assign = formation.spec.assignment() if formation else "fixed"
         self.explicit: FloatArray | None = None
         if self.shape is not None:
             self.slot_offsets = self.shape.offsets_for(self.n)
@@ -67,7 +70,7 @@ class MissionController:
         self._phase_start = -1.0        # before the first step: the start is a phase like any other
         self._reached_since: float | None = None
         self._stack: list[Task] | None = None
-        self._centre = np.zeros(2)
+        self._slots = np.zeros((self.n, 2))     # the slots the references depart from
         #: The team's measured poses (n, 3) of the current step (None until the loop gives them).
         self.poses: FloatArray | None = None
         self._active: IntArray | None = None
@@ -93,14 +96,18 @@ class MissionController:
                                            float(getattr(model, "max_speed", np.inf)))
             if c.safety.command_check:
                 self.command_check = SafetyLayer(tuple(self.obstacles), model, T, self.margin, avoid_robots)
-        #: The geodesic references of the safe law's centralized NSB (None when off, without a model,
-        #: formation, a barycenter task or a clearance to keep).
+        #: The geodesic references of the safe law's NSB (None when off, without a model, formation,
+        #: a barycenter task or a clearance to keep); a decentralized team's robots each guide
+        #: themselves with a copy (:class:`~.decentralized.DistributedObserver`).
         self.guide: Guide | None = None
         #: This step's references of the guided robots (robot -> point), which their formation
         #: offsets follow.
         self.references: dict[int, FloatArray] = {}
+        #: How far the guided robots' references are from their slots, on average over the team
+        #: (m): the barycenter target moves by it, so that no robot is dragged by another's detour.
+        self.shift = np.zeros(2)
         places = self._offering(lambda spec: spec.places_barycenter) is not None
-        if (model is not None and safe and c.guidance == "geodesic" and c.decentralized is None
+        if (model is not None and safe and c.guidance == "geodesic"
                 and clearance is not None and self.shape is not None and places):
             box = next((b for t in mission.tasks if (b := t.spec.box()) is not None), None)
             self.guide = Guide(tuple(self.obstacles), float(clearance.distance), box,
@@ -138,20 +145,48 @@ class MissionController:
         return self._active
 
     def formation_offsets(self) -> FloatArray | None:
-        """Offsets of the active robots (in index order), or None without a formation task; a
-        guided robot's is its reference's offset from the team's barycenter of this step."""
+        """Offsets of the active robots (in index order), or None without a formation task.
+
+        While robots are guided, every robot's destination is its slot, or a guided robot's
+        reference: the barycenter target moves by :attr:`shift`, their mean departure from the
+        slots, and the offsets are the destinations' from that target, so the two tasks together
+        lead each robot to its own (the barycenter's pull does not drag a guided robot along the
+        team's straight way)."""
         if self.shape is None:
             return None
         act = self.active
         out = np.asarray(self.slot_offsets[self.slots[act]])
         if self.references:
-            out = out.copy()
-            centre = self._centre
+            out = out - self.shift
             for k, i in enumerate(act):
                 ref = self.references.get(int(i))
                 if ref is not None:
-                    out[k] = ref - centre
+                    out[k] += ref - self._slots[i]
         return out
+
+    def assign_slots(self, t: float, points: FloatArray) -> None:
+        """Give the working robots, at ``points`` (n, 2), the slots of least total straight
+        distance (``linear_sum_assignment``, the Hungarian method), when the formation's slots are
+        assigned ``optimal``; slots lie about the barycenter target, or about the team's own
+        barycenter without one. Among assignments of least total length no two straight ways
+        cross (swapping the ends of two that cross would shorten both)."""
+        act = self.active
+        if self.assign != "optimal" or self.shape is None or not len(act):
+            return
+        bary = self._offering(lambda spec: spec.places_barycenter)
+        if bary is not None:
+            task = next(k for k in self.stack() if k.name == bary.name)
+            centre = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] - self.shift
+        else:
+            centre = points[act].mean(axis=0)
+        slots = centre + self.slot_offsets[:len(act)]
+        cost = np.hypot(points[act, None, 0] - slots[None, :, 0], points[act, None, 1] - slots[None, :, 1])
+        rows, cols = linear_sum_assignment(cost)
+        new = self.slots.copy()
+        new[act[rows]] = cols
+        if not np.array_equal(new, self.slots):
+            self.slots = new
+            self._stack = None
 
     def slot_points(self, t: float) -> FloatArray:
         """Each robot's slot (n, 2) at time ``t``: the barycenter target plus its formation offset
@@ -161,7 +196,7 @@ class MissionController:
         if self.shape is None or bary is None:
             return out
         task = next(k for k in self.stack() if k.name == bary.name)
-        target = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2]
+        target = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] - self.shift
         act = self.active
         out[act] = target + self.slot_offsets[self.slots[act]]
         return out
@@ -172,7 +207,7 @@ class MissionController:
         this phase's formation errors (steps, n) and measured positions (steps, n, 2) so far; the
         stack follows them."""
         guide = self.guide
-        if guide is None:
+        if guide is None or self.mission.controller.decentralized is not None:
             return
         if new_phase:
             guide.new_phase()
@@ -186,8 +221,13 @@ class MissionController:
             ref = guide.reference(i, points[i], around)
             if ref is not None:
                 refs[i] = ref
+        if self.escape is not None:
+            self.escape.exempt = frozenset(refs)
         if refs or before:
-            self._centre = points[self.active].mean(axis=0)
+            self._slots = slots
+            act = self.active
+            self.shift = (sum((ref - slots[i] for i, ref in refs.items()), np.zeros(2)) / len(act)
+                          if refs and len(act) else np.zeros(2))
             self.references = refs
             self._stack = None          # the formation follows this step's references
 
@@ -223,6 +263,11 @@ class MissionController:
 
     def _new_phase(self, t: float) -> None:
         self._phase_start, self._reached_since = t, None
+
+    @property
+    def phase_start(self) -> float:
+        """When the current phase began, s (−1 before the first step)."""
+        return self._phase_start
 
     def _holds(self, c: ConditionSpec, t: float, points: FloatArray) -> bool:
         if c.not_before is not None and t < c.not_before - 1e-9:
@@ -348,7 +393,8 @@ class MissionController:
         path = bary.spec.path() if bary is not None else None
         return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
                            self.mission.controller.compiled, self.escape,
-                           path.heading() if path is not None else None)
+                           path.heading() if path is not None else None,
+                           self.shift.copy() if self.references else None)
 
     def observe_poses(self, poses: FloatArray) -> None:
         """This step's measured poses (n, 3) of the whole team, for the tasks that read them."""

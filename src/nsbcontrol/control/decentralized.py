@@ -23,6 +23,12 @@ measured positions) or the explicit ``edges``. The discrete consensus is stable 
 ``T k_o (deg + 1) < 1``; the default gain takes half that bound for the largest possible degree.
 Each robot keeps its own trap escapes (the safe law's latches), so no state is shared between
 robots' controllers; the barrier's observation of the robots' motion is the same for all.
+
+Guidance (:mod:`~nsbcontrol.control.guidance.geodesic`) runs in each robot on what it knows: the
+map, its own measured point, its slot (the mission's target and offsets) and the formation error
+its own composition gives it. A robot that guides itself composes a stack whose barycenter target
+and offsets carry its own reference (as the centralized controller's do for all guided robots);
+the others learn where it went from their measurements and messages, as of any motion.
 """
 
 from __future__ import annotations
@@ -71,6 +77,13 @@ class DistributedObserver:
         self._central: list[Task] | None = None
         self.messages = {"sent": 0, "lost": 0, "delivered": 0}
         self._view = self.estimates.copy()
+        # each robot's own guide (sharing the grid and the ways, which the map alone decides), and
+        # its formation errors and points of this phase so far
+        guide = ctrl.guide
+        self._guides = [replace(guide, guided={}) for _ in range(n)] if guide is not None else None
+        self._formation = next((t.name for t in ctrl.mission.tasks if t.spec.formation() is not None), None)
+        self._history: list[list[tuple[float, FloatArray]]] = [[] for _ in range(n)]
+        self._phase = np.nan
 
     # -- the network ---------------------------------------------------------------------------------
     def neighbours(self, dist: FloatArray) -> list[NDArray[np.intp]]:
@@ -120,6 +133,54 @@ class DistributedObserver:
             self._stacks[i] = stack
         return stack
 
+    def _phase_slots(self, t: float) -> FloatArray | None:
+        """Every robot's slot (n, 2) at ``t``, for the robots' guides (None without guidance); a
+        new phase starts their histories and guides afresh."""
+        if self._guides is None:
+            return None
+        if self.ctrl.phase_start != self._phase:
+            self._phase = self.ctrl.phase_start
+            self._history = [[] for _ in range(self.ctrl.n)]
+            for g in self._guides:
+                g.new_phase()
+        return self.ctrl.slot_points(t)
+
+    def _guided_stack(self, i: int, p: FloatArray, slots: FloatArray, view: FloatArray) -> list[Task] | None:
+        """Robot i's stack while it guides itself (None when it does not): its reference in its
+        offsets and the barycenter target, as :meth:`MissionController.formation_offsets` does."""
+        if self._guides is None:
+            return None
+        ctrl, n = self.ctrl, self.ctrl.n
+        guide, hist = self._guides[i], self._history[i]
+        errors = np.full((len(hist), n), np.nan)
+        positions = np.zeros((len(hist), n, 2))
+        if hist:
+            errors[:, i] = [e for e, _ in hist]
+            positions[:, i] = [q for _, q in hist]
+        own = np.full((n, 2), np.nan)
+        own[i] = slots[i]
+        at = view.copy()
+        at[i] = p
+        known = slots[np.isfinite(slots).all(axis=1)]
+        around = np.vstack([at, known])
+        guide.update(errors, positions, own, at, around)
+        ref = guide.reference(i, p, around) if i in guide.guided else None
+        escape = self._escapes[i]
+        if escape is not None:
+            escape.exempt = frozenset() if ref is None else frozenset({i})
+        if ref is None:
+            return None
+        act = ctrl.active
+        offsets = ctrl.formation_offsets()
+        if offsets is None:
+            return None
+        delta = ref - slots[i]
+        shift = delta / len(act)
+        offsets = offsets - shift
+        offsets[int(np.searchsorted(act, i))] += delta
+        return ctrl.build_stack(replace(ctrl.context(), formation_offsets=offsets, barycenter_shift=shift,
+                                        escape=escape))
+
     def step(self, t: float, points: FloatArray) -> FloatArray:
         """Every working robot's own velocity (n, 2) at time ``t`` from the measured controlled
         ``points`` (n, 2): each uses its own point, the points it senses and its estimate."""
@@ -135,6 +196,7 @@ class DistributedObserver:
         R = self.spec.sensing_radius
         new = self.estimates.copy()
         views = self.estimates.copy()
+        slots = self._phase_slots(t)
         for i in act:
             est = self.estimates[i]
             innovation = np.zeros((n, 2))
@@ -147,9 +209,15 @@ class DistributedObserver:
             view[sensed[i]] = points[sensed[i]]
             views[i] = view
             seen = _outside_sensing(view, points[i], ~sensed[i], R)     # for control only
-            stack = self._stack(int(i))
+            stack = self._guided_stack(int(i), points[i], slots, seen) if slots is not None else None
+            if stack is None:
+                stack = self._stack(int(i))
             ctrl.feed(stack, act)
             r = compose(stack, seen[act], t, c.composition, ctrl.damping, ctrl.path)
+            if slots is not None and self._formation is not None:
+                k_i = int(np.searchsorted(act, i))
+                e = r.level(self._formation).sigma_tilde.reshape(-1, 2)[k_i]
+                self._history[i].append((float(np.hypot(e[0], e[1])), points[i].copy()))
             u_hat = np.zeros((n, 2))
             u_hat[act] = r.velocity
             u[i] = u_hat[i]

@@ -92,6 +92,8 @@ class ControlLoop:
             self.phase += 1
             self.phase_starts.append((t, "+".join(ev.kind for ev in due)))
             self._phase_step = j
+        if due or j == 0:
+            ctrl.assign_slots(t, points)
         if ctrl.guide is not None and self._formation is not None:
             rows = slice(self._phase_step, j)
             ctrl.guide_step(t, points, self.log.levels[self._formation].robot_error[rows],

@@ -81,6 +81,11 @@ class Barycenter(Task):
     @classmethod
     def from_spec(cls, spec: BarycenterSpec, ctx: TaskContext) -> Barycenter:
         target, rate = spec.reference()
+        shift = ctx.barycenter_shift
+        if shift is not None:
+            base = target
+            target = ((lambda t: np.asarray(base(t), dtype=np.float64) + shift) if callable(base)
+                      else np.asarray(base, dtype=np.float64) + shift)
         return cls(target, spec.gain, target_rate=rate, name=spec.name)
 
     def __init__(self, target: ArrayLike | Callable[[float], ArrayLike], gain: ArrayLike = 1.0,

@@ -47,7 +47,8 @@ class TaskContext:
     ``compiled`` selects the compiled kernels (the mission's ``controller.compiled``); ``escape``
     holds the trap escapes of the obstacle task (the default law), which outlive a rebuilt stack;
     ``path_heading`` is the direction and turn rate of the barycenter's moving target (None for a
-    fixed one), which a formation may face along.
+    fixed one), which a formation may face along; ``barycenter_shift`` (2,) m moves the target of
+    the task that places the barycenter while guidance leads robots off their slots (None: none).
     """
 
     n: int
@@ -57,6 +58,7 @@ class TaskContext:
     compiled: bool = True
     escape: Escape | None = None
     path_heading: Heading | None = None
+    barycenter_shift: FloatArray | None = None
 
 
 class Desired(NamedTuple):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -90,8 +90,16 @@ class RigidFormationSpec(TaskSpecBase):
                            "points where the target goes, its turn rate the feed-forward σ̇_f,d "
                            "(needs a barycenter trajectory or waypoints).")
 
+    assign: Literal["fixed", "optimal"] = Field(
+        "fixed", description="fixed: robot i takes slot i (formation events permute them); optimal: "
+                             "at the start of every phase the robots take the slots of least total "
+                             "straight distance (the Hungarian method), so no two straight ways cross.")
+
     def formation(self) -> ShapeSpec:
         return self.shape
+
+    def assignment(self) -> str:
+        return self.assign
 
     @model_validator(mode="after")
     def _one_orientation(self) -> RigidFormationSpec:
@@ -100,8 +108,19 @@ class RigidFormationSpec(TaskSpecBase):
         return self
 
     def check_mission(self, mission: Any, loc: Loc) -> None:
-        """A formation aligned with the path needs a moving barycenter target, from the start and
-        after every event that changes it."""
+        """Slots assigned by distance take no permutation, and a decentralized team has no one to
+        assign them; a formation aligned with the path needs a moving barycenter target, from the
+        start and after every event that changes it."""
+        if self.assign == "optimal":
+            for k, ev in enumerate(mission.events):
+                if ev.formation is not None and ev.formation.permute is not None:
+                    raise FieldIssue(("events", k, "formation", "permute"),
+                                     f"no permutation: tasks[{loc[1]}].{loc[2]}.assign is optimal, so "
+                                     "the robots take the nearest slots at every phase (set assign: "
+                                     "fixed to permute them)")
+            if mission.controller.decentralized is not None:
+                raise FieldIssue((*loc, "assign"), "fixed in a decentralized mission (no robot knows "
+                                 "every other's position to assign the slots)")
         if not self.align_with_path:
             return
         bary = next((t for t in mission.tasks if t.kind == "barycenter"), None)

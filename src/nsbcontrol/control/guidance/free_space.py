@@ -80,6 +80,15 @@ class FreeSpace:
     def clearance_at(self, p: ArrayLike) -> float:
         return float(self.clearance[self.cell(p)])
 
+    def clearances_at(self, points: ArrayLike) -> FloatArray:
+        """The clearance of the cells holding ``points`` (k, 2) (clipped to the grid), (k,)."""
+        q = (np.asarray(points, dtype=np.float64).reshape(-1, 2) - self.lo) / self.h
+        ny, nx = self.clearance.shape
+        rows = np.clip(np.rint(q[:, 1]), 0, ny - 1).astype(np.intp)
+        cols = np.clip(np.rint(q[:, 0]), 0, nx - 1).astype(np.intp)
+        out: FloatArray = self.clearance[rows, cols]
+        return out
+
     def nearest_free(self, p: ArrayLike, d: float) -> tuple[int, int] | None:
         """The cell nearest to ``p`` whose clearance is at least ``d`` (None if there is none)."""
         free = self.clearance >= d

@@ -1,21 +1,23 @@
-"""Geodesic references: a stalled robot's formation reference moved along the shortest free way to its slot.
+"""Geodesic references: a blocked robot's reference moved along the shortest free way to its slot.
 
-The NSB stack is left as it is; only its references change. A robot *stalls* when, over the last
-``window`` control periods of a phase, its formation error stayed above ``error`` and fell by less
-than ``progress`` while it stayed within ``motion`` of where the window began (the local minimum
-of section III-C: an obstacle's null space cancels the demand, or the escape slides along a wall
-that never ends). A stalled robot whose straight way to its slot is blocked (it comes closer than
-d to an obstacle) is guided: until its error falls below ``error`` or the phase ends, its reference
-is a point ``look_ahead`` metres ahead along the shortest way to its slot through free space
-(cells with clearance at least d + ``margin``); the formation task pulls it there, the obstacle
-task and the safe law keep it clear as before. A robot waiting for another, with a free way
-ahead, is left alone. The ways are
-shortest paths on the grid of :class:`~.free_space.FreeSpace` (``scipy.sparse.csgraph.dijkstra``
-from the slot), computed once per slot.
+The NSB stack is left as it is; only its references change. A robot is *guided* when its straight
+way to its slot comes closer than d to an obstacle and either (at the first step of a phase) the
+shortest free way is more than ``detour_ratio`` times longer, a detour on which a reactive law
+parks, or (later) it *stalls*: over the last ``window`` control periods of the phase its formation
+error stayed above ``error`` and fell by less than ``progress`` while it stayed within ``motion``
+of where the window began (the local minimum of section III-C: an obstacle's null space cancels
+the demand, or the escape slides along a wall that never ends). Until its straight way is clear
+or the phase ends, its reference is a point ``look_ahead`` metres ahead along the shortest way to
+its slot through free space (cells with clearance at least d + ``margin``); the formation and
+barycenter tasks lead it there (:meth:`~nsbcontrol.control.controller.MissionController.formation_offsets`),
+the obstacle task and the safe law keep it clear as before. A robot waiting for another, with a
+free way ahead, is left alone. The ways are shortest paths on the grid of
+:class:`~.free_space.FreeSpace` (``scipy.sparse.csgraph.dijkstra`` from the slot), computed once
+per slot.
 
-A robot that never stalls is never guided, so a run that does not stall is the run without
-guidance, to the bit; the batched engine relies on it (:func:`first_stall` finds, from a log,
-whether a robot stalled, and such a run goes on the stepped engine, where guidance decides).
+A run in which no robot is guided is the run without guidance, to the bit; the batched engine
+relies on it (:func:`first_guided` finds, from a log, whether the guide would have acted, and such
+a run goes on the stepped engine, where guidance decides).
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ from ...obstacles import Obstacle
 from .free_space import FreeSpace
 
 FloatArray = NDArray[np.float64]
+
+#: What a metre of way through a place narrower than the free space costs, in metres of free way.
+TIGHT = 1000.0
 
 
 @dataclass(frozen=True)
@@ -101,9 +106,13 @@ def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
     (the run is then the run without guidance). While nobody is guided the guide's decisions
     depend on these alone."""
     hits = stall_steps(errors, positions, phase, guide.rule)
-    for j in np.flatnonzero(hits.any(axis=1)).tolist():
+    firsts = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]]) if len(phase) else np.zeros(0, np.intp)
+    for j in sorted(set(np.flatnonzero(hits.any(axis=1)).tolist()) | set(firsts.tolist())):
         at = points(j)
-        if any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j]).tolist()):
+        if j in firsts:
+            if any(guide.starts(at[k], slots[j, k], at) for k in range(at.shape[0])):
+                return j
+        elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j]).tolist()):
             return j
     return None
 
@@ -118,13 +127,16 @@ class Guide:
     rule: StallRule = field(default_factory=StallRule)
     look_ahead: float = 0.25
     margin: float = 0.02
+    #: A phase starts guided for a robot whose shortest free way is this many times its straight one.
+    detour_ratio: float = 1.5
     #: Points (k, 2) the grid must cover besides the obstacles and the first step's robots and
     #: slots: every phase's slots and the start region.
     extent: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     #: Robots guided now (robot index in the team -> its slot when it stalled).
     guided: dict[int, tuple[float, float]] = field(default_factory=dict)
     _space: FreeSpace | None = field(default=None, repr=False)
-    _ways: dict[tuple[int, int], NDArray[np.int32]] = field(default_factory=dict, repr=False)
+    _ways: dict[tuple[int, int], tuple[NDArray[np.int32], FloatArray]] = field(default_factory=dict,
+                                                                               repr=False)
 
     def space(self, around: FloatArray) -> FreeSpace:
         """The grid of the environment (made once): around :attr:`extent` where it is given, so that
@@ -143,21 +155,33 @@ class Guide:
 
     def update(self, errors: FloatArray, positions: FloatArray, slots: FloatArray, points: FloatArray,
                around: FloatArray) -> None:
-        """Start guiding the robots that stall with their straight way blocked (``errors``
-        (steps, n) and ``positions`` (steps, n, 2): this phase's formation errors and positions so
-        far; ``slots`` (n, 2): their slots, nan without one; ``points`` (n, 2) where they are now)
-        and stop guiding those that reached theirs (error below the rule's)."""
-        now = errors[-1] if len(errors) else np.full(len(slots), np.nan)
+        """Start guiding the robots that need it (``errors`` (steps, n) and ``positions``
+        (steps, n, 2): this phase's formation errors and positions so far, none at its first
+        step; ``slots`` (n, 2): their slots, nan without one; ``points`` (n, 2) where they are
+        now): at a phase's first step those whose straight way is blocked by a long detour
+        (:meth:`starts`), later those that stall with it blocked; and stop guiding those whose
+        straight way is clear."""
         for i in list(self.guided):
-            if not now[i] > self.rule.error:
+            if not self.blocked(points[i], np.asarray(self.guided[i]), around):
                 del self.guided[i]
-        for k in np.flatnonzero(stalled(errors, positions, self.rule)).tolist():
-            if k not in self.guided and self.takes(points[k], slots[k], around):
+        if not len(errors):
+            found = [k for k in range(len(slots)) if self.starts(points[k], slots[k], around)]
+        else:
+            found = [k for k in np.flatnonzero(stalled(errors, positions, self.rule)).tolist()
+                     if self.takes(points[k], slots[k], around)]
+        for k in found:
+            if k not in self.guided:
                 self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
+
+    def starts(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
+        """Whether a robot at ``p`` is guided to ``slot`` from the start of a phase: its straight
+        way is blocked and the shortest free way is more than :attr:`detour_ratio` times longer
+        (a long detour, where a reactive law parks; round a small obstacle it finds its way)."""
+        return self.takes(p, slot, around) and self.detour(p, slot, around) > self.detour_ratio
 
     def takes(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a stalled robot at ``p`` is guided to ``slot``: it has one, and its straight way
-        there is blocked."""
+        there is blocked (nor is it there already)."""
         return bool(np.isfinite(slot).all()) and self.blocked(p, slot, around)
 
     def blocked(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
@@ -165,8 +189,30 @@ class Guide:
         space = self.space(around)
         steps = max(2, int(np.ceil(np.hypot(*(slot - p)) / space.h)) + 1)
         way = p + np.linspace(0.0, 1.0, steps)[:, None] * (slot - p)
-        clear = [space.clearance_at(q) for q in way]
-        return bool(min(clear) < self.d)
+        return bool(space.clearances_at(way).min() < self.d)
+
+    def detour(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> float:
+        """How many times longer than the straight way from ``p`` to ``slot`` the shortest free way
+        is (inf when none leads there, 1 at the slot; a way that must first leave a place
+        narrower than the free space counts that part :data:`TIGHT` times)."""
+        space = self.space(around)
+        _, dist = self._way(space, space.cell(slot))
+        here = self._here(space, p)
+        if here is None:
+            return float(np.inf)
+        nx = space.clearance.shape[1]
+        straight = float(np.hypot(*(np.asarray(slot) - p)))
+        way = float(dist[here[0] * nx + here[1]]) + float(np.hypot(*(np.asarray(space.point(here)) - p)))
+        return way / straight if straight > space.h else 1.0
+
+    @staticmethod
+    def _here(space: FreeSpace, p: FloatArray) -> tuple[int, int] | None:
+        """The cell the way from ``p`` starts at: its own, or the nearest one clear of the
+        obstacles by more than a cell (so that no way steps across a thin wall)."""
+        here = space.cell(p)
+        if space.clearance[here] > space.h:
+            return here
+        return space.nearest_free(p, np.nextafter(space.h, np.inf))
 
     def new_phase(self) -> None:
         """A new phase has new slots: nobody is guided until they stall again."""
@@ -179,8 +225,8 @@ class Guide:
         if slot is None:
             return None
         space = self.space(around)
-        parent = self._way(space, space.cell(slot))
-        here = space.nearest_free(p, self.d + self.margin)
+        parent, _ = self._way(space, space.cell(slot))
+        here = self._here(space, p)
         if here is None:
             return None
         nx = space.clearance.shape[1]
@@ -200,27 +246,38 @@ class Guide:
             return np.asarray(slot, dtype=np.float64)
         return prev
 
-    def _way(self, space: FreeSpace, slot: tuple[int, int]) -> NDArray[np.int32]:
-        """Each free cell's next cell on its shortest way to ``slot`` (−9999 off the free space)."""
+    def _way(self, space: FreeSpace, slot: tuple[int, int]) -> tuple[NDArray[np.int32], FloatArray]:
+        """Each cell's next cell on its shortest way to ``slot`` (−9999 where none leads there)
+        and the length of that way, m (inf where none).
+
+        The way runs through the free space (clearance at least d + margin); it may start in a
+        narrower place (a robot pressed into a pocket between obstacles, or within d of a wall),
+        through which a metre costs :data:`TIGHT` metres, so the way leaves it by its shortest way
+        out and never goes through it when the free space goes round. Cells within a cell's side
+        of an obstacle are left out, so a way never steps across a thin wall (a step between two
+        cells on either side of a segment passes within a cell of it)."""
         found = self._ways.get(slot)
         if found is not None:
             return found
         ny, nx = space.clearance.shape
-        free = (space.clearance >= self.d + self.margin).ravel()
-        free[slot[0] * nx + slot[1]] = True            # the slot itself, even near a wall
+        clear = space.clearance.ravel()
+        passable = clear > space.h
+        passable[slot[0] * nx + slot[1]] = True            # the slot itself, even near a wall
+        cost = np.where(clear >= self.d + self.margin, 1.0, TIGHT)
         idx = np.arange(ny * nx).reshape(ny, nx)
         rows, cols, wts = [], [], []
         for da, db in ((0, 1), (1, 0), (1, 1), (1, -1)):     # each neighbour pair once
             c0, c1 = max(0, -db), nx - max(0, db)
             a = idx[:ny - da, c0:c1].ravel()
             b = idx[da:, c0 + db:c1 + db].ravel()
-            keep = free[a] & free[b]
-            rows.append(a[keep])
-            cols.append(b[keep])
-            wts.append(np.full(int(keep.sum()), np.hypot(da, db) * space.h))
+            keep = passable[a] & passable[b]
+            a, b = a[keep], b[keep]
+            rows.append(a)
+            cols.append(b)
+            wts.append(np.hypot(da, db) * space.h * np.maximum(cost[a], cost[b]))
         graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
                            shape=(ny * nx, ny * nx)).tocsr()
-        _, pred = dijkstra(graph, directed=False, indices=slot[0] * nx + slot[1], return_predecessors=True)
+        dist, pred = dijkstra(graph, directed=False, indices=slot[0] * nx + slot[1], return_predecessors=True)
         parent: NDArray[np.int32] = np.asarray(pred, dtype=np.int32)
-        self._ways[slot] = parent
-        return parent
+        self._ways[slot] = (parent, np.asarray(dist, dtype=np.float64))
+        return self._ways[slot]

@@ -62,9 +62,13 @@ BLOCKED_AT = np.linspace(0.05, 1.0, 12)
 @dataclass
 class Escape:
     """The latched escapes of a team: robot → (source 0/1, index in the team or obstacle list, s,
-    corner 0/1)."""
+    corner 0/1); ``exempt``: robots whose demand follows a free way round the environment's
+    obstacles already (guidance leads them, :mod:`~nsbcontrol.control.guidance.geodesic`): they
+    escape no environment obstacle, as an escape latched along one could turn them back against
+    that way, but still turn round other robots."""
 
     latched: dict[int, tuple[int, int, int, int]] = field(default_factory=dict)
+    exempt: frozenset[int] = frozenset()
 
     def apply(self, w: FloatArray, vehicle: IntArray, source: IntArray, index: IntArray,
               order: IntArray, distance: FloatArray, normal: FloatArray, p: FloatArray, ids: IntArray,
@@ -77,9 +81,13 @@ class Escape:
         """
         out = w.copy()
         seen: set[int] = set()
+        for robot in [r for r in self.exempt & self.latched.keys() if self.latched[r][0] == 0]:
+            del self.latched[robot]
         for k in self._worth_a_look(w, vehicle, source, distance, normal, ids, d):
             i = int(vehicle[k])
             robot = int(ids[i])
+            if source[k] == 0 and robot in self.exempt:
+                continue
             key = (int(source[k]), int(ids[index[k]]) if source[k] == 1 else int(index[k]))
             latch = self.latched.get(robot)
             if latch is not None and latch[:2] != key:

@@ -120,6 +120,8 @@ def _plan(mission: Mission) -> _Plan:
     ctrl = MissionController(mission, model)
     if ctrl.scheme is not None:
         raise NotBatchable(f"the batch runs the NSB law, not the {c.scheme!r} scheme")
+    if ctrl.assign != "fixed":
+        raise NotBatchable("the batch runs fixed slots (slots assigned by distance need positions)")
     dt, per_control, _, _, total = _timing(mission)
     steps = -(-total // per_control)
     p0 = np.zeros((n, 2))       # a team of the size: the fold ops read no positions

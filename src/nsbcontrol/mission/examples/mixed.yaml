@@ -1,10 +1,10 @@
-# The paper's team, gains, line formation and inversion; instead of its segment, a wall across the
-# arena (the arena task closes its ends) with one 0.4 m gap whose place is drawn per seed.
-# `nsb study wall_gap.yaml --seeds 0:200 --set controller.guidance=geodesic,none` compares guidance.
-name: wall_gap
-description: The paper's team behind a wall across the arena with one 0.4 m gap, drawn per seed.
+# A mixture of families: an L-shaped pocket on the way, opening towards the robots, and three
+# small discs beside it, all drawn per seed; the paper's team, gains, line formation and inversion.
+# Seeds that put a disc within d of a slot, or cut a slot off, are infeasible and counted apart.
+name: mixed
+description: The paper's team past an L-shaped pocket and three discs, drawn per seed.
 duration: 100.0
-seed: 7
+seed: 1
 timing: {physics_step: 0.005, measurement_period: 0.06, control_period: 0.2}
 robots:
   model: khepera2
@@ -19,17 +19,22 @@ robots:
 sensing:
   noise: {kind: uniform, position: 0.005, heading_deg: 1.0}
 layout:
-- wall_gap:
+- pocket:
+    shape: L
+    center:
+    - [0.5, 1.1]
+    - [0.8, 0.95]
+    width: 0.6
+    depth: 0.4
+    facing_deg: [-120.0, -60.0]
+- discs:
     region:
-    - [-0.4, -0.2]
-    - [2.0, 2.4]
-    y: 1.05
-    width: 0.4
-    at: [0.2, 0.8]
+    - [-0.3, 0.8]
+    - [1.9, 1.15]
+    count: 3
+    radius: [0.03, 0.05]
+    gap: 0.33
 tasks:
-- arena:
-    min: [-0.4, -0.2]
-    max: [2.0, 2.4]
 - obstacle_avoidance: {safety_distance: 0.16, gain: 0.5, avoid_robots: true}
 - barycenter:
     target: [0.8, 1.5]
