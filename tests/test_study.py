@@ -193,7 +193,9 @@ def test_a_killed_study_resumes_without_redoing_runs(serial, mission_file: Path,
 
 
 @pytest.mark.parametrize(("option", "expected"), [
-    ("tasks.7.obstacle_avoidance.gain=1", r"--set tasks.7.obstacle_avoidance.gain: no item 7"),
+    ("tasks.7.obstacle_avoidance.gain=1", r"--set tasks.7.obstacle_avoidance.gain: no item 7 at tasks "
+                                          r"\(the list has 3, numbered 0 to 2\)"),
+    ("tasks.-1.gain=2", r"--set tasks.-1.gain: no item -1 at tasks \(the list has 3, numbered 0 to 2\)"),
     ("timing.control_period=-1", r"timing.control_period: Input should be greater than 0"),
     ("tasks.0.obstacle_avoidance.activation=sideways", r"activation: Input should be 'advancing' or 'distance'"),
     ("timng.control_period=0.06", r"unknown key 'timng'; did you mean 'timing'"),
@@ -208,6 +210,11 @@ def test_set_errors_exit_2_with_one_line(option: str, expected: str,
                                 "--quiet", *(["0:2"] if command == "study" else []))
         lines = [ln for ln in err.splitlines() if ln.strip()]
         assert code == 2 and len(lines) == 1 and re.search(expected, lines[0]), (command, err)
+
+
+def test_one_path_set_twice_is_refused_naming_it(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = nsb_here(capsys, "study", "paper", "--set", "seed=1", "--set", "seed=2", "--seeds", "0:2")
+    assert code == 2 and "--set seed: given twice" in err and "Traceback" not in err
 
 
 def test_wilson_interval_closed_form() -> None:

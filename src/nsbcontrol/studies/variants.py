@@ -56,8 +56,8 @@ def apply(data: dict[str, Any], setting_values: list[tuple[Setting, Any]]) -> di
             node = _step(node, key, setting.path, keys[:depth + 1])
         last = keys[-1]
         if isinstance(node, list):
-            if not isinstance(last, int) or not -len(node) <= last < len(node):
-                raise MissionError(f"no item {last} (the list has {len(node)})", f"--set {setting.path}")
+            if not isinstance(last, int) or not 0 <= last < len(node):
+                raise MissionError(f"no item {last} ({_items(len(node))})", f"--set {setting.path}")
             node[last] = value
         elif isinstance(node, dict):
             node[str(last)] = value
@@ -67,11 +67,16 @@ def apply(data: dict[str, Any], setting_values: list[tuple[Setting, Any]]) -> di
     return out
 
 
+def _items(n: int) -> str:
+    """How a list's items are numbered, for a message."""
+    return "the list is empty" if n == 0 else f"the list has {n}, numbered 0 to {n - 1}"
+
+
 def _step(node: Any, key: str | int, path: str, where: list[str | int]) -> Any:
     if isinstance(node, list):
-        if not isinstance(key, int) or not -len(node) <= key < len(node):
+        if not isinstance(key, int) or not 0 <= key < len(node):
             raise MissionError(f"no item {key} at {'.'.join(map(str, where[:-1])) or 'the top'} "
-                               f"(the list has {len(node)})", f"--set {path}")
+                               f"({_items(len(node))})", f"--set {path}")
         return node[key]
     if isinstance(node, dict):
         if str(key) not in node:
@@ -103,6 +108,12 @@ class Variant:
 def variants(base: Mission, settings: list[Setting]) -> list[Variant]:
     """The Cartesian product of ``settings`` on ``base``, each validated (first problem raised,
     naming the option and the field)."""
+    seen: set[str] = set()
+    for s in settings:
+        if s.path in seen:
+            raise MissionError("given twice: give all its values in one --set PATH=V1,V2,…",
+                               f"--set {s.path}")
+        seen.add(s.path)
     data = base.model_dump(mode="json", exclude_none=True)
     out = []
     for k, combo in enumerate(itertools.product(*(s.values for s in settings))):
