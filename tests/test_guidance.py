@@ -429,3 +429,38 @@ def test_each_robot_of_a_decentralized_team_guides_itself_through_the_wall_gap()
     assert guided.summary.judge(mission)[0] and guided.summary.contacts.count == 0
     mission, alone = runs["none"]
     assert not alone.summary.judge(mission)[0]
+
+
+def test_a_robot_in_the_way_of_a_stalled_guided_robot_makes_way_until_it_has_passed() -> None:
+    from nsbcontrol.obstacles import ObstacleField
+
+    guide = _gap_guide()                    # a wall at y = 1 with a gap from x = 0.6 to 1.0
+    slot = np.array([0.2, 1.6])
+    points = np.array([[0.8, 0.55], [0.8, 1.02]])         # robot 1 stands in the gap
+    slots = np.array([slot, [np.nan, np.nan]])
+    around = np.vstack([points, slot])
+    guide.guided[0] = (0.2, 1.6)
+    window = guide.rule.window
+    stuck = np.column_stack([np.full(window, 0.3), np.zeros(window)])     # robot 0 stalls
+    still = np.zeros((window, 2, 2))
+    guide.update(stuck, still, slots, points, around)
+    assert set(guide.yielding) == {1} and guide.yielding[1].to == 0
+    aside = np.asarray(guide.yielding[1].point)
+    way = guide._ahead(0, points[0], around)
+    assert np.hypot(*(way - aside).T).min() >= 2 * 0.16
+    walls = ObstacleField(list(guide.obstacles)).distances(aside[None, :]).min()
+    assert walls >= 0.16 + 0.02 - guide.space(around).h         # free, to the grid's cell
+    # robot 0 still short of where robot 1 stood: it keeps making way; through the gap (robot 0
+    # let go, its way clear), no longer
+    moving = np.column_stack([np.linspace(0.5, 0.3, window), np.zeros(window)])
+    guide.update(moving, still, slots, np.array([[0.8, 0.8], aside]), around)
+    assert 1 in guide.yielding
+    guide.update(moving, still, slots, np.array([[0.75, 1.3], aside]), around)
+    assert not guide.yielding
+    # nor for longer than yield_steps, if robot 0 never gets there
+    guide.guided[0] = (0.2, 1.6)
+    guide.update(stuck, still, slots, points, around)
+    assert 1 in guide.yielding
+    later = np.vstack([stuck] * (1 + guide.yield_steps // window + 1))
+    guide.update(later, np.zeros((len(later), 2, 2)), slots, np.array([[0.8, 0.55], aside]), around)
+    assert guide.yielding.get(1) is None or guide.yielding[1].until > len(stuck) + guide.yield_steps

@@ -218,9 +218,12 @@ class MissionController:
         guide.update(errors, positions, slots, points, around)
         refs: dict[int, FloatArray] = {}
         for i in guide.guided:
-            ref = guide.reference(i, points[i], around)
+            ref = guide.reference(i, points[i], around) if i not in guide.yielding else None
             if ref is not None:
                 refs[i] = ref
+        for i, y in guide.yielding.items():
+            if np.isfinite(slots[i]).all():
+                refs[i] = np.asarray(y.point)
         if self.escape is not None:
             self.escape.exempt = frozenset(refs)
         if refs or before:

@@ -11,7 +11,8 @@ or the phase ends, its reference is a point ``look_ahead`` metres ahead along th
 its slot through free space (cells with clearance at least d + ``margin``); the formation and
 barycenter tasks lead it there (:meth:`~nsbcontrol.control.controller.MissionController.formation_offsets`),
 the obstacle task and the safe law keep it clear as before. A robot waiting for another, with a
-free way ahead, is left alone. The ways are shortest paths on the grid of
+free way ahead, is left alone; a guided robot that stalls again has a robot in its way, which
+makes way (:class:`Yield`). The ways are shortest paths on the grid of
 :class:`~.free_space.FreeSpace` (``scipy.sparse.csgraph.dijkstra`` from the slot), computed once
 per slot.
 
@@ -117,6 +118,18 @@ def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
     return None
 
 
+@dataclass(frozen=True)
+class Yield:
+    """A robot making way for a guided one: it holds ``point`` (m), off the way of robot ``to``,
+    which it blocked at ``at`` (m), until that robot has passed, is let go, or the phase's step
+    ``until``."""
+
+    point: tuple[float, float]
+    to: int
+    at: tuple[float, float]
+    until: int
+
+
 @dataclass
 class Guide:
     """The geodesic references of a team in an environment, and which robots they guide now."""
@@ -132,8 +145,12 @@ class Guide:
     #: Points (k, 2) the grid must cover besides the obstacles and the first step's robots and
     #: slots: every phase's slots and the start region.
     extent: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: How long a robot makes way for a guided one at most, control periods.
+    yield_steps: int = 60
     #: Robots guided now (robot index in the team -> its slot when it stalled).
     guided: dict[int, tuple[float, float]] = field(default_factory=dict)
+    #: Robots making way for a guided one now (robot index in the team -> its yield).
+    yielding: dict[int, Yield] = field(default_factory=dict)
     _space: FreeSpace | None = field(default=None, repr=False)
     _ways: dict[tuple[int, int], tuple[NDArray[np.int32], FloatArray]] = field(default_factory=dict,
                                                                                repr=False)
@@ -160,7 +177,8 @@ class Guide:
         step; ``slots`` (n, 2): their slots, nan without one; ``points`` (n, 2) where they are
         now): at a phase's first step those whose straight way is blocked by a long detour
         (:meth:`starts`), later those that stall with it blocked; and stop guiding those whose
-        straight way is clear."""
+        straight way is clear. A guided robot that stalls again has a robot in its way: that one
+        makes way (:meth:`_make_way`)."""
         for i in list(self.guided):
             if not self.blocked(points[i], np.asarray(self.guided[i]), around):
                 del self.guided[i]
@@ -172,6 +190,85 @@ class Guide:
         for k in found:
             if k not in self.guided:
                 self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
+        self._make_way(errors, positions, points, around)
+
+    def _make_way(self, errors: FloatArray, positions: FloatArray, points: FloatArray,
+                  around: FloatArray) -> None:
+        """Robot–robot deadlocks: a guided robot that stalls with a robot within 2d of its way
+        ahead has it step aside, 2d + margin off the way into free space, until it has passed
+        (its way to its slot is shorter than from where the other stood, by d), it is let go, or
+        :attr:`yield_steps` have gone. Of two guided robots in each other's way, the one farther
+        from its slot makes way."""
+        step = len(errors)
+        for k, y in list(self.yielding.items()):
+            if y.to not in self.guided or step >= y.until or self._passed(y, points[y.to], around):
+                del self.yielding[k]
+        if not step:
+            return
+        stuck = stalled(errors, positions, self.rule)
+        for g in [g for g in self.guided if stuck[g] and g not in self.yielding]:
+            ahead = self._ahead(g, points[g], around)
+            if len(ahead) < 2:
+                continue
+            for k in range(len(points)):
+                if k == g or k in self.yielding or not np.isfinite(points[k]).all():
+                    continue
+                gap = np.hypot(ahead[:, 0] - points[k, 0], ahead[:, 1] - points[k, 1])
+                j = int(np.argmin(gap))
+                if gap[j] >= 2 * self.d:
+                    continue
+                if k in self.guided and self._left(k, points[k], around) < self._left(g, points[g], around):
+                    continue        # k is nearer its slot: it goes first, g makes way when k stalls
+                aside = self._aside(ahead, j, points[k], around)
+                if aside is not None:
+                    self.yielding[k] = Yield(aside, g, (float(points[k, 0]), float(points[k, 1])),
+                                             step + self.yield_steps)
+
+    def _left(self, i: int, p: FloatArray, around: FloatArray) -> float:
+        """The length of robot i's way to its slot from ``p``, m (of the guided robots)."""
+        space = self.space(around)
+        _, dist = self._way(space, space.cell(self.guided[i]))
+        here = self._here(space, p)
+        return float(np.inf) if here is None else float(dist[here[0] * space.clearance.shape[1] + here[1]])
+
+    def _passed(self, y: Yield, p: FloatArray, around: FloatArray) -> bool:
+        """Whether the robot ``y`` makes way for, at ``p``, has passed where the yielding one stood."""
+        space = self.space(around)
+        _, dist = self._way(space, space.cell(self.guided[y.to]))
+        nx = space.clearance.shape[1]
+        here, there = self._here(space, p), self._here(space, np.asarray(y.at))
+        if here is None or there is None:
+            return True
+        return bool(dist[here[0] * nx + here[1]] < dist[there[0] * nx + there[1]] - self.d)
+
+    def _ahead(self, i: int, p: FloatArray, around: FloatArray) -> FloatArray:
+        """The points (m, 2) of guided robot i's way from ``p``, over look_ahead + 4d."""
+        space = self.space(around)
+        slot = self.guided[i]
+        parent, _ = self._way(space, space.cell(slot))
+        here = self._here(space, p)
+        if here is None:
+            return np.zeros((0, 2))
+        return np.asarray(self._walk(space, parent, here, slot, self.look_ahead + 4 * self.d))
+
+    def _aside(self, ahead: FloatArray, j: int, p: FloatArray,
+               around: FloatArray) -> tuple[float, float] | None:
+        """A free point at least 2d off the way ``ahead``, 2d + margin (or up to 1.6 times that)
+        across it from its point j, on the side of ``p`` first, or else from a point farther along
+        it (in a gap: out of it, then aside); None when there is none."""
+        space = self.space(around)
+        for at in range(j, len(ahead)):
+            t = ahead[min(at + 1, len(ahead) - 1)] - ahead[max(at - 1, 0)]
+            t = t / max(float(np.hypot(t[0], t[1])), 1e-12)
+            normal = np.array([-t[1], t[0]])
+            first = 1.0 if float(normal @ (p - ahead[at])) >= 0.0 else -1.0
+            for side in (first, -first):
+                for reach in (1.0, 1.3, 1.6):          # farther where the way bends towards it
+                    q = ahead[at] + side * normal * reach * (2 * self.d + self.margin)
+                    off = np.hypot(ahead[:, 0] - q[0], ahead[:, 1] - q[1]).min()
+                    if space.clearance_at(q) >= self.d + self.margin and off >= 2 * self.d:
+                        return (float(q[0]), float(q[1]))
+        return None
 
     def starts(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a robot at ``p`` is guided to ``slot`` from the start of a phase: its straight
@@ -217,6 +314,7 @@ class Guide:
     def new_phase(self) -> None:
         """A new phase has new slots: nobody is guided until they stall again."""
         self.guided.clear()
+        self.yielding.clear()
 
     def reference(self, i: int, p: FloatArray, around: FloatArray) -> FloatArray | None:
         """Robot i's reference at ``p`` (2,): ``look_ahead`` along its way to its slot (the slot
@@ -229,22 +327,33 @@ class Guide:
         here = self._here(space, p)
         if here is None:
             return None
+        ahead = self._walk(space, parent, here, slot, self.look_ahead)
+        if not ahead:
+            return None                  # no free way from here
+        if np.allclose(ahead[-1], space.point(space.cell(slot))):
+            return np.asarray(slot, dtype=np.float64)
+        return np.asarray(ahead[-1])
+
+    @staticmethod
+    def _walk(space: FreeSpace, parent: NDArray[np.int32], here: tuple[int, int], slot: tuple[float, float],
+              length: float) -> list[tuple[float, float]]:
+        """The cells' points along the way from cell ``here`` towards ``slot``, over ``length`` m
+        (to the slot's cell when nearer); empty when no way leads there."""
         nx = space.clearance.shape[1]
         k = here[0] * nx + here[1]
-        if parent[k] < 0 and k != space.cell(slot)[0] * nx + space.cell(slot)[1]:
-            return None                  # no free way from here
-        walked, prev = 0.0, np.asarray(space.point((k // nx, k % nx)))
         goal = space.cell(slot)[0] * nx + space.cell(slot)[1]
-        while k != goal and walked < self.look_ahead:
+        if parent[k] < 0 and k != goal:
+            return []
+        out = [space.point((k // nx, k % nx))]
+        walked = 0.0
+        while k != goal and walked < length:
             k = int(parent[k])
             if k < 0:
                 break
-            q = np.asarray(space.point((k // nx, k % nx)))
-            walked += float(np.hypot(*(q - prev)))
-            prev = q
-        if k == goal:
-            return np.asarray(slot, dtype=np.float64)
-        return prev
+            q = space.point((k // nx, k % nx))
+            walked += float(np.hypot(q[0] - out[-1][0], q[1] - out[-1][1]))
+            out.append(q)
+        return out
 
     def _way(self, space: FreeSpace, slot: tuple[int, int]) -> tuple[NDArray[np.int32], FloatArray]:
         """Each cell's next cell on its shortest way to ``slot`` (−9999 where none leads there)
