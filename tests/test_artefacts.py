@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -107,6 +108,37 @@ def test_summary_file_round_trip_and_version(short_run, tmp_path: Path) -> None:
     del data["schema_version"], data["contacts"]
     with pytest.raises(NSBError, match="contacts"):
         RunSummary.from_dict(data)
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "other_schema", "other_team"])
+def test_a_damaged_or_foreign_log_is_named_in_one_line(short_run, tmp_path: Path, damage: str,  # type: ignore[no-untyped-def]
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    import pyarrow.parquet as pq
+
+    from .test_missions import nsb_here
+
+    folder = write_run(short_run, tmp_path / "run")
+    log = folder / "log.parquet"
+    table = pq.read_table(log)
+    if damage == "empty":
+        log.write_bytes(b"")
+    elif damage == "truncated":
+        log.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    elif damage == "other_schema":
+        meta = {**table.schema.metadata, b"nsbcontrol.log_schema": b"1"}
+        pq.write_table(table.replace_schema_metadata(meta), log)
+    else:
+        pq.write_table(table.slice(0, table.num_rows - 1), log)       # a row short of 5 robots a step
+    expected = {"empty": "damaged, not a Parquet log (empty)",
+                "truncated": "damaged, not a Parquet log (cut short or overwritten)",
+                "other_schema": "log schema version '1'; this nsbcontrol reads version",
+                "other_team": "not the log of 5 robots"}[damage]
+    with pytest.raises(NSBError, match=re.escape(expected)):
+        RunData.load(folder)
+    for command in (["report", str(folder)], ["compare", str(folder), str(folder)]):
+        code, _, err = nsb_here(capsys, *command)
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 2 and len(lines) == 1 and expected in lines[0] and str(log) in lines[0], err
 
 
 def test_summary_as_plain_data_is_dataclasses_asdict() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -156,3 +158,47 @@ def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
     before, took, after = float(out[0]), out[1] == "True", float(out[2])
     assert took and before > 100, before        # ~850 here: ~3.4 MB faulted in a call
     assert after < 0.02 * before, (before, after)
+
+
+def _api_misuse() -> dict[str, tuple[Any, str]]:
+    from nsbcontrol import formations, simulate
+    from nsbcontrol.mission import load_example, load_mission, loads_mission
+    from nsbcontrol.studies import study
+    from nsbcontrol.tasks import Barycenter
+
+    m = load_example("paper")
+    return {
+        "load_mission(42)": (lambda: load_mission(42), "expected the path of a mission file, got int"),
+        "loads_mission(bytes)": (lambda: loads_mission(b"duration: 1"), "expected the YAML text"),
+        "simulate('x')": (lambda: simulate("x"), "mission: expected a Mission"),
+        "simulate(None)": (lambda: simulate(None), "mission: expected a Mission"),
+        "simulate(rng=5)": (lambda: simulate(m, rng=5), "rng: expected a numpy.random.Generator"),
+        "study(seeds='10:5')": (lambda: study(m, "10:5", workers=0), "seeds: expected a list or range"),
+        "study(seeds=[])": (lambda: study(m, [], workers=0), "seeds: no seeds"),
+        "study(seeds=[-1])": (lambda: study(m, [-1], workers=0), r"seeds: expected whole numbers ≥ 0, got -1"),
+        "study(seeds=[3, 3])": (lambda: study(m, [3, 3], workers=0), "1 repeated"),
+        "study('paper')": (lambda: study("paper", [0], workers=0), "study: expected a Mission"),
+        "line(10**12)": (lambda: formations.line(10**12, 0.3), "n: expected an integer number of robots from 1"),
+        "Barycenter(gain=[1, 2, 3])": (lambda: Barycenter([0, 0], gain=[1, 2, 3]),
+                                       r"Barycenter.gain: expected a scalar or 2 entries"),
+        "compose(complex)": (lambda: compose([Barycenter([0, 0])], np.zeros((2, 2)) + 1j),
+                             "positions: expected an array of real numbers"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_api_misuse()))
+def test_api_misuse_raises_the_projects_error_naming_the_argument(case: str) -> None:
+    from nsbcontrol.errors import NSBError
+
+    call, message = _api_misuse()[case]
+    with pytest.raises(NSBError, match=message):
+        call()
+
+
+def test_study_seeds_beyond_the_limit_are_refused_before_anything_is_made() -> None:
+    from nsbcontrol.errors import NSBError
+    from nsbcontrol.studies import MAX_SEEDS, parse_seeds
+
+    with pytest.raises(NSBError, match=rf"--seeds 0:1000000000000: 1000000000000 seeds; a study runs at most {MAX_SEEDS}"):
+        parse_seeds("0:1000000000000")
+    assert parse_seeds("3:6") == [3, 4, 5]

@@ -248,8 +248,8 @@ def test_malformed_datagrams_are_counted_and_dropped() -> None:
 
 def test_frozen_absurd_and_jumping_poses_are_refused() -> None:
     """A vision system that re-sends its last frame (same pose, same stamp) does not keep a pose
-    young; a pose outside the arena, a jump faster than the robot, a stamp going back are rejected
-    and counted; a sender whose frames come late ages by its stamps."""
+    young; a pose outside the arena, a jump faster than the robot, a stamp going back or far ahead
+    are rejected and counted; a sender whose frames come late ages by its stamps."""
     src = UdpPoseSource(2, arena=((-1.0, -1.0), (2.0, 2.0)), max_speed=0.2)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -279,6 +279,13 @@ def test_frozen_absurd_and_jumping_poses_are_refused() -> None:
         assert src.wait_for(lambda s: s.datagrams == 11, timeout=10)
         now = time.monotonic()
         assert src.latest().age[1] >= now - first - 0.002
+        # a frame stamped far in the future (a sender's clock jumped): rejected, so it neither
+        # takes robot 0's place nor ages robot 1's pose by 1.8e9 s
+        sock.sendto(encode({0: (0.53, 0.5, 0.0, t0 + 1.8e9)}), src.address)
+        assert src.wait_for(lambda s: s.datagrams == 12, timeout=10)
+        assert src.report()["rejected: stamped in the future"] == 1
+        sample = src.latest()
+        assert sample.poses[0, 0] == 0.52 and np.all(sample.age < 60)
     finally:
         sock.close()
         src.close()
@@ -701,6 +708,27 @@ def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:
     t = np.unique(table.column("t").to_numpy())
     np.testing.assert_allclose(np.diff(t), 0.2, atol=1e-9)       # contiguous steps from t = 0
     assert t[0] == 0.0 and table.num_rows == 5 * len(t)
+    # no summary: `nsb report` rebuilds it from the log, cut at its last step, every robot
+    # possibly moving (nobody confirmed they stopped), and draws the report
+    folder = tmp_path / "run"
+    assert not (folder / "summary.json").exists()
+    out = subprocess.run([sys.executable, "-m", "nsbcontrol", "report", str(folder)], capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.returncode == 0, out.stderr
+    assert f"warning: {folder}: no summary.json (the live run was killed); rebuilt from its log, cut at " \
+           f"t = {t[-1]:g} s" in " ".join(out.stderr.split())
+    from nsbcontrol.run.summary import RunSummary
+
+    summary = RunSummary.load(folder / "summary.json")
+    assert summary.live and summary.halted.startswith(f"cut at t = {t[-1]:g} s")
+    assert summary.may_be_moving == [0, 1, 2, 3, 4] and (folder / "report.html").is_file()
+    assert summary.duration == pytest.approx(len(t) * 0.2)
+    # the monitor replayed on the measured poses: the closest robots' distance is the log's
+    xy = table.to_pandas().pivot(index="t", columns="robot", values=["x_measured", "y_measured"])
+    pts = np.stack([xy["x_measured"].to_numpy(), xy["y_measured"].to_numpy()], axis=2)
+    gaps = np.linalg.norm(pts[:, :, None] - pts[:, None, :], axis=3) + np.eye(5)[None] * 1e9
+    assert summary.min_robot_distance is not None
+    assert summary.min_robot_distance.value == pytest.approx(gaps.min(), abs=1e-9)     # centre to centre
 
 
 @pytest.mark.parametrize("robots, expect", [

@@ -4,6 +4,7 @@ their folder; the resolved mission repeats the run."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -168,3 +169,56 @@ def test_a_run_never_mixes_with_the_run_already_in_its_folder(tmp_path: Path) ->
     empty = tmp_path / "empty"
     empty.mkdir()
     assert nsb("run", "paper", "--out", str(empty), "--quiet", "--no-report", "--no-mcap").returncode == 0
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_special_files_get_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A device, a FIFO (read, it would block for ever), a folder, NUL bytes, non-UTF-8 bytes, a
+    control character and an oversized file: one line naming the file, exit 2, nothing hangs."""
+    from nsbcontrol.yamlfile import MAX_BYTES
+
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    nul, latin, ctrl, big = (tmp_path / n for n in ("nul.yaml", "latin.yaml", "ctrl.yaml", "big.yaml"))
+    nul.write_bytes(b"\0\0duration: 10\n")
+    latin.write_bytes("name: caf\xe9\n".encode("latin-1"))
+    ctrl.write_bytes(b"duration: 10\x01\n")
+    with big.open("wb") as f:
+        f.truncate(MAX_BYTES + 1)
+    cases = {"/dev/zero": "is a device, not a file", str(fifo): "is a pipe, not a file",
+             str(tmp_path): "is a folder, not a file", str(nul): "holds NUL bytes",
+             str(latin): "is not UTF-8 text", str(ctrl): "not valid YAML: special characters",
+             str(big): "a mission file is at most 16 MiB"}
+    for path, expected in cases.items():
+        if not Path(path).exists():
+            continue
+        code, _, err = nsb_here(capsys, "validate", path)
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 2 and len(lines) == 1 and expected in lines[0] and path in lines[0], (path, err)
+
+
+def test_yaml_1_2_numbers_are_numbers_and_quoted_ones_are_not() -> None:
+    from nsbcontrol.errors import MissionError
+
+    text = Path(ROOT / "src" / "nsbcontrol" / "mission" / "examples" / "paper.yaml").read_text()
+    m = loads_mission(text.replace("duration: 100.0", "duration: 1e2"))
+    assert m.duration == 100.0 and isinstance(m.duration, float)
+    assert loads_mission(text.replace("duration: 100.0", "duration: 1.0e+2")).duration == 100.0
+    with pytest.raises(MissionError, match=r"duration: Input should be a valid number"):
+        loads_mission(text.replace("duration: 100.0", 'duration: "100"'))
+
+
+def test_a_long_set_value_is_a_value_not_a_file_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    name = "x" * 400
+    code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--no-report", "--no-mcap", "--set",
+                            "duration=0.4", "--set", "events=[]", "--set", f"name={name}", "--out",
+                            str(tmp_path / "run"))
+    assert code == 0, err
+    assert (tmp_path / "run" / "mission.yaml").read_text().count(name) == 1
+    from nsbcontrol.run.folder import default_run_dir
+
+    folder = default_run_dir(name, tmp_path)
+    assert folder.name.startswith("x" * 64 + "-") and len(folder.name) < 100
+    assert default_run_dir("../..", tmp_path).parent == tmp_path
+    code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--set", "name=&a [*a, *a]")
+    assert code == 2 and "--set name: cannot read the values" in err and "Traceback" not in err

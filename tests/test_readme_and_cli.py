@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,3 +97,68 @@ def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_re
     assert warmed <= loaded["loop"]
     assert "_fold_serial" not in loaded["batch"] and "_candidates_serial" not in loaded["batch"]
     assert {"pair_block", "episode_block"} <= loaded["batch"]     # the monitor's, run in the batch
+
+
+def test_a_scheduler_that_is_no_address_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from .test_missions import nsb_here
+
+    code, _, err = nsb_here(capsys, "study", "paper", "--seeds", "0:2", "--scheduler", "garbage://x")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "--scheduler garbage://x: not a scheduler address" in lines[0]
+
+
+def test_the_emulator_refuses_a_folder_to_write_and_a_baud_rate_of_zero(tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from .test_missions import nsb_here
+
+    code, _, err = nsb_here(capsys, "robots", "emulate", "--count", "1", "--write", str(tmp_path))
+    assert code == 2 and f"--write {tmp_path}: cannot write ROBOTS.yaml there (Is a directory)" in err
+    code, _, err = nsb_here(capsys, "robots", "emulate", "--baud", "0")
+    assert code == 2 and "--baud" in err and "Traceback" not in err
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_file_that_looks_whole(tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture[str],
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+    import os
+
+    from nsbcontrol import files
+
+    from .test_missions import nsb_here
+
+    real = os.fdopen
+
+    class Full:
+        def __init__(self, fd: int, mode: str) -> None:
+            self.f = real(fd, mode)
+
+        def __enter__(self) -> Full:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            self.f.close()
+
+        def write(self, data: bytes) -> int:
+            self.f.write(data[: len(data) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fdopen", Full)
+    out = tmp_path / "run"
+    code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--set", "duration=0.4", "--set", "events=[]",
+                            "--out", str(out))
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "No space left on device" in lines[0], err
+    assert not [p for p in out.rglob("*") if p.is_file()]          # nothing half-written stays
+
+
+def test_an_animation_of_too_many_frames_is_refused_before_the_run(tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    from nsbcontrol.viz.animate import MAX_FRAMES
+
+    from .test_missions import nsb_here
+
+    code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--animate", "--fps", "60", "--speed", "0.01",
+                            "--out", str(tmp_path / "run"))
+    assert code == 2 and f"makes {100 * 60 * 100 + 1} frames of 100 s; at most {MAX_FRAMES}" in err
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())

@@ -201,7 +201,9 @@ def test_reference_feedback_mode_runs() -> None:
 @pytest.mark.parametrize("name", example_names())
 def test_every_shipped_mission_runs_a_few_steps(name: str) -> None:
     m = load_example(name)
-    res = simulate(m.model_copy(update={"duration": min(m.duration, 2.0)}))
+    short = min(m.duration, 2.0)
+    res = simulate(m.model_copy(update={"duration": short,
+                                        "events": [e for e in m.events if e.at is None or e.at <= short]}))
     assert np.all(np.isfinite(res.log.pose))
     assert res.log.table().num_rows == len(res.log.t) * m.robots.count
 

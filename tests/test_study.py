@@ -192,6 +192,73 @@ def test_a_killed_study_resumes_without_redoing_runs(serial, mission_file: Path,
         study(loads_mission(SHORT), [0, 1], SETS, workers=0, out=out, resume=True)
 
 
+@pytest.mark.parametrize("damage", ["truncated", "bytes", "wrong_shape"])
+def test_a_damaged_part_is_set_aside_named_and_its_runs_done_again(serial, damage: str,  # type: ignore[no-untyped-def]
+                                                                  tmp_path: Path) -> None:
+    from nsbcontrol.errors import RecoveryWarning
+
+    out = tmp_path / "study"
+    shutil.copytree(serial.out, out)
+    (out / "results.parquet").unlink()
+    victim = sorted((out / "parts").glob("*.json"))[1]
+    text = victim.read_text(encoding="utf-8")
+    {"truncated": lambda: victim.write_text(text[: len(text) // 2], encoding="utf-8"),
+     "bytes": lambda: victim.write_bytes(bytes(range(256))),
+     "wrong_shape": lambda: victim.write_text(json.dumps({"variant": 0, "seed": 1}), encoding="utf-8")}[damage]()
+    with pytest.warns(RecoveryWarning, match=rf"{victim.name}: damaged .*set aside as {victim.name}.damaged"):
+        result = study(loads_mission(SHORT), SEEDS, SETS, workers=0, out=out, resume=True, report=False)
+    assert (out / "parts" / f"{victim.name}.damaged").is_file()
+    pd.testing.assert_frame_equal(_comparable(result.table), _comparable(serial.table))
+
+
+def test_a_damaged_study_spec_is_named_in_one_line(serial, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "study"
+    shutil.copytree(serial.out, out)
+    (out / "study-spec.json").write_text('{"mission": ', encoding="utf-8")
+    code, _, err = nsb_here(capsys, "study", "--resume", "--out", str(out), "--seeds", "0:3", "--workers", "0")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "study-spec.json is damaged (not JSON)" in lines[0], err
+
+
+def test_a_study_folder_in_use_by_another_study_is_refused(tmp_path: Path) -> None:
+    fcntl = pytest.importorskip("fcntl")
+    from nsbcontrol.errors import NSBError
+
+    out = tmp_path / "study"
+    out.mkdir()
+    with (out / ".lock").open("a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)       # as a running study holds it
+        with pytest.raises(NSBError, match="another study is running in it"):
+            study(loads_mission(SHORT), [0], workers=0, out=out, report=False)
+    assert not (out / "parts").exists()
+    study(loads_mission(SHORT), [0], workers=0, out=out, report=False)       # free again
+    assert (out / "results.parquet").is_file()
+
+
+def test_study_out_at_a_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "a-file"
+    target.write_text("x")
+    code, _, err = nsb_here(capsys, "study", "--out", str(target), "--seeds", "0:2", "--workers", "0")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "cannot make the study folder there" in lines[0], err
+
+
+def test_ctrl_c_stops_a_study_with_a_word_on_how_to_finish_it(mission_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:400",
+                             "--workers", "0", "--chunk", "1", "--out", str(out), "--no-report"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MPLBACKEND": "Agg"})
+    parts = out / "parts"
+    assert wait_until(lambda: parts.is_dir() and len(list(parts.glob("*.json"))) >= 2, timeout=120)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert f"interrupted: the finished runs are kept in {out}" in err and "--resume" in err
+    assert "Traceback" not in err
+
+
 @pytest.mark.parametrize(("option", "expected"), [
     ("tasks.7.obstacle_avoidance.gain=1", r"--set tasks.7.obstacle_avoidance.gain: no item 7 at tasks "
                                           r"\(the list has 3, numbered 0 to 2\)"),

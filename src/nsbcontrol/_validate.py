@@ -24,6 +24,8 @@ def describe(value: Any) -> str:
 
 def as_float_array(value: ArrayLike, name: str, err: type[ArgumentError] = ArgumentError) -> FloatArray:
     """Convert to a float64 array, turning conversion failures into ``err``."""
+    if np.iscomplexobj(value):       # np.asarray(…, float64) would drop the imaginary part
+        raise err(name, "an array of real numbers", describe(value))
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -32,6 +32,22 @@ SetOption = Annotated[list[str] | None, typer.Option(
                   "(tasks.0.obstacle_avoidance.activation=distance); repeatable.")]
 
 
+class _Interrupt:
+    """What Ctrl-C leaves behind, said on the way out (exit 130): the command updates ``note`` as
+    its work reaches the disk."""
+
+    def __init__(self, note: str) -> None:
+        self.note = note
+
+    def __enter__(self) -> _Interrupt:
+        return self
+
+    def __exit__(self, kind: object, exc: object, tb: object) -> None:
+        if kind is KeyboardInterrupt:
+            err_console.print(f"interrupted: {self.note}", highlight=False, markup=False, soft_wrap=True)
+            raise typer.Exit(130)
+
+
 def _with_sets(m: Mission, sets: list[str] | None) -> Mission:
     """The mission with ``--set PATH=VALUE`` options applied (one value each), validated."""
     if not sets:
@@ -140,19 +156,27 @@ def run(
     m = _with_sets(_mission(mission, plugin), set_)
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
+    if animate:
+        from .viz.animate import check_frames
+
+        check_frames(m.duration, fps, speed)      # before the run, not after it
     folder = out if out is not None else default_run_dir(m.name)
     target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
-    _compiled(m, batched=engine != "loop")
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
-                  TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
-        task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
-        result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
-                                                                  t=f"{t:6.1f} / {total:g} s"),
-                          engine=engine)  # type: ignore[arg-type]
-    write_run(result, target)
-    render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
-           speed=speed)
-    replace_run_dir(target, folder)
+    with _Interrupt(f"nothing was written to {folder}") as stop:
+        _compiled(m, batched=engine != "loop")
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                      TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
+            task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
+            result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
+                                                                      t=f"{t:6.1f} / {total:g} s"),
+                              engine=engine)  # type: ignore[arg-type]
+        write_run(result, target)
+        stop.note = (f"{target} holds the run's mission, log and summary but not all its figures: "
+                     f"`nsb report {target}` makes them"
+                     + (f" ({folder} is as it was)" if target != folder else ""))
+        render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
+               speed=speed)
+        replace_run_dir(target, folder)
     _report(result.summary, m)
     console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
     if fail_on_contact and result.summary.contacts.count:
@@ -197,10 +221,43 @@ def report_cmd(
 
     for p in plugin or ():
         load_plugin(p)
+    _recover_cut_run(run_dir)
     written = render(run_dir, animation=video if animate else None, fps=fps, speed=speed)
     data = RunData.load(run_dir)
     _report(data.summary, data.mission)
     console.print(f"wrote {len(written)} files into [bold]{run_dir}[/bold]")
+
+
+def _recover_cut_run(folder: Path) -> None:
+    """A live run killed before it wrote summary.json: its summary rebuilt from the log it flushed
+    as it went, written beside it, with a warning."""
+    import warnings
+
+    import pyarrow.parquet as pq
+
+    from .errors import RecoveryWarning
+    from .mission import load_mission
+    from .mission.build import build_model
+    from .run.log import Log
+
+    if (folder / "summary.json").exists() or not (folder / "log.parquet").is_file() \
+            or not (folder / "mission.yaml").is_file():
+        return
+    mission = load_mission(folder / "mission.yaml")
+    path = folder / "log.parquet"
+    try:
+        table = pq.read_table(path)
+    except (OSError, ValueError):
+        return              # RunData.load names the damage
+    log = Log.from_table(table, mission.robots.count, str(path))
+    if log.truth:
+        return              # a simulated run writes its summary with its log: not a cut live run
+    from .control.loop import summarize_cut_log
+
+    summary = summarize_cut_log(mission, log, build_model(mission.robots))
+    summary.save(folder / "summary.json")
+    warnings.warn(f"{folder}: no summary.json (the live run was killed); rebuilt from its log, cut at "
+                  f"t = {float(log.t[-1]) if log.steps else 0.0:g} s", RecoveryWarning, stacklevel=2)
 
 
 @app.command("study")
@@ -242,9 +299,11 @@ def study_cmd(
         raise NSBError("--resume: give the study's folder with --out")
     # compiled here if numba's cache lacks them, before the workers would compile them side by side
     _compiled(m, batched=True, elsewhere=workers != 0)
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=err_console, transient=True) as bar:
+    with _Interrupt(f"the finished runs are kept in {folder}: the same command with --resume --out "
+                    f"{folder} finishes the study"), \
+            Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                     TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(),
+                     TimeRemainingColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task(f"{m.name} study", total=None, failures=0)
         result = study(m, seed_list, set_ or [], client=address, workers=workers, out=folder, resume=resume,
                        report=report, chunk=chunk, mission_ref=mission or "paper", dashboard=dashboard,
@@ -364,7 +423,8 @@ def robots_emulate(
     noise: Annotated[float, typer.Option(min=0.0, help="Bound of the position noise, m.")] = 0.005,
     link_delay: Annotated[float, typer.Option(min=0.0,
                                               help="Extra time per reply, s (Bluetooth: ~0.045).")] = 0.0,
-    baud: Annotated[int, typer.Option(help="Baud rate the replies take their time at.")] = 115200,
+    baud: Annotated[int, typer.Option(min=300, max=4_000_000,
+                                      help="Baud rate the replies take their time at.")] = 115200,
 ) -> None:
     """Start emulated Khepera II robots on pseudo-terminals; print their ports; run until Ctrl-C."""
     import numpy as np
@@ -394,7 +454,16 @@ def robots_emulate(
         console.print(f"robot {i}: {e.port}")
     text = yaml.safe_dump(config, sort_keys=False)
     if write is not None:
-        write.write_text(text, encoding="utf-8")
+        from .files import write_atomic
+
+        try:
+            write_atomic(write, text)
+        except OSError as exc:
+            for e in emus:
+                e.close()
+            streamer.close()
+            raise NSBError(f"--write {write}: cannot write ROBOTS.yaml there "
+                           f"({exc.strerror or exc})") from None
         console.print(f"wrote {write}")
     else:
         console.print(text)
@@ -520,13 +589,44 @@ def examples(name: Annotated[str | None, typer.Argument(help="Print this shipped
     console.print(table)
 
 
+def _one_line_warnings() -> None:
+    """The project's warnings as one line on stderr ("warning: …"), others as Python shows them."""
+    import warnings
+
+    from .errors import NSBWarning
+
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: object = None, line: str | None = None) -> None:
+        if issubclass(category, NSBWarning):
+            err_console.print(f"warning: {message}", highlight=False, markup=False, style="yellow",
+                              soft_wrap=True)
+        else:
+            shown(message, category, filename, lineno, file, line)  # type: ignore[arg-type]
+
+    warnings.showwarning = show
+
+
 def main() -> None:
     """Entry point of the ``nsb`` console script: NSB errors become one line and exit code 2."""
     from .heap import keep_heap
 
     keep_heap()     # this process is ours: large steps reuse their freed memory
+    _one_line_warnings()
     try:
         app()   # standalone mode: usage errors print their message and exit 2
     except NSBError as exc:
         err_console.print(f"error: {exc}", highlight=False, markup=False, style="red", soft_wrap=True)
+        sys.exit(2)
+    except OSError as exc:
+        import errno
+
+        # the machine, not the program: a full disk, a read-only place, no permission, a failing disk
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO):
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        err_console.print(f"error: {where}{exc.strerror} (what was written before is kept; files are "
+                          "written whole or not at all)", highlight=False, markup=False, style="red",
+                          soft_wrap=True)
         sys.exit(2)

@@ -33,7 +33,7 @@ class MissionError(NSBError):
 
     def __init__(self, message: str, source: str | None = None, line: int | None = None,
                  field: str | None = None) -> None:
-        self.source, self.line, self.field = source, line, field
+        self.source, self.line, self.field, self.message = source, line, field, message
         where = source or "mission"
         if line is not None:
             where += f":{line}"
@@ -61,6 +61,10 @@ class NotBatchable(NSBError):
 
 class NSBWarning(UserWarning):
     """Base class of nsbcontrol's warnings."""
+
+
+class RecoveryWarning(NSBWarning):
+    """A damaged file (a kill or a full disk left it) was set aside and its work is done again."""
 
 
 class PerformanceWarning(NSBWarning):

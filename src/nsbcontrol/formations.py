@@ -12,9 +12,13 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
+#: The largest team a formation is made for (the schema's and the batch's limits are lower).
+MAX_ROBOTS = 10_000_000
+
+
 def _count(n: int, name: str = "n", minimum: int = 1) -> int:
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < minimum:
-        raise ArgumentError(name, f"an integer number of robots >= {minimum}", repr(n))
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not minimum <= n <= MAX_ROBOTS:
+        raise ArgumentError(name, f"an integer number of robots from {minimum} to {MAX_ROBOTS}", repr(n))
     return int(n)
 
 

@@ -39,9 +39,10 @@ class RobotLink(_Strict):
     topic: str | None = Field(None, description="ROS 2 namespace of the robot (e.g. /robot0).")
     pose_topic: str | None = Field(None, description="ROS 2 pose topic (default {topic}/pose).")
     cmd_topic: str | None = Field(None, description="ROS 2 command topic (default {topic}/cmd_vel).")
-    baud: int = Field(115200, description="Baud rate (9600 to 115200).")
-    timeout: float = Field(0.1, gt=0, description="Answer timeout, s.")
-    retries: int = Field(2, ge=0, description="Retries of a command before the link counts as failed.")
+    baud: int = Field(115200, strict=True, description="Baud rate (9600 to 115200).")
+    timeout: float = Field(0.1, strict=True, gt=0, description="Answer timeout, s.")
+    retries: int = Field(2, strict=True, ge=0,
+                         description="Retries of a command before the link counts as failed.")
 
     @model_validator(mode="after")
     def _names(self) -> RobotLink:
@@ -63,7 +64,7 @@ class QosSpec(_Strict):
     """Quality of service of one ROS 2 stream."""
 
     reliability: Literal["best_effort", "reliable"] = Field(description="Delivery guarantee.")
-    depth: int = Field(ge=1, le=1000, description="History depth (keep last N).")
+    depth: int = Field(strict=True, ge=1, le=1000, description="History depth (keep last N).")
     durability: Literal["volatile", "transient_local"] = Field(
         "volatile", description="transient_local: a late subscriber gets the last samples.")
 
@@ -92,7 +93,7 @@ class RosOptions(_Strict):
 
 class UdpPoses(_Strict):
     host: str = Field("127.0.0.1", description="Address to bind (loopback by default).")
-    port: int = Field(5600, ge=0, le=65535, description="UDP port of the pose datagrams.")
+    port: int = Field(5600, strict=True, ge=0, le=65535, description="UDP port of the pose datagrams.")
     arena: tuple[tuple[float, float], tuple[float, float]] | None = Field(
         None, description="[[x_min, y_min], [x_max, y_max]] (m): poses outside are rejected. Default: the "
                           "mission's arena task grown by 0.5 m, else ±100 m.")
@@ -115,14 +116,15 @@ class RobotsFile(_Strict):
     poses: UdpPoses = Field(default_factory=UdpPoses, description="Pose source.")  # type: ignore[arg-type]
     ros: RosOptions = Field(default_factory=RosOptions,  # type: ignore[arg-type]
                             description="The ROS 2 transport's options (robots on topics only).")
-    stale_periods: float = Field(3.0, gt=0,
+    stale_periods: float = Field(3.0, strict=True, gt=0,
                                  description="A pose older than this many measurement periods is stale.")
     on_failure: Literal["halt", "drop"] = Field(
         "halt", description="Stop everything, or drop the robot as a failure event.")
-    start_timeout: float = Field(5.0, gt=0, description="Time to wait for every pose at the start, s.")
-    reply_deadline: float = Field(0.5, gt=0, le=1.0, description=(
+    start_timeout: float = Field(5.0, strict=True, gt=0,
+                                 description="Time to wait for every pose at the start, s.")
+    reply_deadline: float = Field(0.5, strict=True, gt=0, le=1.0, description=(
         "The replies to a period's commands are awaited this fraction of the control period."))
-    max_late: int = Field(3, ge=1, description=(
+    max_late: int = Field(3, strict=True, ge=1, description=(
         "A robot whose replies miss the deadline this many periods in a row counts as failed."))
     max_missed: int = Field(10, ge=0, description=(
         "The run halts when the control loop has missed more deadlines than this."))

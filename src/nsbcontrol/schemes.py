@@ -351,7 +351,7 @@ class OrcaSpec(Strict):
     time_horizon: Positive = Field(2.0, description="τ of the velocity obstacles of other agents, s.")
     time_horizon_obstacles: Positive = Field(2.0, description="τ of the obstacles' velocity obstacles, s.")
     neighbor_distance: Positive = Field(1.0, description="Agents farther than this are ignored, m.")
-    max_neighbors: int = Field(10, ge=1, description="Agents considered per agent.")
+    max_neighbors: int = Field(10, strict=True, ge=1, description="Agents considered per agent.")
 
 
 @register_scheme

@@ -24,16 +24,20 @@ from pydantic import (
     model_validator,
 )
 
+from ._validate import POSITION_LIMIT
 from .errors import RegistryError
 from .registry import Registry
 
 if TYPE_CHECKING:
     from .trajectories import TrajectorySpec
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-XY = tuple[Finite, Finite]
+# strict: a YAML true or "0.5" is not a number (lax validation reads them as 1.0 and 0.5)
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+#: A coordinate, m: within ±POSITION_LIMIT, as the library's functions take positions.
+Coordinate = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-POSITION_LIMIT, le=POSITION_LIMIT)]
+XY = tuple[Coordinate, Coordinate]
 Gain = Positive | Annotated[list[Positive], Field(min_length=1)]
 Loc = tuple[int | str, ...]
 

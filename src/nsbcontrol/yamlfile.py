@@ -6,11 +6,17 @@ and deep nesting ends in a RecursionError. :func:`load_yaml` composes the docume
 it (its size with every alias expanded, its depth, its keys), refuses what a mission or a robots
 file never needs with one :class:`~nsbcontrol.errors.MissionError` naming the file and line, and
 only then constructs the data. It also returns each key path's line, for error messages.
+
+Numbers are read as YAML 1.2 writes them: PyYAML's YAML 1.1 takes ``1e-3`` and ``1.0e12`` (no dot,
+or no exponent sign) for text, which the schema, strict about numbers, would refuse. A file is
+read only when it is a regular file of at most :data:`MAX_BYTES` of text.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -24,17 +30,51 @@ Loc = tuple[str | int, ...]
 MAX_NODES = 200_000
 #: Nesting depth of mappings and sequences.
 MAX_DEPTH = 64
+#: The largest file read, bytes (a mission of 10 000 robots with explicit poses is about 1 MB).
+MAX_BYTES = 16 * 2**20
+
+
+class Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that reads YAML 1.2 numbers (``1e-3``, ``1e12``) as floats."""
+
+
+Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
-    """A YAML file's text; a missing or unreadable file is a MissionError naming it."""
+    """A YAML file's text; a missing, unreadable, special (a FIFO, a device, a folder), too large
+    or binary file is a MissionError naming it."""
     p = Path(path)
     try:
-        return p.read_text(encoding="utf-8")
+        info = p.stat()
     except FileNotFoundError:
         raise MissionError("no such file", str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         raise MissionError(f"cannot read the file ({exc})", str(p)) from None
+    if not stat.S_ISREG(info.st_mode):
+        what = ("a folder" if stat.S_ISDIR(info.st_mode) else "a pipe" if stat.S_ISFIFO(info.st_mode)
+                else "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "a socket")
+        raise MissionError(f"is {what}, not a file", str(p))
+    if info.st_size > MAX_BYTES:
+        raise MissionError(f"{info.st_size / 2**20:.1f} MiB; a mission file is at most "
+                           f"{MAX_BYTES // 2**20} MiB", str(p))
+    try:
+        with p.open("rb") as f:
+            raw = f.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise MissionError(f"cannot read the file ({exc.strerror or exc})", str(p)) from None
+    if len(raw) > MAX_BYTES:
+        raise MissionError(f"more than {MAX_BYTES // 2**20} MiB; a mission file is at most that", str(p))
+    if b"\0" in raw:
+        raise MissionError("holds NUL bytes: not a text (YAML) file", str(p))
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"is not UTF-8 text (byte {exc.start})", str(p)) from None
 
 
 def line_of(lines: dict[Loc, int], loc: Loc) -> int | None:
@@ -47,7 +87,10 @@ def line_of(lines: dict[Loc, int], loc: Loc) -> int | None:
 
 def load_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
     """The data of the YAML ``text`` (from ``source``, for messages) and each key path's 1-based line."""
-    loader = yaml.SafeLoader(text)
+    try:
+        loader = Loader(text)
+    except yaml.YAMLError as exc:           # a character YAML cannot hold, found on reading it in
+        raise MissionError(f"not valid YAML: {getattr(exc, 'reason', None) or exc}", source) from None
     try:
         try:
             root = loader.get_single_node()

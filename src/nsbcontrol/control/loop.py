@@ -190,3 +190,30 @@ def summarize_loop(control: ControlLoop, monitor: SafetyMonitor, start: FloatArr
                      [int(i) for i in control.ctrl.failed], control.model.kind, start, wall,
                      None if obs is None else obs.messages,
                      feasibility=feasibility_record(control.mission, start), **live)
+
+
+def summarize_cut_log(mission: Mission, log: Log, model: RobotModel) -> RunSummary:
+    """The summary of a live run that was killed before it wrote one (SIGKILL, a power cut), from
+    the log it flushed as it went: the safety monitor replayed on the measured poses, as it saw
+    them, and the run marked cut at its last logged step, with every robot possibly still moving
+    (nobody confirmed that they stopped)."""
+    T = mission.timing.control_period
+    done = log.steps
+    cut = mission.model_copy(update={"duration": round(max(done, 1) * T, 9)})
+    ctrl = MissionController(cut, model)
+    monitor = SafetyMonitor(*monitor_args(ctrl, model))
+    for j in range(done):
+        monitor.observe(float(log.t[j]) - T, T, log.measured[j][None, :, :2])
+    phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
+    for j in (np.flatnonzero(np.diff(log.phase) > 0) + 1).tolist():
+        t = float(log.t[j])
+        kinds = [e.kind for e in mission.events if e.at is not None and abs(e.at - t) < T / 2]
+        phase_starts.append((t, "+".join(kinds) or "supervised"))
+    start = log.measured[0] if done else np.full((mission.robots.count, 3), np.nan)
+    failed = [int(i) for i in np.flatnonzero(log.failed[-1])] if done else []
+    t_cut = float(log.t[-1]) if done else 0.0
+    return summarize(cut, log, monitor.report(), phase_starts, failed, model.kind, start, 0.0,
+                     feasibility=feasibility_record(cut, start), live=True,
+                     halted=f"cut at t = {t_cut:g} s: the run was killed before it wrote its summary, "
+                            "rebuilt from its log",
+                     may_be_moving=list(range(mission.robots.count)))

@@ -65,11 +65,15 @@ class UdpPoseSource:
     frozen vision system re-sending its last frame) is counted as frozen and does not make the
     pose any younger. A pose's age is the larger of its age on arrival and its age by the sender's
     stamp (the stamps' offset from this clock taken as its smallest value seen): a sender that
-    keeps sending old frames ages too.
+    keeps sending old frames ages too. Once that offset is known, a pose stamped more than
+    :data:`FUTURE_SLACK` ahead of it is rejected ("stamped in the future"): taken, it would shift the
+    offset and age every other robot's pose by as much.
     """
 
     #: A jump may exceed max_speed · Δt by this much (measurement noise, m).
     JUMP_SLACK = 0.05
+    #: A stamp may run ahead of the stamps' offset by this much (the sender's clock jitter, s).
+    FUTURE_SLACK = 1.0
 
     def __init__(self, n: int, host: str = "127.0.0.1", port: int = 0,
                  arena: tuple[tuple[float, float], tuple[float, float]] | None = None,
@@ -92,7 +96,8 @@ class UdpPoseSource:
         self.datagrams = 0
         self.malformed = 0
         self.frozen = 0
-        self.rejected: dict[str, int] = {"outside the arena": 0, "jump": 0, "stamp went back": 0}
+        self.rejected: dict[str, int] = {"outside the arena": 0, "jump": 0, "stamp went back": 0,
+                                         "stamped in the future": 0}
         self._lock = threading.Lock()
         self._new = threading.Condition(self._lock)
         self._stop = threading.Event()
@@ -133,6 +138,9 @@ class UdpPoseSource:
             if st < last:
                 self.rejected["stamp went back"] += 1
                 return
+        if np.isfinite(self._offset) and now - st < self._offset - self.FUTURE_SLACK:
+            self.rejected["stamped in the future"] += 1
+            return
         if self.arena is not None and not (self.arena[0, 0] <= x <= self.arena[1, 0]
                                            and self.arena[0, 1] <= y <= self.arena[1, 1]):
             self.rejected["outside the arena"] += 1

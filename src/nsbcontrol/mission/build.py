@@ -31,7 +31,9 @@ def resolve_layout(mission: Mission, rng: np.random.Generator) -> Mission:
     data["layout"] = []
     data["obstacles"] = [*data.get("obstacles", []), *drawn]
     data.setdefault("metrics", {})["check_feasibility"] = True
-    return Mission.model_validate(data)
+    from .loader import parse_mission    # its errors are MissionErrors naming the field
+
+    return parse_mission(data, f"{mission.name} (its layout drawn)")
 
 
 def build_obstacles(mission: Mission) -> list[Obstacle]:

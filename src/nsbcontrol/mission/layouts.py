@@ -20,12 +20,12 @@ from pydantic import Field, model_validator
 
 from ..errors import MissionError
 from ..registry import LAYOUTS, register_layout
-from ..spec import XY, FieldIssue, NonNegative, OneOf, Positive, Strict
+from ..spec import XY, FieldIssue, Finite, NonNegative, OneOf, Positive, Strict
 
 #: How many times a jammed placement of discs starts again before the layout is refused.
 RESTARTS = 50
 #: A number, or [low, high] drawn uniformly for each run.
-Ranged = float | Annotated[list[float], Field(min_length=2, max_length=2)]
+Ranged = Finite | Annotated[list[Finite], Field(min_length=2, max_length=2)]
 
 
 def draw(value: Ranged, rng: np.random.Generator) -> float:
@@ -83,7 +83,7 @@ class Region(Ranges):
 class DiscsSpec(Region):
     ranged: ClassVar[tuple[str, ...]] = ("radius",)
 
-    count: Annotated[int, Field(ge=1, le=10_000)] = Field(description="How many discs.")
+    count: Annotated[int, Field(strict=True, ge=1, le=10_000)] = Field(description="How many discs.")
     radius: Ranged = Field(0.05, description="Disc radius (or [low, high] per disc), m.")
     gap: NonNegative = Field(0.32, description="The narrowest free gap between two discs, m.")
 

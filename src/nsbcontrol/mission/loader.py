@@ -48,7 +48,7 @@ def _load_plugins(data: dict[str, Any], source: str, lines: dict[Loc, int]) -> d
     line = lines.get(("plugins",))
     if not isinstance(plugins, list) or not all(isinstance(p, str) for p in plugins):
         raise MissionError("expected a list of plug-ins (.py files or module names)", source, line, "plugins")
-    base = Path(source).parent if Path(source).is_file() else Path.cwd()
+    base = Path(source).parent if _is_file(source) else Path.cwd()
     resolved = [str((base / p).resolve()) if p.endswith(".py") and not Path(p).is_absolute() else p
                 for p in plugins]
     for k, ref in enumerate(resolved):
@@ -59,14 +59,26 @@ def _load_plugins(data: dict[str, Any], source: str, lines: dict[Loc, int]) -> d
     return {**data, "plugins": resolved}
 
 
+def _is_file(source: str) -> bool:
+    """Whether ``source`` (a file name, or a description such as ``--set …``) names a file."""
+    try:
+        return Path(source).is_file()
+    except (OSError, ValueError):       # too long for a file name, or a NUL in it
+        return False
+
+
 def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Read a mission YAML file (``yaml.safe_load``) and validate it."""
+    if not isinstance(path, str | os.PathLike):
+        raise MissionError(f"expected the path of a mission file, got {type(path).__name__} {path!r:.40}")
     return loads_mission(read_text(path), str(path))
 
 
 def loads_mission(text: str, source: str = "mission") -> Mission:
     """Validate a mission given as YAML text (read by :func:`~nsbcontrol.yamlfile.load_yaml`:
     safe_load, refusing expanding aliases, deep nesting and duplicate keys)."""
+    if not isinstance(text, str):
+        raise MissionError(f"expected the YAML text of a mission, got {type(text).__name__}", source)
     data, lines = load_yaml(text, source)
     return parse_mission(data, source, lines)
 

@@ -14,6 +14,7 @@ from pydantic import BaseModel, Field, model_validator
 from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
 from ..spec import (
     XY,
+    Coordinate,
     FieldIssue,
     Finite,
     Gain,
@@ -27,6 +28,7 @@ from ..spec import (
 )
 from ..tasks.rigid_formation import ShapeSpec
 from ..trajectories import TrajectorySpec, check_waypoints
+from . import limits
 from .layouts import LayoutSpec
 
 __all__ = ["XY", "ControllerSpec", "EventSpec", "FieldIssue", "Finite", "Mission", "NonNegative",
@@ -48,6 +50,11 @@ class Timing(Strict):
             if abs(ratio - round(ratio)) > 1e-6:
                 raise ValueError(f"{name} must be a whole number of physics steps "
                                  f"({self.physics_step:g} s); got {getattr(self, name):g} s")
+        per_control = self.control_period / self.physics_step
+        if per_control > limits.MAX_PHYSICS_PER_CONTROL:
+            raise FieldIssue(("physics_step",), f"{self.physics_step:g} s makes {per_control:.3g} physics steps "
+                             f"per control period; at most {limits.MAX_PHYSICS_PER_CONTROL} (a finer step "
+                             "only costs time)")
         if self.command_latency >= self.control_period:
             raise ValueError("command_latency must be shorter than control_period")
         return self
@@ -97,7 +104,7 @@ class RandomInitial(Strict):
 
 
 class Initial(Strict):
-    poses: list[tuple[Finite, Finite] | tuple[Finite, Finite, Finite]] | None = Field(
+    poses: list[tuple[Coordinate, Coordinate] | tuple[Coordinate, Coordinate, Finite]] | None = Field(
         None, description="One [x, y] or [x, y, heading_deg] per robot (m, m, deg).")
     random: RandomInitial | None = Field(None, description="Draw the positions at random.")
 
@@ -110,7 +117,7 @@ class Initial(Strict):
 class Robots(Strict):
     model: str = Field("khepera2", description="Robot model, a registered name: khepera2, unicycle, "
                                                "point or a plug-in's.")
-    count: Annotated[int, Field(ge=1)] = Field(description="Number of robots.")
+    count: Annotated[int, Field(strict=True, ge=1)] = Field(description="Number of robots.")
     overrides: Any = Field(None, description="Changes to the model's parameters: the keys of its "
                                              "overrides spec (UnicycleOverrides, PointOverrides).")
     initial: Initial = Field(description="Initial poses.")
@@ -167,10 +174,10 @@ class CommunicationSpec(Strict):
     """The robots' network in a decentralized mission."""
 
     radius: Positive | None = Field(None, description="Robots within this distance exchange messages, m.")
-    edges: list[tuple[Annotated[int, Field(ge=0)], Annotated[int, Field(ge=0)]]] | None = Field(
+    edges: list[tuple[Annotated[int, Field(strict=True, ge=0)], Annotated[int, Field(strict=True, ge=0)]]] | None = Field(
         None, description="Or explicit links [[i, j], …] (both ways).")
     delay: NonNegative = Field(0.0, description="Time a message takes, s (at least one control period).")
-    loss: Annotated[float, Field(ge=0.0, lt=1.0)] = Field(0.0, description="Probability a message is lost.")
+    loss: Annotated[float, Field(strict=True, ge=0.0, lt=1.0)] = Field(0.0, description="Probability a message is lost.")
 
     @model_validator(mode="after")
     def _one(self) -> CommunicationSpec:
@@ -239,7 +246,7 @@ class ControllerSpec(Strict):
 # -- events -------------------------------------------------------------------------------------
 class FormationEvent(Strict):
     shape: ShapeSpec | None = Field(None, description="A new shape.")
-    permute: Literal["reverse"] | list[Annotated[int, Field(ge=0)]] | None = Field(
+    permute: Literal["reverse"] | list[Annotated[int, Field(strict=True, ge=0)]] | None = Field(
         None, description="Reassign slots: 'reverse' (robot i takes robot n−1−i's slot, the paper's "
                           "inversion) or a list: robot i takes robot permute[i]'s slot.")
 
@@ -277,7 +284,7 @@ class TaskEvent(Strict):
 
 
 class FailureEvent(Strict):
-    robot: Annotated[int, Field(ge=0)] = Field(description="Index of the robot that stops (from 0).")
+    robot: Annotated[int, Field(strict=True, ge=0)] = Field(description="Index of the robot that stops (from 0).")
 
 
 class ConditionSpec(Strict):
@@ -287,7 +294,7 @@ class ConditionSpec(Strict):
         None, description="true: the current phase's targets are reached (every goal task's error "
                           "below metrics.tolerance, on the measured poses).")
     hold: NonNegative = Field(0.0, description="... and have been for this long, s.")
-    robot_failed: Annotated[int, Field(ge=0)] | Literal["any"] | None = Field(
+    robot_failed: Annotated[int, Field(strict=True, ge=0)] | Literal["any"] | None = Field(
         None, description="This robot (or any) has failed.")
     obstacle_within: Positive | None = Field(
         None, description="Some working robot is closer than this to an obstacle (centre to surface), m.")
@@ -344,8 +351,8 @@ class SuccessSpec(Strict):
     phase_time_limits: list[Positive | None] | None = Field(
         None, description="Per phase, the longest time from its start to reaching its targets, s "
                           "(null or missing: by the end of the phase).")
-    max_contacts: Annotated[int, Field(ge=0)] = Field(0, description="Contacts allowed.")
-    max_stalls: Annotated[int, Field(ge=0)] | None = Field(None, description="Stalls allowed (unset: any).")
+    max_contacts: Annotated[int, Field(strict=True, ge=0)] = Field(0, description="Contacts allowed.")
+    max_stalls: Annotated[int, Field(strict=True, ge=0)] | None = Field(None, description="Stalls allowed (unset: any).")
 
 
 class MetricsSpec(Strict):
@@ -367,7 +374,7 @@ class Mission(Strict):
     nsbcontrol: str | None = Field(None, description="Version of nsbcontrol that wrote the file (informational).")
     plugins: list[str] = Field(default_factory=list, description="Plug-ins imported before the rest is read: .py files (relative to this file) or module names.")
     duration: Positive = Field(description="Simulated time, s.")
-    seed: Annotated[int, Field(ge=0)] = Field(0, description="Seed of every random draw (initial poses, noise).")
+    seed: Annotated[int, Field(strict=True, ge=0)] = Field(0, description="Seed of every random draw (initial poses, noise).")
     timing: Timing = Field(default_factory=Timing, description="Loop rates.")  # type: ignore[arg-type]
     robots: Robots = Field(description="The team.")
     sensing: Sensing = Field(default_factory=Sensing, description="Pose measurements.")  # type: ignore[arg-type]
@@ -378,6 +385,26 @@ class Mission(Strict):
                                        description="Controller scheme (NSB or a baseline), composition and numerics.")
     events: list[EventSpec] = Field(default_factory=list, description="Timed changes, in any order.")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec, description="Thresholds of the run's metrics.")  # type: ignore[arg-type]
+
+    @model_validator(mode="after")
+    def _bounded(self) -> Mission:
+        """Refuse a run the machine cannot hold or finish, before anything is allocated."""
+        tm, n = self.timing, self.robots.count
+        physics = limits.physics_steps(self.duration, tm.physics_step)
+        if physics < 1:
+            raise FieldIssue(("duration",), f"{self.duration:g} s is shorter than one physics step "
+                             f"({tm.physics_step:g} s)")
+        if physics > limits.MAX_PHYSICS_STEPS:
+            raise FieldIssue(("duration",), f"{self.duration:g} s is {physics:.3g} physics steps of "
+                             f"{tm.physics_step:g} s; at most {limits.MAX_PHYSICS_STEPS:.3g} (days of "
+                             "computing): shorten it or lengthen timing.physics_step")
+        steps = limits.control_steps(self.duration, tm.control_period, tm.physics_step)
+        need, have = limits.log_bytes(steps, n, len(self.tasks)), limits.machine_memory()
+        if have is not None and need > limits.MEMORY_SHARE * have:
+            raise FieldIssue(("duration",), f"the log of {steps} control steps of {n} robots needs about "
+                             f"{limits.gib(need)}, more than half of this machine's {limits.gib(have)}: "
+                             "shorten it, lengthen timing.control_period or run fewer robots")
+        return self
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:

@@ -45,7 +45,8 @@ class UnicycleOverrides(Strict):
     look_ahead: Positive | None = Field(None, description="ℓ of the point_ahead controller, m.")
     saturation: Literal["scale", "clip"] | None = Field(None, description="How v and ω are limited.")
     speed_unit: Positive | None = Field(None, description="Wheel speed of one integer command unit, m/s.")
-    max_units: Annotated[int, Field(ge=1)] | None = Field(None, description="Largest wheel command, units.")
+    max_units: Annotated[int, Field(strict=True, ge=1)] | None = Field(
+        None, description="Largest wheel command, units.")
     wheel_lag: Positive | None = Field(None, description="Time constant of the wheel-speed loop, s.")
 
     def parameters(self) -> dict[str, Any]:

@@ -36,8 +36,9 @@ FloatArray = NDArray[np.float64]
 
 
 def default_run_dir(name: str, root: str | Path = "runs") -> Path:
-    """``runs/<name>-<YYYYmmdd-HHMMSS>`` (a numeric suffix if it exists already)."""
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "mission"
+    """``runs/<name>-<YYYYmmdd-HHMMSS>`` (a numeric suffix if it exists already; the name made
+    safe for a file name and cut to 64 characters)."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip(".")[:64] or "mission"
     base = Path(root) / f"{safe}-{datetime.now():%Y%m%d-%H%M%S}"
     out, k = base, 1
     while out.exists():
@@ -138,7 +139,14 @@ class RunData:
                 raise NSBError(f"{folder}: not a run folder (no {name})")
         mission = load_mission(folder / "mission.yaml")
         summary = RunSummary.load(folder / "summary.json")
-        log = Log.from_table(pq.read_table(folder / "log.parquet"), mission.robots.count)
+        path = folder / "log.parquet"
+        try:
+            table = pq.read_table(path)
+        except (OSError, ValueError):        # pyarrow's ArrowInvalid is a ValueError
+            how = "empty" if path.stat().st_size == 0 else "cut short or overwritten"
+            raise NSBError(f"{path}: damaged, not a Parquet log ({how}); run the mission again to "
+                           "write it") from None
+        log = Log.from_table(table, mission.robots.count, str(path))
         return cls(folder, mission, summary, log, build_model(mission.robots), build_obstacles(mission))
 
     def _level_of(self, offers: Callable[[Any], bool]) -> LevelLog | None:

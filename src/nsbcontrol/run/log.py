@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..compose import CompositionResult
+from ..errors import NSBError
 from ..files import write_atomic
 from ..robots import Command
 from ..tasks import Task
@@ -473,10 +474,18 @@ class Log:
             SCHEMA_KEY: LOG_SCHEMA_VERSION})
 
     @classmethod
-    def from_table(cls, table: pa.Table, n: int) -> Log:
+    def from_table(cls, table: pa.Table, n: int, source: str = "log") -> Log:
         """The log of a log.parquet table of ``n`` robots: the inverse of :meth:`table` (nulls
-        become NaN)."""
+        become NaN); a table of another schema version, or not a log of ``n`` robots, is an
+        NSBError naming ``source``."""
         meta = table.schema.metadata or {}
+        version = meta.get(SCHEMA_KEY, b"").decode(errors="replace")
+        if version != LOG_SCHEMA_VERSION:
+            raise NSBError(f"{source}: log schema version {version or 'missing'!r}; this nsbcontrol "
+                           f"reads version {LOG_SCHEMA_VERSION} (run the mission again)")
+        need = {"t", "robot", "x", "y", "theta"}
+        if not need <= set(table.column_names) or table.num_rows % max(n, 1):
+            raise NSBError(f"{source}: not the log of {n} robots (columns or rows missing)")
         truth = meta.get(TRUTH_KEY, b"true") == b"true"
         J = table.num_rows // n
         names = set(table.column_names)

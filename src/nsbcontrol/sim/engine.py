@@ -34,6 +34,12 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
     :class:`~nsbcontrol.errors.NotBatchable` for a mission it does not run; ``"auto"`` the batch
     where it runs the mission, else the loop.
     """
+    if not isinstance(mission, Mission):
+        raise ArgumentError("mission", "a Mission (load_mission reads a file, load_example a shipped one)",
+                            type(mission).__name__)
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise ArgumentError("rng", "a numpy.random.Generator (np.random.default_rng(seed)) or None",
+                            type(rng).__name__)
     if engine not in ENGINES:
         raise ArgumentError("engine", f"one of {ENGINES}", repr(engine))
     if engine != "loop":

@@ -15,13 +15,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import NSBError
+import numpy as np
+
+from ..errors import NSBError, RecoveryWarning
 from ..files import json_safe, write_atomic, write_json
 from ..mission import Mission
 from .runner import run_chunk
@@ -57,21 +60,49 @@ class StudyResult:
         return self.table[~self.table["success"].astype(bool)]
 
 
+#: Seeds a study runs at most (a million runs of the paper's mission take days on one machine).
+MAX_SEEDS = 10_000_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``A:B`` (A to B−1), ``N`` (0 to N−1) or ``a,b,c``."""
     try:
         if ":" in text:
             a, b = text.split(":", 1)
-            seeds = list(range(int(a or 0), int(b)))
+            lo, hi = int(a or 0), int(b)
+            count = hi - lo
         elif "," in text:
-            seeds = [int(s) for s in text.split(",")]
+            picked = [int(s) for s in text.split(",")]
+            count = len(picked)
         else:
-            seeds = list(range(int(text)))
+            lo, hi = 0, int(text)
+            count = hi
     except ValueError:
         raise NSBError(f"--seeds: expected A:B, N or a,b,c (whole numbers ≥ 0), got {text!r}") from None
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise NSBError(f"--seeds: expected distinct whole numbers ≥ 0, got {text!r}")
-    return seeds
+    if count > MAX_SEEDS:
+        raise NSBError(f"--seeds {text}: {count} seeds; a study runs at most {MAX_SEEDS} (split it, "
+                       "or run it on a cluster in parts)")
+    seeds = picked if "," in text else list(range(lo, hi))
+    return check_seeds(seeds, f"--seeds {text}")
+
+
+def check_seeds(seeds: object, what: str = "seeds") -> list[int]:
+    """``seeds`` as a list of distinct whole numbers ≥ 0 (a range, list or tuple of ints), or an
+    NSBError naming ``what``."""
+    if isinstance(seeds, str) or not isinstance(seeds, (range, list, tuple)):
+        raise NSBError(f"{what}: expected a list or range of whole numbers ≥ 0 (parse_seeds reads "
+                       f"'A:B'), got {type(seeds).__name__}")
+    out = list(seeds)
+    if not out:
+        raise NSBError(f"{what}: no seeds; give at least one")
+    if len(out) > MAX_SEEDS:
+        raise NSBError(f"{what}: {len(out)} seeds; a study runs at most {MAX_SEEDS}")
+    bad = next((s for s in out if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0), None)
+    if bad is not None:
+        raise NSBError(f"{what}: expected whole numbers ≥ 0, got {bad!r}")
+    if len(set(out)) != len(out):
+        raise NSBError(f"{what}: expected distinct seeds, {len(out) - len(set(out))} repeated")
+    return [int(s) for s in out]
 
 
 def _chunks(seeds: list[int], size: int) -> list[list[int]]:
@@ -96,6 +127,9 @@ def _cluster(client: Client | str | None, workers: int | None,
             c = Client(client, timeout="10s")
         except OSError as exc:
             raise NSBError(f"--scheduler {client}: cannot reach the scheduler ({exc})") from None
+        except (ValueError, TypeError) as exc:      # not an address: an unknown scheme, no port
+            raise NSBError(f"--scheduler {client}: not a scheduler address such as tcp://host:8786 "
+                           f"({exc})") from None
         try:
             yield c
         finally:
@@ -112,11 +146,61 @@ def _cluster(client: Client | str | None, workers: int | None,
 
 
 def _load_parts(parts: Path) -> dict[tuple[int, int], dict[str, Any]]:
+    """The finished runs in ``parts``; a part a kill or a full disk damaged (not JSON, or not a
+    list of runs) is set aside as ``<name>.damaged``, with a warning naming it, and its runs are
+    done again."""
     rows: dict[tuple[int, int], dict[str, Any]] = {}
     for f in sorted(parts.glob("*.json")):
-        for row in json.loads(f.read_text(encoding="utf-8")):
+        try:
+            found = json.loads(f.read_text(encoding="utf-8"))
+            if not isinstance(found, list) or not found or not all(
+                    isinstance(r, dict) and type(r.get("variant")) is int and type(r.get("seed")) is int
+                    and isinstance(r.get("success"), bool) for r in found):
+                raise ValueError("not a list of runs")
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            aside = f.with_name(f.name + ".damaged")
+            f.replace(aside)
+            why = "not JSON" if isinstance(exc, json.JSONDecodeError | UnicodeDecodeError) else str(exc)
+            warnings.warn(f"{f}: damaged ({why}); set aside as {aside.name}, its runs are done again",
+                          RecoveryWarning, stacklevel=3)
+            continue
+        for row in found:
             rows[(row["variant"], row["seed"])] = row
     return rows
+
+
+def _flock(handle: Any, folder: Path) -> None:
+    """Take the advisory lock on the open ``handle`` or refuse the folder (where the system has no
+    advisory locks, Windows, the folder is not guarded)."""
+    try:
+        import fcntl
+    except ImportError:
+        return
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        raise NSBError(f"--out {folder}: another study is running in it; wait for it to end, "
+                       "or choose another folder") from None
+
+
+@contextmanager
+def _locked(folder: Path | None) -> Iterator[None]:
+    """Hold the study folder ``folder`` (made if need be) for this study alone: a second study
+    into it is refused while this one runs (an advisory lock on ``folder/.lock``)."""
+    if folder is None:
+        yield
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = (folder / ".lock").open("a")
+    except OSError as exc:
+        raise NSBError(f"--out {folder}: cannot make the study folder there "
+                       f"({exc.strerror or exc})") from None
+    try:
+        _flock(handle, folder)
+        yield
+    finally:
+        handle.close()
 
 
 def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str] | None = None, *,
@@ -131,74 +215,83 @@ def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str
     ``progress(done, total, failures)`` is called as chunks finish. ``mission_ref`` is how the
     mission is named on the command line, for the commands that reproduce failing runs.
     """
+    if not isinstance(mission, Mission):
+        raise NSBError(f"study: expected a Mission (load_mission reads a file), got {type(mission).__name__}")
+    seeds = check_seeds(seeds)
     settings = [parse_set(s) if isinstance(s, str) else s for s in (variants or [])]
     vs = make_variants(mission, settings)
     total = len(vs) * len(seeds)
     folder = Path(out) if out is not None else None
-    spec = {"mission": mission.model_dump(mode="json", exclude_none=True), "seeds": seeds,
-            "settings": [{"path": s.path, "values": list(s.values)} for s in settings]}
-    done: dict[tuple[int, int], dict[str, Any]] = {}
-    if folder is not None:
-        parts = folder / "parts"
-        spec_file = folder / "study-spec.json"
-        if resume:
-            if not spec_file.is_file():
-                raise NSBError(f"--resume: {folder} holds no study to resume (no study-spec.json)")
-            if json.loads(spec_file.read_text(encoding="utf-8")) != json_safe(spec):
-                raise NSBError(f"--resume: the study in {folder} has another mission, seeds or --set; "
-                               "give the same ones, or another --out")
-            done = _load_parts(parts)
-        elif parts.exists() and any(parts.iterdir()):
-            raise NSBError(f"--out {folder}: holds a study already; --resume finishes it, or choose "
-                           "another folder")
-        parts.mkdir(parents=True, exist_ok=True)
-        write_json(spec_file, spec)
-    size = chunk or max(1, min(25, math.ceil(len(seeds) / (4 * max(1, workers or os.cpu_count() or 1)))))
-    pending = [(v, c) for v in vs for c in _chunks([s for s in seeds if (v.index, s) not in done], size)
-               if c]
-    failures = sum(not r["success"] for r in done.values())
-
-    def finished(v: Variant, rows: list[dict[str, Any]]) -> None:
-        nonlocal failures
-        for r in rows:
-            done[(r["variant"], r["seed"])] = r
-        failures += sum(not r["success"] for r in rows)
+    with _locked(folder):
+        spec = {"mission": mission.model_dump(mode="json", exclude_none=True), "seeds": seeds,
+                "settings": [{"path": s.path, "values": list(s.values)} for s in settings]}
+        done: dict[tuple[int, int], dict[str, Any]] = {}
         if folder is not None:
-            write_atomic(folder / "parts" / f"v{v.index:04d}-s{rows[0]['seed']:08d}.json",
-                         json.dumps(json_safe(rows)))
+            parts = folder / "parts"
+            spec_file = folder / "study-spec.json"
+            if resume:
+                if not spec_file.is_file():
+                    raise NSBError(f"--resume: {folder} holds no study to resume (no study-spec.json)")
+                try:
+                    found = json.loads(spec_file.read_text(encoding="utf-8"))
+                except (OSError, UnicodeDecodeError, ValueError):
+                    raise NSBError(f"--resume: {spec_file} is damaged (not JSON): the study cannot be "
+                                   "resumed; run it again into another --out") from None
+                if found != json_safe(spec):
+                    raise NSBError(f"--resume: the study in {folder} has another mission, seeds or --set; "
+                                   "give the same ones, or another --out")
+                done = _load_parts(parts)
+            elif parts.exists() and any(parts.iterdir()):
+                raise NSBError(f"--out {folder}: holds a study already; --resume finishes it, or choose "
+                               "another folder")
+            parts.mkdir(parents=True, exist_ok=True)
+            write_json(spec_file, spec)
+        size = chunk or max(1, min(25, math.ceil(len(seeds) / (4 * max(1, workers or os.cpu_count() or 1)))))
+        pending = [(v, c) for v in vs for c in _chunks([s for s in seeds if (v.index, s) not in done], size)
+                   if c]
+        failures = sum(not r["success"] for r in done.values())
+
+        def finished(v: Variant, rows: list[dict[str, Any]]) -> None:
+            nonlocal failures
+            for r in rows:
+                done[(r["variant"], r["seed"])] = r
+            failures += sum(not r["success"] for r in rows)
+            if folder is not None:
+                write_atomic(folder / "parts" / f"v{v.index:04d}-s{rows[0]['seed']:08d}.json",
+                             json.dumps(json_safe(rows)))
+            if progress is not None:
+                progress(len(done), total, failures)
+
         if progress is not None:
             progress(len(done), total, failures)
+        if pending:
+            with _cluster(client, workers, dashboard) as c:
+                if c is None:
+                    for v, seeds_chunk in pending:
+                        finished(v, run_chunk(_data(v), v.index, seeds_chunk))
+                else:
+                    from distributed import as_completed
 
-    if progress is not None:
-        progress(len(done), total, failures)
-    if pending:
-        with _cluster(client, workers, dashboard) as c:
-            if c is None:
-                for v, seeds_chunk in pending:
-                    finished(v, run_chunk(_data(v), v.index, seeds_chunk))
-            else:
-                from distributed import as_completed
-
-                futures = {c.submit(run_chunk, _data(v), v.index, sc, pure=False, retries=1): (v, sc)
-                           for v, sc in pending}
-                for fut in as_completed(futures):
-                    v, sc = futures[fut]
-                    try:
-                        rows = fut.result()
-                    except Exception as exc:   # e.g. the chunk's workers kept dying (KilledWorker)
-                        rows = [{"variant": v.index, "seed": s, "success": False, "reason": "error",
-                                 "error": f"{type(exc).__name__}: {exc}", "wall_time": None,
-                                 "wall_per_step": None} for s in sc]
-                    finished(v, rows)
-    table = _table([done[(v.index, s)] for v in vs for s in seeds], vs, settings)
-    stats = [_variant_stats(v, table[table["variant"] == v.index]) for v in vs]
-    ref = mission_ref or "MISSION"
-    commands = [" ".join(["nsb run", ref, f"--seed {int(r.seed)}", *vs[int(r.variant)].set_options()])
-                for r in table[~table["success"].astype(bool)].itertuples()]
-    result = StudyResult(table, vs, stats, seeds, folder, commands)
-    if folder is not None:
-        _write(result, mission, report)
-    return result
+                    futures = {c.submit(run_chunk, _data(v), v.index, sc, pure=False, retries=1): (v, sc)
+                               for v, sc in pending}
+                    for fut in as_completed(futures):
+                        v, sc = futures[fut]
+                        try:
+                            rows = fut.result()
+                        except Exception as exc:   # e.g. the chunk's workers kept dying (KilledWorker)
+                            rows = [{"variant": v.index, "seed": s, "success": False, "reason": "error",
+                                     "error": f"{type(exc).__name__}: {exc}", "wall_time": None,
+                                     "wall_per_step": None} for s in sc]
+                        finished(v, rows)
+        table = _table([done[(v.index, s)] for v in vs for s in seeds], vs, settings)
+        stats = [_variant_stats(v, table[table["variant"] == v.index]) for v in vs]
+        ref = mission_ref or "MISSION"
+        commands = [" ".join(["nsb run", ref, f"--seed {int(r.seed)}", *vs[int(r.variant)].set_options()])
+                    for r in table[~table["success"].astype(bool)].itertuples()]
+        result = StudyResult(table, vs, stats, seeds, folder, commands)
+        if folder is not None:
+            _write(result, mission, report)
+        return result
 
 
 def _data(v: Variant) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import yaml
 
 from ..errors import MissionError
 from ..mission import Mission, parse_mission
+from ..yamlfile import load_yaml
 
 
 @dataclass(frozen=True)
@@ -40,9 +41,9 @@ def parse_set(option: str) -> Setting:
     if any(not part for part in path.split(".")):
         raise MissionError("expected a dotted path such as timing.control_period", f"--set {path}")
     try:
-        parsed = yaml.safe_load(f"[{text}]")
-    except yaml.YAMLError:
-        raise MissionError(f"cannot read the values {text!r}", f"--set {path}") from None
+        parsed, _ = load_yaml(f"[{text}]", f"--set {path}")     # the guards and numbers of files
+    except MissionError as exc:
+        raise MissionError(f"cannot read the values {text!r}: {exc.message}", f"--set {path}") from None
     return Setting(path, tuple(parsed))
 
 

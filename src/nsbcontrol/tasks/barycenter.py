@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, model_validator
 
 from .. import _kernels, trajectories
+from ..errors import TaskDefinitionError
 from ..linalg import Damping, mean_rows
 from ..registry import register_task
 from ..spec import XY, FieldIssue, Finite, Gain, NonNegative, TaskSpecBase, exactly_one
@@ -92,6 +93,9 @@ class Barycenter(Task):
                  target_rate: Callable[[float], ArrayLike] | None = None,
                  name: str | None = None) -> None:
         super().__init__(gain=gain, name=name)
+        if isinstance(self.Lambda, np.ndarray) and self.Lambda.shape != (2,):
+            raise TaskDefinitionError("Barycenter.gain", "a scalar or 2 entries [λx, λy]",
+                                      f"{self.Lambda.size} entries")
         self._target = Target(target, target_rate, "Barycenter.target", shape=(2,))
         self._fixed_op: FoldOp | None = None
 

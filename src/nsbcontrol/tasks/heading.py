@@ -41,8 +41,9 @@ class HeadingSectorSpec(SetBasedSpec):
     """The heading-sector task in a mission file."""
 
     center_deg: Finite = Field(0.0, description="Direction of the sector's centre from x, deg (CCW).")
-    half_width_deg: float = Field(gt=0, lt=180, description="Half the sector's opening, deg (below 180).")
-    robots: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] | None = Field(
+    half_width_deg: float = Field(strict=True, gt=0, lt=180,
+                                  description="Half the sector's opening, deg (below 180).")
+    robots: Annotated[list[Annotated[int, Field(strict=True, ge=0)]], Field(min_length=1)] | None = Field(
         None, description="The robots held (indices from 0; default: all).")
 
     def check_mission(self, mission: Any, loc: Loc) -> None:

@@ -38,7 +38,7 @@ class PolygonShape(Strict):
 
 
 class GridShape(Strict):
-    columns: Annotated[int, Field(ge=1)] = Field(description="Robots per row.")
+    columns: Annotated[int, Field(strict=True, ge=1)] = Field(description="Robots per row.")
     spacing: Positive = Field(description="Distance between neighbours, m.")
     angle_deg: Finite = Field(0.0, description="Rotation of the grid, deg.")
 

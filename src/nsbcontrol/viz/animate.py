@@ -31,6 +31,22 @@ def ffmpeg_path() -> str | None:
         return None
 
 
+#: Frames an animation has at most (a GIF of 10 000 frames is already hundreds of MB).
+MAX_FRAMES = 10_000
+
+
+def check_frames(duration: float, fps: int, speed: float) -> int:
+    """The frames of an animation of ``duration`` simulated seconds, or an NSBError when there
+    would be more than :data:`MAX_FRAMES`."""
+    if fps < 1 or speed <= 0:
+        raise NSBError(f"animation: expected fps >= 1 and speed > 0, got fps={fps}, speed={speed}")
+    frames = int(duration * fps / speed) + 1
+    if frames > MAX_FRAMES:
+        raise NSBError(f"animation: --fps {fps} at --speed {speed:g} makes {frames} frames of "
+                       f"{duration:g} s; at most {MAX_FRAMES} (raise --speed or lower --fps)")
+    return frames
+
+
 def animate(run: RunData, path: Path | None = None, fps: int = 10, speed: float = 4.0,
             length: float | None = None, trail: float = 5.0) -> Path:
     """Write an animation of the run; returns its path.
@@ -43,8 +59,8 @@ def animate(run: RunData, path: Path | None = None, fps: int = 10, speed: float 
         length: simulated seconds to show from the start (default: all).
         trail: seconds of path drawn behind each robot.
     """
-    if fps < 1 or speed <= 0:
-        raise NSBError(f"animation: expected fps >= 1 and speed > 0, got fps={fps}, speed={speed}")
+    end = run.t[-1] if length is None else min(run.t[-1], length)
+    check_frames(float(end), fps, speed)
     ffmpeg = ffmpeg_path()
     if path is None:
         path = run.folder / "animation.gif"
@@ -52,7 +68,6 @@ def animate(run: RunData, path: Path | None = None, fps: int = 10, speed: float 
         raise NSBError(f"animation: expected a .gif or .mp4 file, got {path.name}")
     if path.suffix == ".mp4" and ffmpeg is None:
         raise NSBError("MP4 needs ffmpeg: pip install 'nsbcontrol[video]', or write a .gif")
-    end = run.t[-1] if length is None else min(run.t[-1], length)
     frame_times = np.arange(0.0, end + 1e-9, speed / fps)
     idx = np.clip(np.searchsorted(run.t, frame_times - 1e-9), 0, len(run.t) - 1)
     dt = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 1.0
