@@ -464,3 +464,19 @@ def test_a_robot_in_the_way_of_a_stalled_guided_robot_makes_way_until_it_has_pas
     later = np.vstack([stuck] * (1 + guide.yield_steps // window + 1))
     guide.update(later, np.zeros((len(later), 2, 2)), slots, np.array([[0.8, 0.55], aside]), around)
     assert guide.yielding.get(1) is None or guide.yielding[1].until > len(stuck) + guide.yield_steps
+
+
+def test_a_robot_makes_way_only_to_a_place_it_reaches_without_crossing_a_wall() -> None:
+    from nsbcontrol.control.guidance.geodesic import Guide
+
+    # the way runs up beside a wall (x = 0.5, from y = 0 to 1); the free place across the way from
+    # the blocker (at x ≈ 0.7, on the wall's other side) is refused, the one on its own side taken
+    wall = (Segment((0.5, 0.0), (0.5, 1.0)),)
+    guide = Guide(wall, 0.16, box=((-1.0, -0.5), (2.0, 2.0)))
+    around = np.array([[0.3, -0.3], [0.3, 1.5]])
+    ahead = np.column_stack([np.full(30, 0.32), np.linspace(0.0, 0.9, 30)])
+    p = np.array([0.33, 0.45])                      # a hair right of the way, so right is tried first
+    aside = guide._aside(ahead, 15, p, around)
+    assert aside is not None and aside[0] < 0.32 - 2 * 0.16 + 1e-9
+    assert not guide._crosses(guide.space(around), p, np.asarray(aside))
+    assert guide._crosses(guide.space(around), p, np.array([0.7, 0.45]))

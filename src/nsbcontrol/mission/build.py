@@ -31,7 +31,7 @@ def resolve_layout(mission: Mission, rng: np.random.Generator) -> Mission:
     data["layout"] = []
     data["obstacles"] = [*data.get("obstacles", []), *drawn]
     data.setdefault("metrics", {})["check_feasibility"] = True
-    from .loader import parse_mission    # its errors are MissionErrors naming the field
+    from .loader import parse_mission  # its errors are MissionErrors naming the field
 
     return parse_mission(data, f"{mission.name} (its layout drawn)")
 

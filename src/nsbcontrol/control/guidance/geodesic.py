@@ -255,7 +255,8 @@ class Guide:
                around: FloatArray) -> tuple[float, float] | None:
         """A free point at least 2d off the way ``ahead``, 2d + margin (or up to 1.6 times that)
         across it from its point j, on the side of ``p`` first, or else from a point farther along
-        it (in a gap: out of it, then aside); None when there is none."""
+        it (in a gap: out of it, then aside), reached from ``p`` in a straight line that meets no
+        obstacle; None when there is none."""
         space = self.space(around)
         for at in range(j, len(ahead)):
             t = ahead[min(at + 1, len(ahead) - 1)] - ahead[max(at - 1, 0)]
@@ -266,9 +267,18 @@ class Guide:
                 for reach in (1.0, 1.3, 1.6):          # farther where the way bends towards it
                     q = ahead[at] + side * normal * reach * (2 * self.d + self.margin)
                     off = np.hypot(ahead[:, 0] - q[0], ahead[:, 1] - q[1]).min()
-                    if space.clearance_at(q) >= self.d + self.margin and off >= 2 * self.d:
+                    if space.clearance_at(q) >= self.d + self.margin and off >= 2 * self.d \
+                            and not self._crosses(space, p, q):
                         return (float(q[0]), float(q[1]))
         return None
+
+    @staticmethod
+    def _crosses(space: FreeSpace, p: FloatArray, q: FloatArray) -> bool:
+        """Whether the straight way from ``p`` to ``q`` meets an obstacle (comes within a cell of
+        one: a thin wall lies within half a cell of a sample of a way that crosses it)."""
+        steps = max(2, int(np.ceil(np.hypot(*(q - p)) / space.h)) + 1)
+        way = p + np.linspace(0.0, 1.0, steps)[:, None] * (q - p)
+        return bool(space.clearances_at(way).min() <= space.h)
 
     def starts(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a robot at ``p`` is guided to ``slot`` from the start of a phase: its straight
