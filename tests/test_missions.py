@@ -222,3 +222,17 @@ def test_a_long_set_value_is_a_value_not_a_file_name(tmp_path: Path, capsys: pyt
     assert default_run_dir("../..", tmp_path).parent == tmp_path
     code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--set", "name=&a [*a, *a]")
     assert code == 2 and "--set name: cannot read the values" in err and "Traceback" not in err
+
+
+def test_a_start_that_cannot_be_drawn_names_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The region is valid on paper but an obstacle covers it: found only when the poses are
+    drawn, and still named after the file (not "mission")."""
+    path = tmp_path / "covered.yaml"
+    path.write_text("duration: 10\n"
+                    "robots: {count: 3, initial: {random: {region: [[0, 0], [1, 1]], min_spacing: 0.2}}}\n"
+                    "obstacles: [{circle: {center: [0.5, 0.5], radius: 2.0}}]\n"
+                    "tasks: [{barycenter: {target: [0.5, 0.5]}}]\n")
+    for command in (["validate", str(path)], ["run", str(path), "--quiet", "--out", str(tmp_path / "r")]):
+        code, _, err = nsb_here(capsys, *command)
+        last = [ln for ln in err.splitlines() if ln.strip()][-1]
+        assert code == 2 and last.startswith(f"error: {path}: robots.initial.random: could place only 0 of 3"), err

@@ -68,13 +68,21 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     for plugin in plugins or ():
         load_plugin(plugin)
     if ref is None:
+        _SOURCE[:] = ["paper (shipped)"]
         return load_example("paper")
     path = Path(ref)
     # a shipped mission's name, unless a file of that name is here (a folder of that name, such as
     # the study folder `nsb study paper --out paper` wrote, does not hide it)
     if not path.is_file() and not path.suffix and ref in example_names():
+        _SOURCE[:] = [f"{ref} (shipped)"]
         return load_example(ref)
+    _SOURCE[:] = [str(path)]
     return load_mission(path)
+
+
+#: The mission file this command read: a problem found later, while running it (no start pose
+#: can be drawn), is named after it rather than after "mission".
+_SOURCE: list[str] = []
 
 
 def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> None:
@@ -617,6 +625,10 @@ def main() -> None:
     try:
         app()   # standalone mode: usage errors print their message and exit 2
     except NSBError as exc:
+        from .errors import MissionError
+
+        if isinstance(exc, MissionError) and exc.source is None and _SOURCE:
+            exc = MissionError(exc.message, _SOURCE[0], exc.line, exc.field)
         err_console.print(f"error: {exc}", highlight=False, markup=False, style="red", soft_wrap=True)
         sys.exit(2)
     except OSError as exc:

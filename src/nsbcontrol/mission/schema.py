@@ -133,9 +133,21 @@ class Robots(Strict):
 
     @model_validator(mode="after")
     def _counts(self) -> Robots:
-        if self.initial.poses is not None and len(self.initial.poses) != self.count:
+        poses = self.initial.poses
+        if poses is not None and len(poses) != self.count:
             raise FieldIssue(("initial", "poses"),
-                             f"{len(self.initial.poses)} poses for count = {self.count} robots")
+                             f"{len(poses)} poses for count = {self.count} robots")
+        if poses is not None and len(poses) > 1:
+            import numpy as np
+            from scipy.spatial import cKDTree
+
+            xy = np.array([p[:2] for p in poses], dtype=np.float64)
+            reach = 2 * float(self.build_model().body_radius)
+            close = sorted(cKDTree(xy).query_pairs(reach)) if reach > 0 else []
+            if close:
+                i, j = close[0]
+                raise FieldIssue(("initial", "poses"), f"robots {i} and {j} start overlapping "
+                                 f"({float(np.hypot(*(xy[i] - xy[j]))):.3f} m apart; bodies need {reach:g} m)")
         return self
 
 
