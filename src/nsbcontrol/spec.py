@@ -230,7 +230,10 @@ def _describe(value: Any) -> str:
 def describe_error(err: Any, root: Any) -> tuple[Loc, str]:
     """A pydantic error of a value validated as ``root`` → (field path, one-line message)."""
     loc: Loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or "-" in p)))
-    if err["type"] == "extra_forbidden":
+    if err["type"] == "extra_forbidden" and err["loc"]:
+        # the unknown key itself may hold a "-" or "[" (the filter above drops pydantic's tags)
+        loc = (*tuple(p for p in err["loc"][:-1] if not (isinstance(p, str) and ("[" in p or "-" in p))),
+               err["loc"][-1])
         model = _model_at(root, loc)
         valid = sorted(model.model_fields) if model else []
         hint = difflib.get_close_matches(str(loc[-1]), valid, n=1)

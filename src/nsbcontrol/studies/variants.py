@@ -38,6 +38,8 @@ def parse_set(option: str) -> Setting:
     path = path.strip()
     if not sep or not path or not text.strip():
         raise MissionError(f"expected PATH=VALUE[,VALUE…], got {option!r}", "--set")
+    if not path.isprintable():
+        raise MissionError(f"expected a dotted path of printable characters, got {path!r}", "--set")
     if any(not part for part in path.split(".")):
         raise MissionError("expected a dotted path such as timing.control_period", f"--set {path}")
     try:
