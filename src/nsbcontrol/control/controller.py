@@ -22,7 +22,7 @@ from ..schemes import Scheme, SchemeContext, build_scheme
 from ..spec import FieldIssue
 from ..tasks import Task, TaskContext
 from .decentralized import DistributedObserver
-from .guidance.geodesic import Guide
+from .guidance.geodesic import Guide, guided_offsets
 from .safe.barrier import BodyBarrier
 from .safe.check import SafetyLayer, noise_margin
 from .safe.escape import Escape
@@ -157,11 +157,17 @@ class MissionController:
         act = self.active
         out = np.asarray(self.slot_offsets[self.slots[act]])
         if self.references:
-            out = out - self.shift
-            for k, i in enumerate(act):
-                ref = self.references.get(int(i))
-                if ref is not None:
-                    out[k] += ref - self._slots[i]
+            out, _ = guided_offsets(out, act, {i: ref - self._slots[i] for i, ref in self.references.items()})
+        return out
+
+    def _target(self, t: float) -> FloatArray | None:
+        """The barycenter target the slots lie about at ``t`` (without guidance's shift), or None
+        without a task that places the barycenter."""
+        bary = self._offering(lambda spec: spec.places_barycenter)
+        if bary is None:
+            return None
+        task = next(k for k in self.stack() if k.name == bary.name)
+        out: FloatArray = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] - self.shift
         return out
 
     def assign_slots(self, t: float, points: FloatArray) -> None:
@@ -173,12 +179,8 @@ class MissionController:
         act = self.active
         if self.assign != "optimal" or self.shape is None or not len(act):
             return
-        bary = self._offering(lambda spec: spec.places_barycenter)
-        if bary is not None:
-            task = next(k for k in self.stack() if k.name == bary.name)
-            centre = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] - self.shift
-        else:
-            centre = points[act].mean(axis=0)
+        target = self._target(t)
+        centre = target if target is not None else points[act].mean(axis=0)
         slots = centre + self.slot_offsets[:len(act)]
         cost = np.hypot(points[act, None, 0] - slots[None, :, 0], points[act, None, 1] - slots[None, :, 1])
         rows, cols = linear_sum_assignment(cost)
@@ -192,11 +194,9 @@ class MissionController:
         """Each robot's slot (n, 2) at time ``t``: the barycenter target plus its formation offset
         (nan for a failed robot, or without a formation or a barycenter target)."""
         out = np.full((self.n, 2), np.nan)
-        bary = self._offering(lambda spec: spec.places_barycenter)
-        if self.shape is None or bary is None:
+        target = self._target(t) if self.shape is not None else None
+        if target is None:
             return out
-        task = next(k for k in self.stack() if k.name == bary.name)
-        target = np.asarray(task.desired(t).sigma_d, dtype=np.float64)[:2] - self.shift
         act = self.active
         out[act] = target + self.slot_offsets[self.slots[act]]
         return out
@@ -229,7 +229,8 @@ class MissionController:
         if refs or before:
             self._slots = slots
             act = self.active
-            self.shift = (sum((ref - slots[i] for i, ref in refs.items()), np.zeros(2)) / len(act)
+            self.shift = (guided_offsets(np.zeros((len(act), 2)), act,
+                                         {i: ref - slots[i] for i, ref in refs.items()})[1]
                           if refs and len(act) else np.zeros(2))
             self.references = refs
             self._stack = None          # the formation follows this step's references

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from ..compose import compose
 from ..mission.schema import DecentralizedSpec
 from ..tasks import Task
+from .guidance.geodesic import guided_offsets
 from .safe.escape import Escape
 
 if TYPE_CHECKING:
@@ -170,14 +171,10 @@ class DistributedObserver:
             escape.exempt = frozenset() if ref is None else frozenset({i})
         if ref is None:
             return None
-        act = ctrl.active
         offsets = ctrl.formation_offsets()
         if offsets is None:
             return None
-        delta = ref - slots[i]
-        shift = delta / len(act)
-        offsets = offsets - shift
-        offsets[int(np.searchsorted(act, i))] += delta
+        offsets, shift = guided_offsets(offsets, ctrl.active, {i: ref - slots[i]})
         return ctrl.build_stack(replace(ctrl.context(), formation_offsets=offsets, barycenter_shift=shift,
                                         escape=escape))
 

@@ -40,6 +40,19 @@ FloatArray = NDArray[np.float64]
 TIGHT = 1000.0
 
 
+def guided_offsets(offsets: FloatArray, active: NDArray[np.intp],
+                   departures: dict[int, FloatArray]) -> tuple[FloatArray, FloatArray]:
+    """The formation offsets (k, 2) of the working robots ``active`` and the barycenter target's
+    shift (2,) that lead each robot to its slot, or a guided robot ``i`` to its slot moved by
+    ``departures[i]`` (m): the target moves by the mean departure over the team, and every offset
+    is its robot's destination less that target."""
+    shift = sum(departures.values(), np.zeros(2)) / max(len(active), 1)
+    out = offsets - shift
+    for i, dep in departures.items():
+        out[int(np.searchsorted(active, i))] += dep
+    return out, shift
+
+
 @dataclass(frozen=True)
 class StallRule:
     """When a robot counts as stalled: over ``window`` control periods its formation error stayed
