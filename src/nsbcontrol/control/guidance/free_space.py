@@ -80,6 +80,13 @@ class FreeSpace:
     def clearance_at(self, p: ArrayLike) -> float:
         return float(self.clearance[self.cell(p)])
 
+    def line_clearance(self, p: ArrayLike, q: ArrayLike) -> float:
+        """The smallest clearance of the cells along the straight way from ``p`` to ``q`` (sampled
+        a cell apart, both ends included), m."""
+        a, b = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+        steps = max(2, int(np.ceil(np.hypot(*(b - a)) / self.h)) + 1)
+        return float(self.clearances_at(a + np.linspace(0.0, 1.0, steps)[:, None] * (b - a)).min())
+
     def clearances_at(self, points: ArrayLike) -> FloatArray:
         """The clearance of the cells holding ``points`` (k, 2) (clipped to the grid), (k,)."""
         q = (np.asarray(points, dtype=np.float64).reshape(-1, 2) - self.lo) / self.h

@@ -289,9 +289,7 @@ class Guide:
     def _crosses(space: FreeSpace, p: FloatArray, q: FloatArray) -> bool:
         """Whether the straight way from ``p`` to ``q`` meets an obstacle (comes within a cell of
         one: a thin wall lies within half a cell of a sample of a way that crosses it)."""
-        steps = max(2, int(np.ceil(np.hypot(*(q - p)) / space.h)) + 1)
-        way = p + np.linspace(0.0, 1.0, steps)[:, None] * (q - p)
-        return bool(space.clearances_at(way).min() <= space.h)
+        return space.line_clearance(p, q) <= space.h
 
     def starts(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a robot at ``p`` is guided to ``slot`` from the start of a phase: its straight
@@ -306,10 +304,7 @@ class Guide:
 
     def blocked(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether the straight way from ``p`` to ``slot`` comes closer than d to an obstacle."""
-        space = self.space(around)
-        steps = max(2, int(np.ceil(np.hypot(*(slot - p)) / space.h)) + 1)
-        way = p + np.linspace(0.0, 1.0, steps)[:, None] * (slot - p)
-        return bool(space.clearances_at(way).min() < self.d)
+        return self.space(around).line_clearance(p, slot) < self.d
 
     def detour(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> float:
         """How many times longer than the straight way from ``p`` to ``slot`` the shortest free way
