@@ -622,6 +622,7 @@ def main() -> None:
 
     keep_heap()     # this process is ours: large steps reuse their freed memory
     _one_line_warnings()
+    _SOURCE.clear()         # this command's mission file, once it has read one
     try:
         app()   # standalone mode: usage errors print their message and exit 2
     except NSBError as exc:
