@@ -246,7 +246,8 @@ def test_study_out_at_a_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureF
 
 def test_ctrl_c_stops_a_study_with_a_word_on_how_to_finish_it(mission_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "study"
-    proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:400",
+    # far more seeds than it runs before the signal: it must still be running when the signal comes
+    proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:200000",
                              "--workers", "0", "--chunk", "1", "--out", str(out), "--no-report"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "MPLBACKEND": "Agg"})
