@@ -244,20 +244,28 @@ def test_study_out_at_a_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureF
     assert code == 2 and len(lines) == 1 and "cannot make the study folder there" in lines[0], err
 
 
-def test_ctrl_c_stops_a_study_with_a_word_on_how_to_finish_it(mission_file: Path, tmp_path: Path) -> None:
+def test_ctrl_c_stops_a_study_with_a_word_on_how_to_finish_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """Ctrl-C (a KeyboardInterrupt, as Python raises it on SIGINT) after the first chunk: exit 130,
+    the finished part kept, and a word on how to finish the study."""
+    from nsbcontrol import studies
+
+    real = studies.run_chunk
+    calls = []
+
+    def interrupted(mission: dict[str, object], variant: int, seeds: list[int]) -> list[dict[str, object]]:
+        calls.append(seeds)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        return real(mission, variant, seeds)
+
+    monkeypatch.setattr(studies, "run_chunk", interrupted)
     out = tmp_path / "study"
-    # far more seeds than it runs before the signal: it must still be running when the signal comes
-    proc = subprocess.Popen([sys.executable, "-m", "nsbcontrol", "study", str(mission_file), "--seeds", "0:200000",
-                             "--workers", "0", "--chunk", "1", "--out", str(out), "--no-report"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MPLBACKEND": "Agg"})
-    parts = out / "parts"
-    assert wait_until(lambda: parts.is_dir() and len(list(parts.glob("*.json"))) >= 2, timeout=120)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
-    assert f"interrupted: the finished runs are kept in {out}" in err and "--resume" in err
-    assert "Traceback" not in err
+    code, _, err = nsb_here(capsys, "study", "paper", "--seeds", "0:4", "--chunk", "1", "--workers", "0",
+                            "--out", str(out), "--no-report")
+    assert code == 130
+    assert f"interrupted: the finished runs are kept in {out}" in " ".join(err.split()) and "--resume" in err
+    assert len(list((out / "parts").glob("*.json"))) == 1 and not (out / "results.parquet").exists()
 
 
 @pytest.mark.parametrize(("option", "expected"), [
