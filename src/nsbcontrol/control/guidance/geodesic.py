@@ -195,30 +195,27 @@ class Guide:
         for i in list(self.guided):
             if not self.blocked(points[i], np.asarray(self.guided[i]), around):
                 del self.guided[i]
+        stuck = stalled(errors, positions, self.rule)       # once a step: the guide and making way
         if not len(errors):
             found = [k for k in range(len(slots)) if self.starts(points[k], slots[k], around)]
         else:
-            found = [k for k in np.flatnonzero(stalled(errors, positions, self.rule)).tolist()
-                     if self.takes(points[k], slots[k], around)]
+            found = [k for k in np.flatnonzero(stuck).tolist() if self.takes(points[k], slots[k], around)]
         for k in found:
             if k not in self.guided:
                 self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
-        self._make_way(errors, positions, points, around)
+        self._make_way(len(errors), stuck, points, around)
 
-    def _make_way(self, errors: FloatArray, positions: FloatArray, points: FloatArray,
-                  around: FloatArray) -> None:
+    def _make_way(self, step: int, stuck: NDArray[np.bool_], points: FloatArray, around: FloatArray) -> None:
         """Robot–robot deadlocks: a guided robot that stalls with a robot within 2d of its way
         ahead has it step aside, 2d + margin off the way into free space, until it has passed
         (its way to its slot is shorter than from where the other stood, by d), it is let go, or
         :attr:`yield_steps` have gone. Of two guided robots in each other's way, the one farther
-        from its slot makes way."""
-        step = len(errors)
+        from its slot makes way. ``step``: the phase's steps so far; ``stuck``: who stalls now."""
         for k, y in list(self.yielding.items()):
             if y.to not in self.guided or step >= y.until or self._passed(y, points[y.to], around):
                 del self.yielding[k]
         if not step:
             return
-        stuck = stalled(errors, positions, self.rule)
         for g in [g for g in self.guided if stuck[g] and g not in self.yielding]:
             ahead = self._ahead(g, points[g], around)
             if len(ahead) < 2:
