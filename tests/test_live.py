@@ -25,7 +25,7 @@ from nsbcontrol.errors import RobotIOError
 from nsbcontrol.io.emulator import KheperaEmulator
 from nsbcontrol.io.khepera2 import Khepera2
 from nsbcontrol.io.serial_robots import SerialRobots
-from nsbcontrol.io.udp import PoseStreamer, UdpPoseSource, decode, encode
+from nsbcontrol.io.udp import POSES_PER_DATAGRAM, PoseStreamer, UdpPoseSource, datagrams, decode, encode
 from nsbcontrol.live import LiveRunner, RobotsFile
 from nsbcontrol.mission import load_example
 from nsbcontrol.robotio import FakeClock, PoseSample, RobotIO
@@ -223,6 +223,20 @@ def test_datagram_round_trip() -> None:
     assert decode(encode(poses), 4) == poses
     with pytest.raises(ValueError):
         decode(encode(poses), 3)                  # robot 3 of 3 is out of range
+
+
+def test_a_large_teams_poses_go_in_datagrams_one_ethernet_frame_each() -> None:
+    """2 000 robots' poses (72 kB, more than a datagram holds) in frames of at most 1 472 bytes
+    of UDP payload, which together give every pose back."""
+    rng = np.random.default_rng(4)
+    poses = {i: (*rng.uniform(-5, 5, 3), 7.0) for i in range(2000)}
+    parts = datagrams(poses)
+    assert len(parts) == -(-2000 // POSES_PER_DATAGRAM) and max(len(d) for d in parts) <= 1472
+    back: dict[int, tuple[float, float, float, float]] = {}
+    for d in parts:
+        back.update(decode(d, 2000))
+    assert back == poses
+    assert datagrams({}) == [encode({})]
 
 
 def test_malformed_datagrams_are_counted_and_dropped() -> None:

@@ -218,7 +218,7 @@ def test_a_damaged_study_spec_is_named_in_one_line(serial, tmp_path: Path,  # ty
     (out / "study-spec.json").write_text('{"mission": ', encoding="utf-8")
     code, _, err = nsb_here(capsys, "study", "--resume", "--out", str(out), "--seeds", "0:3", "--workers", "0")
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2 and len(lines) == 1 and "study-spec.json is damaged (not JSON)" in lines[0], err
+    assert code == 2 and len(lines) == 1 and "study-spec.json is damaged (not a study's spec)" in lines[0], err
 
 
 def test_a_study_folder_in_use_by_another_study_is_refused(tmp_path: Path) -> None:

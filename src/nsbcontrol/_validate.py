@@ -11,12 +11,17 @@ from .errors import ArgumentError
 
 FloatArray = NDArray[np.float64]
 
+#: The largest coordinate a position may have, m (a million km): the controller's cell grids and
+#: squared distances stay far from overflow and their rounding far below their margins. Lengths,
+#: gains and offsets share the bound.
+POSITION_LIMIT = 1e9
+
 
 def describe(value: Any) -> str:
     """A short description of a received value for error messages."""
     if isinstance(value, np.ndarray):
         if value.size <= 6:
-            return f"array of shape {value.shape} {np.array2string(value, precision=4)}"
+            return f"array of shape {value.shape} {' '.join(np.array2string(value, precision=4).split())}"
         return f"array of shape {value.shape}"
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
@@ -48,12 +53,14 @@ def finite(arr: FloatArray, name: str, err: type[ArgumentError] = ArgumentError)
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if arr.ndim else ()
         raise err(name, "finite values (no NaN or inf)", f"{arr[where]!r} at index {where}")
+    far = np.argwhere(np.abs(arr) > POSITION_LIMIT)
+    if len(far):
+        where = tuple(int(i) for i in far[0]) if arr.ndim else ()
+        raise err(name, f"values within ±{POSITION_LIMIT:g} (SI units: beyond, squares overflow)",
+                  f"{arr[where]!r} at index {where}")
     return arr
 
 
-#: The largest coordinate a position may have, m (a million km): the controller's cell grids and
-#: squared distances stay far from overflow and their rounding far below their margins.
-POSITION_LIMIT = 1e9
 
 
 def positions(value: ArrayLike, name: str = "positions") -> FloatArray:
@@ -67,13 +74,12 @@ def positions(value: ArrayLike, name: str = "positions") -> FloatArray:
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
         raise ArgumentError(name, "an array of shape (n, 2) with n >= 1 (one row [x, y] per robot, m)",
                             describe(arr))
-    finite(arr, name)
-    far = np.argwhere(np.abs(arr) > POSITION_LIMIT)
+    far = np.argwhere(np.isfinite(arr) & (np.abs(arr) > POSITION_LIMIT))   # NaN and inf: finite() names them
     if len(far):
         where = tuple(int(i) for i in far[0])
         raise ArgumentError(name, f"coordinates within ±{POSITION_LIMIT:g} m",
                             f"{arr[where]!r} at index {where}")
-    return arr
+    return finite(arr, name)
 
 
 def point(value: ArrayLike, name: str, err: type[ArgumentError] = ArgumentError) -> FloatArray:
@@ -96,11 +102,16 @@ def positive_scalar(value: Any, name: str, err: type[ArgumentError] = ArgumentEr
     ok = (x >= 0.0) if allow_zero else (x > 0.0)
     if not np.isfinite(x) or not ok:
         raise err(name, "a finite number " + (">= 0" if allow_zero else "> 0"), describe(value))
+    if x > POSITION_LIMIT:
+        raise err(name, f"a number up to {POSITION_LIMIT:g} (SI units: beyond, squares overflow)",
+                  describe(value))
     return x
 
 
 def gain(value: ArrayLike, name: str, err: type[ArgumentError] = ArgumentError) -> float | FloatArray:
     """A positive gain: a scalar or a 1-D array of positive entries (one per task component)."""
+    if isinstance(value, bool | np.bool_) or np.asarray(value).dtype == np.bool_:
+        raise err(name, "a real number, not a truth value", describe(value))
     arr = as_float_array(value, name, err)
     if arr.ndim == 0:
         return positive_scalar(float(arr), name, err)

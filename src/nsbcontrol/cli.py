@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -70,6 +70,8 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
     if ref is None:
         _SOURCE[:] = ["paper (shipped)"]
         return load_example("paper")
+    if not ref.strip():
+        raise NSBError(f"mission: expected a mission file or a shipped mission's name, got {ref!r}")
     path = Path(ref)
     # a shipped mission's name, unless a file of that name is here (a folder of that name, such as
     # the study folder `nsb study paper --out paper` wrote, does not hide it)
@@ -78,6 +80,15 @@ def _mission(ref: str | None, plugins: list[str] | None = None) -> Mission:
         return load_example(ref)
     _SOURCE[:] = [str(path)]
     return load_mission(path)
+
+
+def _folder(out: str | None) -> Path | None:
+    """The folder an ``--out`` names (an empty one names none: as a path it would be this folder)."""
+    if out is None:
+        return None
+    if not out.strip():
+        raise NSBError(f"--out: expected a folder, got {out!r}")
+    return Path(out)
 
 
 #: The mission file this command read: a problem found later, while running it (no start pose
@@ -132,7 +143,7 @@ def run(
     mission: Annotated[str | None, typer.Argument(
         help="Mission file, or a shipped mission's name (see `nsb examples`). Default: the paper's.")] = None,
     seed: Annotated[int | None, typer.Option(min=0, help="Override the mission's seed.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<name>-<time>/).")] = None,
+    out: Annotated[str | None, typer.Option(help="Run folder (default runs/<name>-<time>/).")] = None,
     fail_on_contact: Annotated[bool, typer.Option(help="Exit 1 if any contact occurred.")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
     report: Annotated[bool, typer.Option(help="Write the figures and report.html.")] = True,
@@ -168,7 +179,7 @@ def run(
         from .viz.animate import check_frames
 
         check_frames(m.duration, fps, speed)      # before the run, not after it
-    folder = out if out is not None else default_run_dir(m.name)
+    folder = _folder(out) or default_run_dir(m.name)
     target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
     with _Interrupt(f"nothing was written to {folder}") as stop:
         _compiled(m, batched=engine != "loop")
@@ -282,7 +293,7 @@ def study_cmd(
     scheduler: Annotated[str | None, typer.Option(
         help="A Dask scheduler address (tcp://host:8786) to run on instead; default "
              "$DASK_SCHEDULER_ADDRESS, else a local cluster.")] = None,
-    out: Annotated[Path | None, typer.Option(
+    out: Annotated[str | None, typer.Option(
         help="Study folder (default runs/<name>-study-<time>/).")] = None,
     resume: Annotated[bool, typer.Option(
         help="Finish the study in --out without redoing finished runs.")] = False,
@@ -302,7 +313,7 @@ def study_cmd(
     m = _mission(mission, plugin)
     seed_list = parse_seeds(seeds)
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
-    folder = out if out is not None else default_run_dir(f"{m.name}-study")
+    folder = _folder(out) or default_run_dir(f"{m.name}-study")
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
     # compiled here if numba's cache lacks them, before the workers would compile them side by side
@@ -346,14 +357,14 @@ def _rule(m: Mission) -> str:
 @app.command("compare")
 def compare_cmd(
     runs: Annotated[list[Path], typer.Argument(help="Two or more run folders.")],
-    out: Annotated[Path, typer.Option(help="Where to write compare.png/.svg.")] = Path("."),
+    out: Annotated[str, typer.Option(help="Where to write compare.png/.svg.")] = ".",
 ) -> None:
     """Compare runs: their metrics side by side and their errors over time in one figure."""
     from .viz.compare import compare
 
     if len(runs) < 2:
         raise NSBError(f"compare: expected two or more run folders, got {len(runs)}")
-    rows, files = compare(runs, out)
+    rows, files = compare(runs, _folder(out) or Path("."))
     table = Table(title="runs compared")
     for key in rows[0]:
         table.add_column(key, justify="right")
@@ -424,7 +435,10 @@ def robots_check(
 
 @robots_app.command("emulate")
 def robots_emulate(
-    count: Annotated[int, typer.Option(min=1, help="Number of emulated Khepera II robots.")] = 5,
+    count: Annotated[int, typer.Option(
+        min=1, max=500, help="Number of emulated Khepera II robots (each is a pseudo-terminal and a "
+                             "thread; serial links are watched with select(), which stops at 1024 "
+                             "file descriptors).")] = 5,
     mission: Annotated[str | None, typer.Option(help="Start at this mission's initial poses.")] = None,
     udp_port: Annotated[int, typer.Option(min=1, max=65535, help="Stream poses to 127.0.0.1:PORT.")] = 5600,
     write: Annotated[Path | None, typer.Option(help="Write a ROBOTS.yaml for `nsb live` here.")] = None,
@@ -490,8 +504,9 @@ def live(
     ctx: typer.Context,
     mission: Annotated[str, typer.Argument(help="Mission file or shipped mission's name.")],
     robots: Annotated[Path, typer.Option(help="ROBOTS.yaml: ports, pose source, safety policy.")],
-    out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<name>-live-<time>/).")] = None,
-    duration: Annotated[float | None, typer.Option(min=0.0, help="Stop after this many seconds.")] = None,
+    out: Annotated[str | None, typer.Option(help="Run folder (default runs/<name>-live-<time>/).")] = None,
+    duration: Annotated[float | None, typer.Option(
+        min=0.0, max=1e9, help="Stop after this many seconds (default: the mission's duration).")] = None,
 ) -> None:
     """Run a mission on real robots (or emulators): poses over UDP, wheel speeds over serial."""
     from .io.khepera2 import Khepera2
@@ -508,7 +523,7 @@ def live(
     if ros_args and (not cfg.ros2 or ros_args[0] != "--ros-args"):
         raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
                        "after `-- --ros-args`")
-    folder = out if out is not None else default_run_dir(f"{m.name}-live")
+    folder = _folder(out) or default_run_dir(f"{m.name}-live")
     claim_run_dir(folder)       # a folder holding another run is refused before any robot is touched
     _compiled(m)      # before any robot is connected: no compile inside the loop
     io: RobotIO
@@ -562,14 +577,14 @@ def live(
 
 @app.command()
 def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.")],
-             plugin: PluginOption = None) -> None:
+             plugin: PluginOption = None, set_: SetOption = None) -> None:
     """Check a mission file; print its summary or the first problem, and whether every slot can
     be reached with the clearance d from its seed's start (exit code 1 when one cannot)."""
     from .control.guidance.feasibility import check
     from .mission.build import resolve_layout
     from .sim.result import run_streams, start_poses
 
-    m = _mission(mission, plugin)
+    m = _with_sets(_mission(mission, plugin), set_)
     drawn = resolve_layout(m, run_streams(m, None)[3])
     extra = len(drawn.obstacles) - len(m.obstacles)
     console.print(f"[green]ok[/green]: {mission}: {m.name!r}, {m.robots.count} {m.robots.model} robots, "
@@ -616,6 +631,16 @@ def _one_line_warnings() -> None:
     warnings.showwarning = show
 
 
+def _click_error() -> type[Any]:
+    """The base class of click's errors (typer ≥ 0.2x carries its own click)."""
+    found = getattr(typer, "TyperException", None)
+    if found is None:
+        import click
+
+        found = click.ClickException
+    return found
+
+
 def main() -> None:
     """Entry point of the ``nsb`` console script: NSB errors become one line and exit code 2."""
     from .heap import keep_heap
@@ -624,7 +649,20 @@ def main() -> None:
     _one_line_warnings()
     _SOURCE.clear()         # this command's mission file, once it has read one
     try:
-        app()   # standalone mode: usage errors print their message and exit 2
+        code = app(prog_name="nsb", standalone_mode=False)
+    except _click_error() as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":       # `nsb` alone: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        # one line, as every other refusal (click's own is a boxed usage text)
+        ctx = getattr(exc, "ctx", None)
+        where = f"{ctx.command_path}: " if ctx is not None else ""
+        hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+        err_console.print(f"error: {where}{exc.format_message()}{hint}", highlight=False, markup=False,
+                          style="red", soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        sys.exit(1)
     except NSBError as exc:
         from .errors import MissionError
 
@@ -636,10 +674,13 @@ def main() -> None:
         import errno
 
         # the machine, not the program: a full disk, a read-only place, no permission, a failing disk
-        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO):
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM,
+                             errno.EIO, errno.ENAMETOOLONG, errno.ELOOP, errno.ENOTDIR):
             raise
         where = f"{exc.filename}: " if exc.filename else ""
         err_console.print(f"error: {where}{exc.strerror} (what was written before is kept; files are "
                           "written whole or not at all)", highlight=False, markup=False, style="red",
                           soft_wrap=True)
         sys.exit(2)
+    if isinstance(code, int) and code:      # typer.Exit(code) of a command
+        sys.exit(code)

@@ -178,6 +178,9 @@ def _check_stack(stack: Sequence[Task], p: FloatArray) -> list[Task]:
     global _CHECKED
     if isinstance(stack, Task):
         stack = [stack]
+    if not isinstance(stack, Sequence):
+        raise CompositionError(f"stack: expected a list of tasks (highest priority first), got "
+                               f"{type(stack).__name__}")
     tasks = list(stack)
     _, shape, same = _CHECKED
     if shape[0] == len(p) and same(tasks):

@@ -245,5 +245,8 @@ def load_plugin(ref: str) -> types.ModuleType:
         return importlib.import_module(ref)
     except NSBError:
         raise
+    except SystemExit as exc:   # a script, not a plug-in: it must not end the caller
+        raise RegistryError(f"plug-in {ref}: cannot be loaded: it exits (sys.exit({exc.code!r})) when "
+                            "imported") from None
     except Exception as exc:  # the plug-in's own failure, named
         raise RegistryError(f"plug-in {ref}: cannot be loaded: {type(exc).__name__}: {exc}") from None

@@ -35,13 +35,15 @@ class RobotLink(_Strict):
     ``/robot0/pose`` in, ``/robot0/cmd_vel`` out) and/or its own ``pose_topic`` and ``cmd_topic``
     (needs the ``ros2`` extra)."""
 
-    port: str | None = Field(None, description="Serial port of the robot (e.g. /dev/rfcomm0).")
+    port: str | None = Field(None, min_length=1, description="Serial port of the robot (e.g. /dev/rfcomm0).")
     topic: str | None = Field(None, description="ROS 2 namespace of the robot (e.g. /robot0).")
     pose_topic: str | None = Field(None, description="ROS 2 pose topic (default {topic}/pose).")
     cmd_topic: str | None = Field(None, description="ROS 2 command topic (default {topic}/cmd_vel).")
-    baud: int = Field(115200, strict=True, description="Baud rate (9600 to 115200).")
-    timeout: float = Field(0.1, strict=True, gt=0, description="Answer timeout, s.")
-    retries: int = Field(2, strict=True, ge=0,
+    baud: int = Field(115200, strict=True, ge=300, le=4_000_000,
+                      description="Baud rate (the Khepera II: 9600 to 115200).")
+    timeout: float = Field(0.1, strict=True, gt=0, le=10.0, allow_inf_nan=False,
+                           description="Answer timeout, s (at most 10: a link slower than that is gone).")
+    retries: int = Field(2, strict=True, ge=0, le=100,
                          description="Retries of a command before the link counts as failed.")
 
     @model_validator(mode="after")
@@ -116,17 +118,17 @@ class RobotsFile(_Strict):
     poses: UdpPoses = Field(default_factory=UdpPoses, description="Pose source.")  # type: ignore[arg-type]
     ros: RosOptions = Field(default_factory=RosOptions,  # type: ignore[arg-type]
                             description="The ROS 2 transport's options (robots on topics only).")
-    stale_periods: float = Field(3.0, strict=True, gt=0,
+    stale_periods: float = Field(3.0, strict=True, gt=0, le=1000, allow_inf_nan=False,
                                  description="A pose older than this many measurement periods is stale.")
     on_failure: Literal["halt", "drop"] = Field(
         "halt", description="Stop everything, or drop the robot as a failure event.")
-    start_timeout: float = Field(5.0, strict=True, gt=0,
+    start_timeout: float = Field(5.0, strict=True, gt=0, le=3600, allow_inf_nan=False,
                                  description="Time to wait for every pose at the start, s.")
     reply_deadline: float = Field(0.5, strict=True, gt=0, le=1.0, description=(
         "The replies to a period's commands are awaited this fraction of the control period."))
-    max_late: int = Field(3, strict=True, ge=1, description=(
+    max_late: int = Field(3, strict=True, ge=1, le=1_000_000, description=(
         "A robot whose replies miss the deadline this many periods in a row counts as failed."))
-    max_missed: int = Field(10, ge=0, description=(
+    max_missed: int = Field(10, strict=True, ge=0, le=1_000_000, description=(
         "The run halts when the control loop has missed more deadlines than this."))
 
 

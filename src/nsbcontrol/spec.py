@@ -31,12 +31,14 @@ from .registry import Registry
 if TYPE_CHECKING:
     from .trajectories import TrajectorySpec
 
-# strict: a YAML true or "0.5" is not a number (lax validation reads them as 1.0 and 0.5)
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
-#: A coordinate, m: within ±POSITION_LIMIT, as the library's functions take positions.
-Coordinate = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-POSITION_LIMIT, le=POSITION_LIMIT)]
+# strict: a YAML true or "0.5" is not a number (lax validation reads them as 1.0 and 0.5); every
+# number within ±POSITION_LIMIT (1e9, in SI units), as the library's functions take positions: a
+# length or gain of 1e300 squares to infinity and would turn distances into NaN, not an answer
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-POSITION_LIMIT, le=POSITION_LIMIT)]
+Positive = Annotated[float, Field(strict=True, gt=0, le=POSITION_LIMIT, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(strict=True, ge=0, le=POSITION_LIMIT, allow_inf_nan=False)]
+#: A coordinate, m.
+Coordinate = Finite
 XY = tuple[Coordinate, Coordinate]
 Gain = Positive | Annotated[list[Positive], Field(min_length=1)]
 Loc = tuple[int | str, ...]
@@ -247,6 +249,11 @@ def describe_error(err: Any, root: Any) -> tuple[Loc, str]:
         return (*loc, *issue.loc), str(issue)
     if err["type"] == "missing":
         return loc, "missing required field"
+    bound = (err.get("ctx") or {}).get("le", (err.get("ctx") or {}).get("ge"))
+    if err["type"] in ("less_than_equal", "greater_than_equal") and bound is not None \
+            and abs(bound) == POSITION_LIMIT:
+        msg = (f"expected a number within ±{POSITION_LIMIT:g} (every number of a mission is, in SI "
+               "units: beyond it, squares overflow)")
     if "input" in err and err["type"] not in ("value_error",):
         msg += f" (got {_describe(err['input'])})"
     return loc, msg

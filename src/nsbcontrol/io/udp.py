@@ -38,6 +38,19 @@ def encode(poses: dict[int, tuple[float, float, float, float]]) -> bytes:
     return _HEAD.pack(MAGIC, VERSION, len(poses)) + body
 
 
+#: Poses per datagram a sender puts at most: one Ethernet frame (1500 bytes less the IP and UDP
+#: headers) carries them unfragmented; a larger team's poses go in several datagrams.
+POSES_PER_DATAGRAM = (1472 - _HEAD.size) // _POSE.size
+
+
+def datagrams(poses: dict[int, tuple[float, float, float, float]]) -> list[bytes]:
+    """``poses`` in datagrams of at most :data:`POSES_PER_DATAGRAM` poses (a single datagram
+    cannot exceed 64 KiB: 1 800 robots)."""
+    items = list(poses.items())
+    return [encode(dict(items[k:k + POSES_PER_DATAGRAM]))
+            for k in range(0, max(1, len(items)), POSES_PER_DATAGRAM)]
+
+
 def decode(data: bytes, n: int) -> dict[int, tuple[float, float, float, float]]:
     """The poses of a datagram; ValueError if it is malformed."""
     if len(data) < _HEAD.size:
@@ -213,7 +226,8 @@ class PoseStreamer:
                     dx, dy, dth = self.rng.uniform(-1, 1, 3) * (self.noise, self.noise, np.deg2rad(1.0)) \
                         if self.noise else (0.0, 0.0, 0.0)
                     poses[i] = (x + dx, y + dy, th + dth, now)
-                self._sock.sendto(encode(poses), self.address)
+                for datagram in datagrams(poses):
+                    self._sock.sendto(datagram, self.address)
                 self.sent += 1
             next_t += self.period
             self._stop.wait(max(0.0, next_t - time.monotonic()))

@@ -16,6 +16,9 @@ def example_text(name: str) -> str:
     """The YAML text of a shipped mission."""
     from ..errors import MissionError
 
+    if not isinstance(name, str):
+        raise MissionError(f"expected the name of a shipped mission (see example_names()), got "
+                           f"{type(name).__name__}")
     if name not in example_names():
         import difflib
 

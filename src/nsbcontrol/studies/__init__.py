@@ -218,10 +218,18 @@ def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str
     if not isinstance(mission, Mission):
         raise NSBError(f"study: expected a Mission (load_mission reads a file), got {type(mission).__name__}")
     seeds = check_seeds(seeds)
+    for what, value, low in (("workers", workers, 0), ("chunk", chunk, 1)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
+            raise NSBError(f"{what}: expected a whole number ≥ {low} or None, got {value!r}")
     settings = [parse_set(s) if isinstance(s, str) else s for s in (variants or [])]
     vs = make_variants(mission, settings)
     total = len(vs) * len(seeds)
     folder = Path(out) if out is not None else None
+    if folder is not None and not resume and folder.is_dir() \
+            and any(p.name != ".lock" for p in folder.iterdir()):
+        what = "a study already; --resume finishes it" if (folder / "study-spec.json").exists() \
+            else "files already"
+        raise NSBError(f"--out {folder}: holds {what}, or choose another folder")
     with _locked(folder):
         spec = {"mission": mission.model_dump(mode="json", exclude_none=True), "seeds": seeds,
                 "settings": [{"path": s.path, "values": list(s.values)} for s in settings]}
@@ -235,15 +243,14 @@ def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str
                 try:
                     found = json.loads(spec_file.read_text(encoding="utf-8"))
                 except (OSError, UnicodeDecodeError, ValueError):
-                    raise NSBError(f"--resume: {spec_file} is damaged (not JSON): the study cannot be "
-                                   "resumed; run it again into another --out") from None
+                    found = None
+                if not (isinstance(found, dict) and set(found) == set(spec)):
+                    raise NSBError(f"--resume: {spec_file} is damaged (not a study's spec): the study "
+                                   "cannot be resumed; run it again into another --out") from None
                 if found != json_safe(spec):
                     raise NSBError(f"--resume: the study in {folder} has another mission, seeds or --set; "
                                    "give the same ones, or another --out")
                 done = _load_parts(parts)
-            elif parts.exists() and any(parts.iterdir()):
-                raise NSBError(f"--out {folder}: holds a study already; --resume finishes it, or choose "
-                               "another folder")
             parts.mkdir(parents=True, exist_ok=True)
             write_json(spec_file, spec)
         size = chunk or max(1, min(25, math.ceil(len(seeds) / (4 * max(1, workers or os.cpu_count() or 1)))))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -38,8 +39,8 @@ MAX_FRAMES = 10_000
 def check_frames(duration: float, fps: int, speed: float) -> int:
     """The frames of an animation of ``duration`` simulated seconds, or an NSBError when there
     would be more than :data:`MAX_FRAMES`."""
-    if fps < 1 or speed <= 0:
-        raise NSBError(f"animation: expected fps >= 1 and speed > 0, got fps={fps}, speed={speed}")
+    if fps < 1 or not 0 < speed < math.inf:
+        raise NSBError(f"animation: expected fps >= 1 and a finite speed > 0, got fps={fps}, speed={speed}")
     frames = int(duration * fps / speed) + 1
     if frames > MAX_FRAMES:
         raise NSBError(f"animation: --fps {fps} at --speed {speed:g} makes {frames} frames of "

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..run.folder import RunData
-from .figures import DPI, new_figure
+from .figures import new_figure, save_figure
 
 
 def metrics_row(run: RunData) -> dict[str, Any]:
@@ -45,9 +45,4 @@ def compare(folders: list[Path], out: Path) -> tuple[list[dict[str, Any]], list[
     fig.suptitle("runs compared: formation and barycenter errors")
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
-    files = []
-    for ext in ("png", "svg"):
-        path = out / f"compare.{ext}"
-        fig.savefig(path, dpi=DPI)
-        files.append(path)
-    return rows, files
+    return rows, save_figure(fig, out, "compare")

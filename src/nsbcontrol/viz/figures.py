@@ -340,10 +340,14 @@ def save_figure(fig: Figure, folder: Path, stem: str) -> list[Path]:
     for ext in ("png", "svg"):
         path = folder / f"{stem}.{ext}"
         tmp = path.with_name(f".{path.name}.tmp")
-        with matplotlib.rc_context({"svg.hashsalt": "nsbcontrol"}):
-            fig.savefig(tmp, dpi=DPI, format=ext,
-                        metadata={"Date": None} if ext == "svg" else {"Software": None})
-        tmp.replace(path)
+        try:
+            with matplotlib.rc_context({"svg.hashsalt": "nsbcontrol"}):
+                fig.savefig(tmp, dpi=DPI, format=ext,
+                            metadata={"Date": None} if ext == "svg" else {"Software": None})
+            tmp.replace(path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)      # a full disk leaves no half figure behind
+            raise
         written.append(path)
     return written
 

@@ -140,6 +140,11 @@ class FreeSpace:
         a = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()])
         b = np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
         w = np.minimum(finite.ravel()[a], finite.ravel()[b])
+        if not w.size:      # one cell (a clearance larger than the whole map): the root alone
+            alone: IntArray = np.full(ny * nx, -1, dtype=np.intp)
+            alone[key] = key
+            self._tree = (alone, key)
+            return alone
         # a maximum spanning tree as the minimum one of (top − w); weights must stay positive
         weight = (w.max() + 1.0) - w
         tree = minimum_spanning_tree(coo_matrix((weight, (a, b)), shape=(ny * nx, ny * nx)).tocsr())
