@@ -12,6 +12,7 @@ import re
 import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -579,6 +580,7 @@ def studies() -> Iterator[Case]:
                          (("--scheduler", "garbage://x"), "scheduler|garbage"),
                          (("--scheduler", "tcp://127.0.0.1:1"), "scheduler|127.0.0.1:1"),
                          (("--out", "/etc/hostname"), "hostname"), (("--out", "/proc/nsb-study"), "/proc"),
+                         (("--out", "/tmp/" + "s" * 300), "too long|sss"), (("--out", ""), "--out"),
                          (("--set", "controller.law=safe,unsafe"), "law|unsafe"),
                          (("--set", "controller.law"), "--set.*PATH=VALUE.*controller.law"),
                          (("--set", "duration=1", "--set", "duration=2"), "duration"),
@@ -777,5 +779,105 @@ def _refused_live_out(folder: Path) -> Verdict:
     return verdict
 
 
+# --- fuzzed: cases drawn from a seeded generator, each answered within its timeout ---------------
+
+def _any_answer(answer_of: Callable[[Path], tuple[list[str], Path]]) -> Callable[[Path], Verdict]:
+    """A fuzzed command: exit 0, 1 or 2, never a traceback; a refusal is one line."""
+    def act(folder: Path) -> Verdict:
+        argv, cwd = answer_of(folder)
+        answer = nsb(*argv, cwd=cwd)
+        if answer.raised or "Traceback (most recent call last)" in answer.err + answer.out:
+            return Verdict("traceback", f"{argv}: {(answer.raised or answer.err)[-500:]}")
+        if answer.code not in (0, 1, 2):
+            return Verdict("traceback", f"{argv}: exit {answer.code}: {answer.err[-300:]}")
+        if answer.code == 2 and len(answer.lines) != 1:
+            return Verdict("wrong", f"{argv}: {len(answer.lines)} lines: {answer.err[-400:]}")
+        return Verdict("ok")
+    return act
+
+
+def _mutate(data: bytes, rng: Any) -> bytes:
+    """``data`` damaged as a disk, a copy or an editor would: cut, bytes flipped, inserted, zeroed."""
+    how = int(rng.integers(5))
+    at = int(rng.integers(0, max(1, len(data))))
+    if how == 0:
+        return data[:at]
+    if how == 1:
+        out = bytearray(data)
+        for k in rng.integers(0, max(1, len(data)), int(rng.integers(1, 20))):
+            if out:
+                out[int(k)] ^= int(rng.integers(1, 256))
+        return bytes(out)
+    if how == 2:
+        return data[:at] + rng.bytes(int(rng.integers(1, 64))) + data[at:]
+    if how == 3:
+        return data[:at] + bytes(int(rng.integers(1, 512))) + data[at + 512:]
+    return data[:at] + data[max(0, at - 256):at] + data[at:]
+
+
+def _fuzzed_folder(seed: int) -> Callable[[Path], tuple[list[str], Path]]:
+    def make(folder: Path) -> tuple[list[str], Path]:
+        import numpy as np
+
+        rng = np.random.default_rng(seed)
+        run = _base_run(folder)
+        for name in rng.choice(["mission.yaml", "log.parquet", "summary.json"], int(rng.integers(1, 3)),
+                               replace=False):
+            path = run / str(name)
+            path.write_bytes(_mutate(path.read_bytes(), rng))
+        return ["compare", str(folder.parent / "warm"), str(run), "--out", str(folder / "cmp")], folder
+    return make
+
+
+#: Pieces of command lines: options of every command, good and bad values, odd text.
+TOKENS = ["paper", "cup", "nope", "nope.yaml", "/dev/zero", "/dev/null", "{f}", "{f}/x", "", " ", "-", "--",
+          "-1", "0", "1", "1.5", "nan", "inf", "-inf", "1e400", "true", "é", "\x7f", "x" * 300, "a=b",
+          "--seed", "--out", "--set", "--fps", "--speed", "--engine", "--plugin", "--video", "--replace",
+          "--seeds", "--workers", "--chunk", "--scheduler", "--resume", "--robots", "--duration", "--csv",
+          "--animate", "--fail-on-contact", "--help", "--listen", "--spin", "--min-rate", "--version",
+          "tasks.0.obstacle_avoidance.gain=2", "seed=3", "controller.law=paper", "name=x", "=", "tasks.x=1",
+          "0:3", "3:0", "1,2", "auto", "batch", "loop", "gif", "mp4", "tcp://127.0.0.1:1"]
+COMMANDS = [["validate"], ["run"], ["study"], ["report"], ["compare"], ["examples"], ["live"],
+            ["robots", "check"], ["version"]]
+#: Each command's options that take a value.
+OPTIONS = {"run": ["--seed", "--out", "--fps", "--speed", "--engine", "--plugin", "--video", "--set"],
+           "study": ["--seeds", "--workers", "--chunk", "--scheduler", "--out", "--set", "--plugin"],
+           "report": ["--fps", "--speed", "--video"], "compare": ["--out"],
+           "live": ["--robots", "--out", "--duration"], "validate": ["--set", "--plugin"],
+           "check": ["--listen", "--min-rate"]}
+#: Appended to a fuzzed run or study (options given twice: the last wins), so that each is short.
+SHORTEN = {"run": ["--set", "duration=0.4", "--set", "events=[]", "--quiet", "--no-report", "--no-mcap",
+                   "--no-animate", "--no-csv"],
+           "study": ["--set", "duration=0.4", "--set", "events=[]", "--seeds", "0:2", "--workers", "0",
+                     "--no-report", "--no-resume"]}
+
+
+def _fuzzed_args(seed: int) -> Callable[[Path], tuple[list[str], Path]]:
+    def make(folder: Path) -> tuple[list[str], Path]:
+        import numpy as np
+
+        rng = np.random.default_rng(10_000 + seed)
+        command = COMMANDS[int(rng.integers(len(COMMANDS)))]
+        own = OPTIONS.get(command[-1], [])
+        words = [TOKENS[int(rng.integers(len(TOKENS)))]] if rng.random() < 0.5 else ["paper"]
+        for _ in range(int(rng.integers(0, 4))):     # mostly the command's own options, odd values
+            if own and rng.random() < 0.8:
+                words.append(own[int(rng.integers(len(own)))])
+            words.append(TOKENS[int(rng.integers(len(TOKENS)))])
+        words = [w.replace("{f}", str(folder)) for w in words]
+        tail = SHORTEN.get(command[0], [])
+        if tail and "--set" in words:       # a --set of the fuzz next to the fixed ones: keep it a value
+            words = [w for w in words if w != "--set"]
+        return [*command, *words, *tail, *(["--out", str(folder / "o")] if tail else [])], folder
+    return make
+
+
+def fuzzed() -> Iterator[Case]:
+    for seed in range(40):
+        yield Case("run folders", f"fuzzed run folder {seed}", _any_answer(_fuzzed_folder(seed)), timeout=90)
+    for seed in range(80):
+        yield Case("arguments", f"fuzzed command line {seed}", _any_answer(_fuzzed_args(seed)), timeout=90)
+
+
 def everything() -> list[Case]:
-    return [*missions(), *arguments(), *run_folders(), *studies(), *api(), *live()]
+    return [*missions(), *arguments(), *run_folders(), *studies(), *api(), *live(), *fuzzed()]
