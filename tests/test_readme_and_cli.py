@@ -27,6 +27,32 @@ def test_readme_quick_start_has_two_commands() -> None:
     assert re.search(r"^demo:.*\n(\t.*\n)*\t.*nsb run", makefile, flags=re.M)
 
 
+def test_the_readmes_python_example_runs_as_written_and_is_the_cli_run(tmp_path: Path) -> None:
+    import contextlib
+    import io
+    import json
+
+    from .test_missions import nsb
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"## In Python\s+```python\n(.*?)```", text, flags=re.S)
+    assert block is not None and len([ln for ln in block.group(1).splitlines() if ln.strip()]) == 4
+    out = io.StringIO()
+    ns: dict[str, object] = {}
+    with contextlib.redirect_stdout(out):
+        exec(block.group(1), ns)
+    mission = ns["mission"]
+    assert mission.controller.law == "paper" and mission.seed == 3  # type: ignore[attr-defined]
+    cli = nsb("run", "paper", "--set", "controller.law=paper", "--seed", "3", "--out", str(tmp_path / "r"),
+              "--quiet", "--no-report", "--no-mcap")
+    assert cli.returncode == 0, cli.stderr
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    settling, contacts = out.getvalue().split()
+    expected = summary["phases"][0]["settling_time"]
+    assert (settling == "None") if expected is None else float(settling) == expected
+    assert int(contacts) == summary["contacts"]["count"]
+
+
 def test_readme_example_gives_eq6() -> None:
     blocks = _python_blocks()
     ns: dict[str, object] = {}

@@ -22,6 +22,19 @@ console = Console()
 err_console = Console(stderr=True)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        console.print(f"nsbcontrol {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: Annotated[bool, typer.Option(
+        "--version", callback=_print_version, is_eager=True,
+        help="Print the package version and exit.")] = False) -> None:
+    """Null-Space-based Behavioral control of multi-robot teams."""
+
+
 PluginOption = Annotated[list[str] | None, typer.Option(
     "--plugin", help="Import a plug-in first (a .py file or a module) so its tasks, obstacles or "
                      "robot models can be used; repeatable. Installed plug-ins load by themselves.")]
@@ -587,10 +600,14 @@ def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.
     m = _with_sets(_mission(mission, plugin), set_)
     drawn = resolve_layout(m, run_streams(m, None)[3])
     extra = len(drawn.obstacles) - len(m.obstacles)
-    console.print(f"[green]ok[/green]: {mission}: {m.name!r}, {m.robots.count} {m.robots.model} robots, "
-                  f"{len(m.tasks)} tasks, {len(drawn.obstacles)} obstacles"
+    def count(n: int, word: str) -> str:
+        return f"{n} {word}{'' if n == 1 else 's'}"
+
+    console.print(f"[green]ok[/green]: {mission}: {m.name!r}, "
+                  f"{count(m.robots.count, m.robots.model + ' robot')}, {count(len(m.tasks), 'task')}, "
+                  f"{count(len(drawn.obstacles), 'obstacle')}"
                   + (f" ({extra} drawn from the layout at seed {m.seed})" if m.layout else "")
-                  + f", {len(m.events)} events, {m.duration:g} s")
+                  + f", {count(len(m.events), 'event')}, {m.duration:g} s")
     found = check(drawn, start_poses(m))
     if not found.feasible:
         console.print(f"[yellow]{found.message()}[/yellow]")

@@ -630,13 +630,19 @@ def _api() -> dict[str, tuple[Callable[[], object], str]]:
     cases: dict[str, tuple[Callable[[], object], str]] = {
         "load_mission(42)": (lambda: load_mission(42), "expected the path of a mission file"),  # type: ignore[arg-type]
         "load_mission(None)": (lambda: load_mission(None), "expected the path"),  # type: ignore[arg-type]
-        "load_mission('paper')": (lambda: load_mission("paper"), "paper.*no such file.*load_example|no such file"),
+        "load_mission('zzz')": (lambda: load_mission("zzz"), "zzz: no such file"),
         "load_mission(a folder)": (lambda: load_mission("/tmp"), "is a folder"),
         "load_mission('/dev/zero')": (lambda: load_mission("/dev/zero"), "is a device"),
         "loads_mission(bytes)": (lambda: loads_mission(b"duration: 1"), "expected the YAML text"),  # type: ignore[arg-type]
         "loads_mission('')": (lambda: loads_mission(""), "empty|mapping"),
         "parse_mission([])": (lambda: parse_mission([]), "mapping"),
         "parse_mission(None)": (lambda: parse_mission(None), "mapping"),
+        "load_mission('papr')": (lambda: load_mission("papr"), "papr: no such file, nor a shipped mission; did you mean 'paper'"),
+        "with_changes('x')": (lambda: m.with_changes("x"), "with_changes: expected a dict"),  # type: ignore[arg-type]
+        "with_changes(unknown path)": (lambda: m.with_changes({"robots.colour": "red"}), "robots.colour: unknown key"),
+        "with_changes(bad value)": (lambda: m.with_changes({"tasks.1.barycenter.gain": -1}),
+                                    r"with_changes.*tasks\[1\]\.barycenter\.gain: Input should be greater than 0"),
+        "with_changes(index beyond)": (lambda: m.with_changes({"tasks.7.barycenter.gain": 1}), "no item 7"),
         "load_example('nope')": (lambda: load_example("nope"), "no shipped mission 'nope'"),
         "load_example(3)": (lambda: load_example(3), "shipped mission"),  # type: ignore[arg-type]
         "simulate('x')": (lambda: simulate("x"), "mission: expected a Mission"),  # type: ignore[arg-type]

@@ -68,9 +68,21 @@ def _is_file(source: str) -> bool:
 
 
 def load_mission(path: str | os.PathLike[str]) -> Mission:
-    """Read a mission YAML file (``yaml.safe_load``) and validate it."""
+    """Read a mission YAML file (``yaml.safe_load``) and validate it; a name with no suffix that
+    is not a file here is a shipped mission's (``load_mission("paper")``, see ``nsb examples``)."""
     if not isinstance(path, str | os.PathLike):
         raise MissionError(f"expected the path of a mission file, got {type(path).__name__} {path!r:.40}")
+    name = os.fspath(path)
+    if isinstance(name, str) and name and not Path(name).suffix and "/" not in name and not _is_file(name):
+        from . import example_names, load_example
+
+        if name in example_names():
+            return load_example(name)
+        import difflib
+
+        hint = difflib.get_close_matches(name, example_names(), n=1)
+        if hint:
+            raise MissionError(f"no such file, nor a shipped mission; did you mean {hint[0]!r}?", name)
     return loads_mission(read_text(path), str(path))
 
 

@@ -11,6 +11,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
+from ..errors import MissionError
 from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
 from ..spec import (
     XY,
@@ -479,6 +480,25 @@ class Mission(Strict):
                 raise FieldIssue(("robots", "initial", "random"),
                                  f"{n} robots do not fit {spacing:g} m apart in the region")
         return self
+
+    def with_changes(self, changes: dict[str, Any]) -> Mission:
+        """This mission with fields changed as ``nsb run --set PATH=VALUE`` changes them: each key
+        a dotted path into the mission file (``"controller.law"``, ``"tasks.1.barycenter.gain"``,
+        ``"robots.count"``), each value what the file would hold there (a number, a string, a list,
+        a mapping). The result is validated as a file is: a bad path or value raises
+        :class:`~nsbcontrol.errors.MissionError` naming it: for instance
+        ``load_mission("paper").with_changes({"controller.law": "paper", "seed": 3})``.
+        """
+        from .changes import Setting, apply
+        from .loader import parse_mission
+
+        if not isinstance(changes, dict) or not all(isinstance(k, str) for k in changes):
+            raise MissionError(f"with_changes: expected a dict of dotted paths to values, got "
+                               f"{type(changes).__name__}")
+        pairs = [(Setting(path.strip(), (value,)), value) for path, value in changes.items()]
+        data = apply(self.model_dump(mode="json", exclude_none=True), pairs)
+        return parse_mission(data, "with_changes(" + ", ".join(f"{p!r}: {v!r}" for p, v in changes.items())[:200]
+                             + ")")
 
     def changed_spec(self, k: int, ev: TaskEvent, key: str = "change") -> Any:
         """The spec of task ``ev.task`` with the changes of event ``k`` (its ``key`` entry) applied

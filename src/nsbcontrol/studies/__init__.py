@@ -27,9 +27,10 @@ import numpy as np
 from ..errors import NSBError, RecoveryWarning
 from ..files import json_safe, write_atomic, write_json
 from ..mission import Mission
+from ..mission.changes import Setting, parse_set
 from .runner import run_chunk
 from .stats import MAIN_METRICS, Z95, describe, wilson
-from .variants import Setting, Variant, parse_set
+from .variants import Variant
 from .variants import variants as make_variants
 
 if TYPE_CHECKING:
