@@ -310,3 +310,17 @@ def test_seed_ranges() -> None:
             parse_seeds(bad)
     with pytest.raises(MissionError):
         study(loads_mission(SHORT), [0], ["robots.count=0"], workers=0)
+
+
+def test_a_piped_study_says_how_far_it_is_every_ten_seconds_and_at_the_end(capsys: pytest.CaptureFixture[str]) -> None:
+    from nsbcontrol import cli
+
+    lines = cli._ProgressLines("paper study", every=10.0)
+    times = iter([3.0, 9.9, 10.1, 12.0, 25.0])
+    lines.start = lines.last = 0.0
+    lines.clock = lambda: next(times)
+    lines.on = True                             # stderr is not a terminal
+    for done, fails in [(25, 0), (50, 1), (75, 1), (100, 2), (200, 2)]:
+        lines(done, 200, fails)
+    said = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert said == ["paper study: 75/200 runs, 1 failure, 10 s", "paper study: 200/200 runs, 2 failures, 25 s"]

@@ -115,8 +115,6 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
     them), so that the wait is not mistaken for a hang. ``elsewhere``: the runs go in other
     processes, so only compile them if numba's cache lacks them (loading them here too cost a
     study 1.1 s of its 21)."""
-    import threading
-
     from . import _kernels
 
     if elsewhere:
@@ -131,18 +129,47 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
         from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
-    note = threading.Timer(1.0, lambda: err_console.print(
-        "compiling the numba kernels (once per install, cached afterwards) …", style="dim"))
-    note.start()
-    try:
-        # a batched run steps in the batch's own loop: the control step's kernels, cached, load
-        # when first called, if ever (about 0.1 s of a 2 s `nsb run paper`); compiled here otherwise
-        if not (in_batch and _kernels.on_disk(*_kernels.warmed(threads))):
-            _kernels.warm_up(threads=threads)
-        if in_batch:
-            batch.warm_up()
-    finally:
-        note.cancel()
+    import time
+
+    step_cached = _kernels.on_disk(*_kernels.warmed(threads))
+    if in_batch:
+        from .sim.batched import kernels as _batch
+
+        batch_cached = _kernels.on_disk(_batch.run_threads if threads else _batch.run_serial)
+    # said only when numba's cache lacks a kernel: loading cached ones is silent, however long
+    compiling = not step_cached or (in_batch and not batch_cached)
+    if compiling:
+        err_console.print("compiling the numba kernels: once per install (numba caches them), a few "
+                          "minutes on 2 cores …", style="dim", highlight=False)
+    began = time.perf_counter()
+    # a batched run steps in the batch's own loop: the control step's kernels, cached, load
+    # when first called, if ever (about 0.1 s of a 2 s `nsb run paper`); compiled here otherwise
+    if not (in_batch and step_cached):
+        _kernels.warm_up(threads=threads)
+    if in_batch:
+        batch.warm_up()
+    if compiling:
+        err_console.print(f"compiled in {time.perf_counter() - began:.0f} s; later runs load them",
+                          style="dim", highlight=False)
+
+
+class _ProgressLines:
+    """Progress as a line now and then (every ``every`` s, and at the end) when stderr is not a
+    terminal, where the progress bar draws nothing: a piped or logged study says how far it is."""
+
+    def __init__(self, what: str, every: float = 10.0) -> None:
+        import time
+
+        self.what, self.every, self.clock = what, every, time.monotonic
+        self.start = self.last = self.clock()
+        self.on = not err_console.is_terminal
+
+    def __call__(self, done: int, total: int, fails: int) -> None:
+        now = self.clock()
+        if self.on and (now - self.last >= self.every or done == total):
+            self.last = now
+            err_console.print(f"{self.what}: {done}/{total} runs, {fails} failure{'' if fails == 1 else 's'},"
+                              f" {now - self.start:.0f} s", highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command()
@@ -337,10 +364,15 @@ def study_cmd(
                      TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(),
                      TimeRemainingColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task(f"{m.name} study", total=None, failures=0)
+        lines = _ProgressLines(f"{m.name} study")
+
+        def progress(done: int, total: int, fails: int) -> None:
+            bar.update(task, completed=done, total=total, failures=fails)
+            lines(done, total, fails)
+
         result = study(m, seed_list, set_ or [], client=address, workers=workers, out=folder, resume=resume,
                        report=report, chunk=chunk, mission_ref=mission or "paper", dashboard=dashboard,
-                       progress=lambda done, total, fails: bar.update(task, completed=done, total=total,
-                                                                      failures=fails))
+                       progress=progress)
     table = Table(title=f"{m.name}: {len(seed_list)} seeds per variant (success: {_rule(m)})")
     table.add_column("variant", no_wrap=True)
     checked = any(s.get("infeasible_runs") for s in result.stats) or m.layout or m.metrics.check_feasibility
