@@ -96,7 +96,8 @@ def test_examples_list_and_print() -> None:
     for name in example_names():
         assert name in out.stdout
     printed = nsb("examples", "paper")
-    assert printed.returncode == 0 and printed.stdout == example_text("paper")
+    assert printed.returncode == 0
+    assert printed.stdout == "# yaml-language-server: $schema=nsb-mission.schema.json\n" + example_text("paper")
     assert loads_mission(printed.stdout).name == "paper"
     wrong = nsb("examples", "papr")
     assert wrong.returncode == 2 and "did you mean 'paper'" in wrong.stderr
@@ -236,3 +237,34 @@ def test_a_start_that_cannot_be_drawn_names_the_file(tmp_path: Path, capsys: pyt
         code, _, err = nsb_here(capsys, *command)
         last = [ln for ln in err.splitlines() if ln.strip()][-1]
         assert code == 2 and last.startswith(f"error: {path}: robots.initial.random: could place only 0 of 3"), err
+
+
+def test_the_mission_schema_takes_every_shipped_mission_and_flags_plain_mistakes(tmp_path: Path) -> None:
+    """`nsb schema --out` (what an editor's YAML language server reads): every shipped mission
+    validates, and a file's plain mistakes do not (jsonschema, an independent validator; its
+    Draft 7 reading, which cffconvert's pin allows, skips the 2020-12 tuple items)."""
+    import jsonschema
+    import yaml
+
+    path = tmp_path / "nsb-mission.schema.json"
+    out = nsb("schema", "--out", str(path))
+    assert out.returncode == 0, out.stderr
+    schema = json.loads(path.read_text())
+    assert schema["$schema"].endswith("2020-12/schema") and "Mission" not in schema.get("title", "")
+    check = jsonschema.Draft7Validator(schema)
+    for name in example_names():
+        errors = [e.message for e in check.iter_errors(yaml.safe_load(example_text(name)))]
+        assert not errors, (name, errors[:3])
+    paper = yaml.safe_load(example_text("paper"))
+    mistakes = {
+        "an unknown key": {**paper, "robots": {**paper["robots"], "modle": "khepera2"}},
+        "a negative gain": {**paper, "tasks": [paper["tasks"][0], {"barycenter": {"target": [0.8, 1.5], "gain": -1}},
+                                               paper["tasks"][2]]},
+        "no duration": {k: v for k, v in paper.items() if k != "duration"},
+        "two obstacle kinds": {**paper, "obstacles": [{"point": [0, 0], "segment": [[0, 0], [1, 0]]}]},
+        "an unknown task": {**paper, "tasks": [{"fly": {}}]},
+        "a count of true": {**paper, "robots": {**paper["robots"], "count": True}},
+        "a duration beyond 1e9": {**paper, "duration": 1e12},
+    }
+    for what, doc in mistakes.items():
+        assert list(check.iter_errors(doc)), what

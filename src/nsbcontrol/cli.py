@@ -647,11 +647,17 @@ def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.
     console.print(found.message())
 
 
+#: The file name `nsb examples NAME` points editors to (write it with `nsb schema --out`).
+SCHEMA_FILE = "nsb-mission.schema.json"
+
+
 @app.command()
 def examples(name: Annotated[str | None, typer.Argument(help="Print this shipped mission.")] = None) -> None:
-    """List the shipped missions, or print one to copy and edit."""
+    """List the shipped missions, or print one to copy and edit (its first line points editors
+    with the YAML language server to the schema that `nsb schema --out` writes)."""
     if name is not None:
-        sys.stdout.write(example_text(name))
+        text = example_text(name)
+        sys.stdout.write(f"# yaml-language-server: $schema={SCHEMA_FILE}\n{text}")
         return
     table = Table(title="shipped missions (nsb examples NAME prints one; nsb run NAME runs it)")
     table.add_column("name")
@@ -659,6 +665,36 @@ def examples(name: Annotated[str | None, typer.Argument(help="Print this shipped
     for n in example_names():
         table.add_row(n, load_example(n).description)
     console.print(table)
+
+
+@app.command()
+def schema(out: Annotated[str | None, typer.Option(
+        help=f"Write it to this file (e.g. {SCHEMA_FILE} beside your missions) instead of printing "
+             "it.")] = None) -> None:
+    """The JSON Schema of mission files, for editors: with the YAML language server (VS Code's
+    YAML extension, …) a mission whose first line is `# yaml-language-server: $schema=FILE` gets
+    its fields completed and its mistakes flagged as it is typed (`nsb validate` checks the rest:
+    what one field says about another)."""
+    import json
+
+    from .files import write_atomic
+    from .mission.schema import Mission
+
+    doc = Mission.model_json_schema()
+    doc = {"$schema": "https://json-schema.org/draft/2020-12/schema",
+           "title": f"nsbcontrol {__version__} mission", **{k: v for k, v in doc.items() if k != "title"}}
+    text = json.dumps(doc, indent=1, ensure_ascii=False) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+        return
+    _folder(out)        # not empty
+    path = Path(out)
+    try:
+        write_atomic(path, text)
+    except OSError as exc:
+        raise NSBError(f"--out {out}: cannot write the schema there ({exc.strerror or exc})") from None
+    console.print(f"wrote {path}; missions that begin with `# yaml-language-server: $schema={path.name}` "
+                  "use it")
 
 
 def _one_line_warnings() -> None:

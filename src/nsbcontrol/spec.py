@@ -176,6 +176,18 @@ class OneOf(BaseModel):
             raise FieldIssue((str(key),), str(exc)) from None
         return {"kind": entry.name, "spec": validate_spec(entry.spec, value, (entry.name,))}
 
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: Any, handler: Any) -> dict[str, Any]:
+        """As written in a file: one of the registered kinds, each a mapping of its one key to its
+        spec (what editors complete and check; the registry at the time the schema is made)."""
+        options = []
+        for entry in cls.registry:
+            value = handler(adapter(entry.spec).core_schema)
+            options.append({"type": "object", "properties": {entry.name: value}, "required": [entry.name],
+                            "additionalProperties": False, "title": entry.name,
+                            **({"description": entry.description} if entry.description else {})})
+        return {"oneOf": options, "description": " ".join((cls.__doc__ or "").split())}
+
     @model_serializer(mode="wrap")
     def _as_one_key(self, handler: Any, info: SerializationInfo) -> dict[str, Any]:
         tp = self.registry.get(self.kind).spec
