@@ -157,6 +157,13 @@ def test_mcap_round_trip_with_an_independent_reader(run_dir: Path) -> None:
                 cmds[i].append((msg.linear.x, msg.angular.z))
             elif topic.startswith("/scene"):
                 assert schema.name == "visualization_msgs/msg/MarkerArray"
+                if topic == "/scene/robots":        # each robot's body and its ring of diameter d
+                    j = scenes - 1
+                    rings = [m for m in msg.markers if m.ns == "safety_rings"]
+                    assert [m.id for m in rings] == list(range(run.n))
+                    for m in rings:
+                        assert m.scale.x == m.scale.y == run.safety_distance and m.color.a < 1
+                        assert (m.pose.position.x, m.pose.position.y) == tuple(run.pose[j, m.id, :2])
                 scenes += 1
     assert scenes == len(run.t) + 1
     for i in range(run.n):

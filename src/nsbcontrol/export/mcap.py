@@ -3,8 +3,8 @@
 Topics (frame ``world``, SI units, REP 103): ``/robot<i>/pose`` (geometry_msgs/msg/PoseStamped,
 true pose), ``/robot<i>/pose_measured`` (the controller's input), ``/robot<i>/cmd_vel``
 (geometry_msgs/msg/Twist, body frame), ``/scene/obstacles`` (visualization_msgs/msg/MarkerArray:
-obstacles and their safety bands, once at t = 0) and ``/scene/robots`` (bodies and safety rings at
-every control step). Times are simulation time from 0.
+obstacles and their safety bands, once at t = 0) and ``/scene/robots`` (bodies, and their safety
+rings as translucent discs of diameter d, at every control step). Times are simulation time from 0.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from . import ros_msgs as rm
 
 BLUE = (0.12, 0.47, 0.71, 1.0)
 BAND = (0.12, 0.47, 0.71, 0.5)
-GREY = (0.6, 0.6, 0.6, 0.8)
+RING = (0.6, 0.6, 0.6, 0.25)
 
 
 def _ring(cx: float, cy: float, radius: float, k: int = 48) -> list[tuple[float, float]]:
@@ -88,9 +88,9 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
                                  log_time=ns, publish_time=ns)
             robots.append(rm.marker(t, "robots", i, rm.CYLINDER, center=(x, y), scale=(2 * r, 2 * r, 0.03),
                                     color=(0.9, 0.4, 0.1, 1.0)))
-            if d is not None:
-                robots.append(rm.marker(t, "safety_rings", i, rm.LINE_STRIP, points=_ring(x, y, d / 2),
-                                        scale=(0.003, 0, 0), color=GREY))
+            if d is not None:       # a flat translucent disc: one marker, not a ring of 49 points
+                robots.append(rm.marker(t, "safety_rings", i, rm.CYLINDER, center=(x, y), scale=(d, d, 0.002),
+                                        color=RING))
         writer.write_message("/scene/robots", s_markers, {"markers": robots}, log_time=ns, publish_time=ns)
     writer.finish()  # type: ignore[no-untyped-call]
     write_atomic(path, buf.getvalue())
