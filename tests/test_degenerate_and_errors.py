@@ -202,3 +202,35 @@ def test_study_seeds_beyond_the_limit_are_refused_before_anything_is_made() -> N
     with pytest.raises(NSBError, match=rf"--seeds 0:1000000000000: 1000000000000 seeds; a study runs at most {MAX_SEEDS}"):
         parse_seeds("0:1000000000000")
     assert parse_seeds("3:6") == [3, 4, 5]
+
+
+def test_a_plug_in_tasks_wrong_shapes_are_named_with_their_task_and_level() -> None:
+    """A task whose Jacobian has a column too many, or whose sigma has an entry too many: one
+    line naming the level, the task and the shape expected, in every composition."""
+    from nsbcontrol import compose, formations
+    from nsbcontrol.errors import TaskDefinitionError
+    from nsbcontrol.tasks import Barycenter, RigidFormation, Task
+
+    class WideJ(Task):
+        def sigma(self, p: np.ndarray) -> np.ndarray:
+            return p[:1, 0].copy()
+
+        def jacobian(self, p: np.ndarray) -> np.ndarray:
+            return np.zeros((1, 2 * len(p) + 1))
+
+    class LongSigma(WideJ):
+        def sigma(self, p: np.ndarray) -> np.ndarray:
+            return p[:2, 0].copy()
+
+        def jacobian(self, p: np.ndarray) -> np.ndarray:
+            return np.eye(1, 2 * len(p))
+
+    p = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
+    for task, expected in [(WideJ(name="lead"), r"stack\[1\] WideJ 'lead'\.jacobian: expected an array of shape "
+                                                r"\(m, 6\) for 3 robots.*got shape \(1, 7\)"),
+                           (LongSigma(), r"stack\[1\] LongSigma\.sigma: expected an array of shape \(1,\).*"
+                                         r"got shape \(2,\)")]:
+        for composition in ("nsb", "strict"):
+            with pytest.raises(TaskDefinitionError, match=expected):
+                compose([Barycenter((0.5, 0.5)), task, RigidFormation(formations.line(3, 0.3))], p,
+                        composition=composition)

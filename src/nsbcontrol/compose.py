@@ -13,7 +13,8 @@ import numbers
 import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple
+from functools import partial
+from typing import Any, Literal, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -218,6 +219,19 @@ def _check_options(composition: str, path: str) -> Composer:
 
 
 # -- eq. (6), fast ------------------------------------------------------------------------------
+_T = TypeVar("_T")
+
+
+def _at_level(k: int, step: Callable[[], _T]) -> _T:
+    """``step()``, a task's part of the composition; a task that cannot be evaluated is named
+    with its level (``stack[k]``, highest priority first)."""
+    try:
+        return step()
+    except TaskDefinitionError as exc:
+        if exc.name.startswith("stack["):
+            raise
+        raise TaskDefinitionError(f"stack[{k}] {exc.name}", exc.expected, exc.received) from None
+
 def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | None,
               report: bool) -> tuple[FloatArray, list[Row], tuple[ActiveObstacle, ...]]:
     """Eq. (6) through each task's :meth:`~nsbcontrol.tasks.Task.level` (closed forms); without a
@@ -226,8 +240,8 @@ def _nsb_fast(tasks: list[Task], p: FloatArray, t: float, damping: Damping | Non
     if top == 0:
         return w, [], ()
     levels = []
-    for task in reversed(tasks[:top]):
-        lvl = task.level(p, t, w, damping)
+    for k in reversed(range(top)):
+        lvl = _at_level(k, partial(tasks[k].level, p, t, w, damping))
         w = lvl.output
         levels.append(lvl)
     if not report:
@@ -424,10 +438,12 @@ def _nsb_dense(tasks: list[Task], p: FloatArray, t: float,
     """Eq. (6) with explicit SVD pseudo-inverses of every (sub-)level: the reference path."""
     w = np.zeros(2 * len(p))
     per_task: list[tuple[Task, list[DenseLevel], list[_DenseStep], FloatArray]] = []
-    for task in reversed(tasks):
+    for k in reversed(range(len(tasks))):
+        task = tasks[k]
         w_in = task.demand(p, w)
         change = w_in - w
-        w, kept, steps = _nest_dense(task.dense_levels_on(p, t, w_in, damping), w_in, damping)
+        w, kept, steps = _nest_dense(_at_level(k, partial(task.dense_levels_on, p, t, w_in, damping)),
+                                     w_in, damping)
         per_task.append((task, kept, steps, change))
     per_task.reverse()
     rows: list[Row] = []
@@ -467,7 +483,7 @@ def _strict_dense(tasks: list[Task], p: FloatArray, t: float,
                        else np.zeros(n2))
             subs = _nest_dense(task.dense_levels_on(p, t, w_below, damping), w_below, damping)[1]
         else:
-            subs = task.dense_levels(p, t, damping)
+            subs = _at_level(k, partial(task.dense_levels, p, t, damping))
         start = v_acc.copy()
         rank = 0
         for sub in subs:

@@ -305,7 +305,14 @@ class Task(ABC):
     def _scaled_error(self, p: FloatArray, t: float, m: int) -> tuple[FloatArray, FloatArray]:
         """``(sigma_d_dot + Lambda sigma_tilde, sigma_tilde)``, both (m,)."""
         sd, sd_dot = self.desired(t)
-        err = np.broadcast_to(sd - self.sigma(p), (m,)) if m else np.zeros(0)
+        sigma = np.asarray(self.sigma(p))
+        if sigma.shape != (m,):
+            raise TaskDefinitionError(f"{self._who}.sigma", f"an array of shape ({m},), one entry per row of "
+                                      f"its Jacobian", f"shape {sigma.shape}")
+        if np.shape(sd) not in ((), (1,), (m,)) or np.shape(sd_dot) not in ((), (1,), (m,)):
+            raise TaskDefinitionError(f"{self._who}.target", f"a value of shape ({m},) (or a scalar)",
+                                      f"shape {np.shape(sd)}")
+        err = np.broadcast_to(sd - sigma, (m,)) if m else np.zeros(0)
         lam = self.Lambda
         if isinstance(lam, np.ndarray) and lam.shape != (m,):
             raise ArgumentError(f"{type(self).__name__}.gain",
@@ -313,10 +320,26 @@ class Task(ABC):
                                 f"{lam.size} entries")
         return np.broadcast_to(sd_dot, (m,)) + lam * err, np.asarray(err)
 
+    @property
+    def _who(self) -> str:
+        """The task as messages name it: its class and, when it has one, its name."""
+        kind = type(self).__name__
+        return f"{kind} {self.name!r}" if self.name and self.name != getattr(self, "kind", None) else kind
+
+    def _jacobian(self, p: FloatArray) -> FloatArray:
+        """:meth:`jacobian`, checked: (m, 2n) for n robots (a plug-in's mistake named, not a
+        broadcasting error deep in the composition)."""
+        J = np.asarray(self.jacobian(p))
+        if J.ndim != 2 or J.shape[1] != 2 * len(p):
+            raise TaskDefinitionError(f"{self._who}.jacobian", f"an array of shape (m, {2 * len(p)}) for "
+                                      f"{len(p)} robots (one column per coordinate x1, y1, …)",
+                                      f"shape {J.shape}")
+        return J
+
     def dense_levels(self, p: FloatArray, t: float,
                      damping: Damping | None = None) -> list[DenseLevel]:
         """The task as dense priority levels, highest first (one level for a plain task)."""
-        J = self.jacobian(p)
+        J = self._jacobian(p)
         rhs, err = self._scaled_error(p, t, J.shape[0])
         return [DenseLevel(J, rhs, err)]
 
@@ -328,18 +351,18 @@ class Task(ABC):
 
     def velocity(self, p: FloatArray, t: float = 0.0, damping: Damping | None = None) -> FloatArray:
         """Eq. (5): ``v = J⁺ (sigma_d_dot + Lambda sigma_tilde)`` (2n,), m/s."""
-        J = self.jacobian(p)
+        J = self._jacobian(p)
         rhs, _ = self._scaled_error(p, t, J.shape[0])
         return pinv(J, damping).J_pinv @ rhs
 
     def project(self, p: FloatArray, w: FloatArray) -> FloatArray:
         """``(I − J⁺J) w`` (2n,): the part of ``w`` (2n,) that does not disturb this task."""
-        J = self.jacobian(p)
+        J = self._jacobian(p)
         return w - pinv(J).exact @ (J @ w)
 
     def rank(self, p: FloatArray) -> int:
         """Rank of ``J`` at ``p``."""
-        return pinv(self.jacobian(p)).rank
+        return pinv(self._jacobian(p)).rank
 
     def demand(self, p: FloatArray, w_below: FloatArray) -> FloatArray:
         """The lower levels' velocity (2n,) as this task takes it before applying itself; every
