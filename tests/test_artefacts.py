@@ -439,6 +439,28 @@ def test_safety_monitor_large_team_obstacle_pairs_equal_all_pairs() -> None:
     assert far.report()["min_obstacle_clearance"] == far_every.report()["min_obstacle_clearance"]
 
 
+def test_missions_summaries_and_studies_read_well_in_a_notebook() -> None:
+    """A mission, a summary and a study each print on one line and show as an HTML table that
+    holds what the CLI prints (tasks in priority order, the verdict, each variant's rate)."""
+    from nsbcontrol import load_mission, study
+
+    m = load_mission("paper").with_changes({"duration": 2.0, "events": []})
+    assert "\n" not in repr(m) and repr(m).startswith("Mission('paper': 5 khepera2 robots")
+    page = m._repr_html_()
+    assert "obstacle_avoidance, barycenter, rigid_formation" in page and "law safe" in page
+    result = study(m, [0, 1, 2], ["controller.law=safe,paper"], workers=0, report=False)
+    head, rows = result.rows()
+    assert [r[0] for r in rows] == ["law=safe", "law=paper"] and head[1] == "success (95 % interval)"
+    for st, row in zip(result.stats, rows, strict=True):
+        assert row[1].startswith(f"{st['successes']}/3 = ")
+    page = result._repr_html_()
+    assert all(r[1] in page for r in rows) and "\n" not in repr(result)
+    from nsbcontrol import simulate
+
+    summary = simulate(m).summary
+    assert repr(summary) == f"RunSummary('paper', seed 7: {summary.verdict()[1]})"
+
+
 def test_result_in_a_notebook(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     html = short_run._repr_html_()
     _, verdict = short_run.summary.verdict()

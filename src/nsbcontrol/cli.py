@@ -376,15 +376,11 @@ def study_cmd(
     table = Table(title=f"{m.name}: {len(seed_list)} seeds per variant (success: {_rule(m)})")
     table.add_column("variant", no_wrap=True)
     checked = any(s.get("infeasible_runs") for s in result.stats) or m.layout or m.metrics.check_feasibility
-    cols = ["success (95 % interval)", "contact runs", "first phase not reached", "errors"]
-    for col in cols + (["infeasible runs (apart)"] if checked else []):
+    head, rows = result.rows(bool(checked))
+    for col in head[1:]:
         table.add_column(col, justify="right")
-    for s in result.stats:
-        lo, hi = s["interval_95"]
-        table.add_row(s["label"], f"{s['successes']}/{s['runs']} = {100 * (s['success_rate'] or 0):.1f} % "
-                                  f"({100 * lo:.1f}–{100 * hi:.1f} %)",
-                      str(s["contact_runs"]), str(s["phase0_not_reached"]), str(s["errors"]),
-                      *([str(s.get("infeasible_runs", 0))] if checked else []))
+    for row in rows:
+        table.add_row(*row)
     console.print(table)
     if result.commands:
         console.print(f"{len(result.commands)} failing runs; to reproduce one: {result.commands[0]}",

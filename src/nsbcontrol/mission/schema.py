@@ -481,6 +481,35 @@ class Mission(Strict):
                                  f"{n} robots do not fit {spacing:g} m apart in the region")
         return self
 
+    def describe(self) -> list[tuple[str, str]]:
+        """The mission in a few lines a person reads: (what, value) pairs."""
+        def count(n: int, word: str) -> str:
+            return f"{n} {word}{'' if n == 1 else 's'}"
+
+        c = self.controller
+        return [
+            ("team", f"{count(self.robots.count, self.robots.model + ' robot')}"),
+            ("tasks (highest priority first)", ", ".join(t.name for t in self.tasks)),
+            ("obstacles", count(len(self.obstacles), "obstacle")
+             + (f", and a layout of {', '.join(e.kind for e in self.layout)} drawn per seed" if self.layout else "")),
+            ("events", ", ".join(f"{e.at:g} s" if e.at is not None else "on a condition" for e in self.events)
+             or "none"),
+            ("controller", f"{c.scheme}, law {c.law}, guidance {c.guidance}"),
+            ("time", f"{self.duration:g} s, control every {self.timing.control_period:g} s, seed {self.seed}"),
+        ]
+
+    def __repr__(self) -> str:
+        return (f"Mission({self.name!r}: {self.robots.count} {self.robots.model} robots, "
+                f"{', '.join(t.name for t in self.tasks)}; {self.duration:g} s)")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = "".join(f"<tr><th style='text-align:left'>{html.escape(a)}</th><td>{html.escape(b)}</td></tr>"
+                       for a, b in self.describe())
+        return (f"<div><p><b>{html.escape(self.name)}</b> — {html.escape(self.description)}</p>"
+                f"<table>{rows}</table></div>")
+
     def with_changes(self, changes: dict[str, Any]) -> Mission:
         """This mission with fields changed as ``nsb run --set PATH=VALUE`` changes them: each key
         a dotted path into the mission file (``"controller.law"``, ``"tasks.1.barycenter.gain"``,

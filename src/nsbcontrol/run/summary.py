@@ -181,6 +181,9 @@ class RunSummary:
         """Every phase reached its targets and held them to its end."""
         return all(ph.reached_at is not None for ph in self.phases)
 
+    def __repr__(self) -> str:
+        return f"RunSummary({self.mission!r}, seed {self.seed}: {self.verdict()[1]})"
+
     def verdict(self) -> tuple[bool, str]:
         """(safe and converged, a one-line verdict)."""
         c = self.contacts.count

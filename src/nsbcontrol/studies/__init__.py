@@ -60,6 +60,36 @@ class StudyResult:
         """The runs that did not succeed, with their reason."""
         return self.table[~self.table["success"].astype(bool)]
 
+    def rows(self, feasibility: bool | None = None) -> tuple[list[str], list[list[str]]]:
+        """The variants' statistics as a table a person reads: (header, rows), one row per
+        variant; ``feasibility`` adds the infeasible runs counted apart (default: when any is)."""
+        if feasibility is None:
+            feasibility = any(st.get("infeasible_runs") for st in self.stats)
+        head = ["variant", "success (95 % interval)", "contact runs", "first phase not reached", "errors"]
+        out = []
+        for st in self.stats:
+            lo, hi = st["interval_95"]
+            rate = f"{st['successes']}/{st['runs']} = {100 * (st['success_rate'] or 0):.1f} %"
+            out.append([st["label"], f"{rate} ({100 * lo:.1f}–{100 * hi:.1f} %)",
+                        str(st["contact_runs"]), str(st["phase0_not_reached"]), str(st["errors"]),
+                        *([str(st.get("infeasible_runs", 0))] if feasibility else [])])
+        return head + (["infeasible runs (apart)"] if feasibility else []), out
+
+    def __repr__(self) -> str:
+        _, rows = self.rows(False)
+        return (f"StudyResult({len(self.variants)} variant(s) × {len(self.seeds)} seeds: "
+                + "; ".join(f"{r[0]} {r[1]}" for r in rows) + ")")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        head, rows = self.rows()
+        cells = "".join(f"<th>{html.escape(c)}</th>" for c in head)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+        where = f"<p>study folder: <code>{html.escape(str(self.out))}</code></p>" if self.out else ""
+        return (f"<div><p><b>{len(self.seeds)} seeds per variant</b>, {len(self.table)} runs</p>"
+                f"<table><tr>{cells}</tr>{body}</table>{where}</div>")
+
 
 #: Seeds a study runs at most (a million runs of the paper's mission take days on one machine).
 MAX_SEEDS = 10_000_000
