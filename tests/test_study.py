@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -324,3 +325,13 @@ def test_a_piped_study_says_how_far_it_is_every_ten_seconds_and_at_the_end(capsy
         lines(done, 200, fails)
     said = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert said == ["paper study: 75/200 runs, 1 failure, 10 s", "paper study: 200/200 runs, 2 failures, 25 s"]
+
+
+def test_a_study_where_no_run_failed_says_so_instead_of_an_empty_plot(tmp_path: Path) -> None:
+    from nsbcontrol.mission import load_example
+
+    result = study(load_example("paper"), [0, 1], workers=0, out=tmp_path / "s")
+    assert result.table["success"].all()
+    page = (tmp_path / "s" / "study.html").read_text()
+    assert "No run failed" in page and not (tmp_path / "s" / "study_failures.png").exists()
+    assert re.search(r'<pre id="failing">none</pre>', page)

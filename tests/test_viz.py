@@ -182,3 +182,41 @@ def test_animation_mp4(run_dir: Path) -> None:
     assert head[4:8] == b"ftyp"                                   # an ISO media file
     frames, _ = imageio_ffmpeg.count_frames_and_secs(str(path))   # ffmpeg decodes it
     assert frames == len(np.arange(0.0, 13.8 + 1e-9, 7.0 / 5))
+
+
+def test_figures_number_robots_from_one_label_events_and_keep_norms_positive(run_dir: Path) -> None:
+    """What a person reads in the figures: robots 1…n in every legend and label (as Fig. 4 and
+    the paper), the event named on every time plot, no negative tick on an axis of norms."""
+    from nsbcontrol.viz.figures import fig_commands, fig_distances, fig_paths, fig_snapshots, fig_task_errors
+
+    run = RunData.load(run_dir)
+    names = [f"robot {i + 1}" for i in range(run.n)]
+    for make in (fig_paths, fig_commands):
+        ax = make(run).axes[0]
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == names, make.__name__
+    labels = [t.get_text() for ax in fig_snapshots(run).axes for t in ax.texts]
+    assert sorted(set(labels)) == sorted(str(i + 1) for i in range(run.n))
+    event = run.summary.phases[1].event
+    assert event and any(t.get_text() == event for t in fig_distances(run).axes[0].texts)
+    for ax in fig_task_errors(run).axes:
+        assert ax.get_ylim()[0] >= 0 and all(tick >= 0 for tick in ax.get_yticks() if ax.get_ylim()[0] <= tick)
+
+
+def test_report_captions_say_what_each_figure_shows_and_stalls_are_not_green(run_dir: Path,
+                                                                             tmp_path: Path) -> None:
+    import html
+
+    from nsbcontrol.viz.figures import caption, verdict_color, write_figures
+
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir, folder)
+    run = RunData.load(folder)
+    write_figures(run)
+    captions = re.findall(r"<figcaption>(.*?)</figcaption>", build_report(run))
+    assert captions == [html.escape(f"{caption(stem)} ({stem}.png)") for stem in FIGURES]
+    assert captions[1].startswith("Fig. 5: paths")
+    page = build_report(run)
+    green, amber, red = verdict_color(True, 0), verdict_color(True, 2), verdict_color(False, 0)
+    assert len({green, amber, red}) == 3
+    ok, _ = run.summary.verdict()
+    assert verdict_color(ok, run.summary.stalls.count) in page

@@ -150,7 +150,13 @@ def write_study_report(result: StudyResult, mission: Mission) -> list[Path]:
     assert folder is not None     # the study wrote its folder first
     written = []
     images = []
+    failed = not result.table["success"].astype(bool).all()
     for stem, make in STUDY_FIGURES.items():
+        if stem == "study_failures" and not failed:      # no empty plot: say so instead
+            for ext in ("png", "svg"):
+                (folder / f"{stem}.{ext}").unlink(missing_ok=True)
+            images.append("<p id='no-failures'>No run failed: nothing to place on the arena.</p>")
+            continue
         written += save_figure(make(result, mission), folder, stem)
         data = base64.b64encode((folder / f"{stem}.png").read_bytes()).decode("ascii")
         images.append(f'<figure><img alt="{stem}" src="data:image/png;base64,{data}"></figure>')
@@ -161,7 +167,7 @@ def write_study_report(result: StudyResult, mission: Mission) -> list[Path]:
         f"<td>{s['phase0_not_reached']}</td><td>{s['errors']}</td>"
         f"<td>{_med(s, 'phase0_settling_time')}</td><td>{_med(s, 'min_robot_distance')}</td></tr>"
         for s in result.stats)
-    failing = "\n".join(html.escape(c) for c in result.commands[:200])
+    failing = "\n".join(html.escape(c) for c in result.commands[:200]) or "none"
     more = f"\n… and {len(result.commands) - 200} more in failing.txt" if len(result.commands) > 200 else ""
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(mission.name)} — nsbcontrol study</title>

@@ -12,6 +12,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patheffects import Normal, Stroke
 
 from ..obstacles import Obstacle
 from ..run.folder import RunData
@@ -106,9 +107,10 @@ def draw_robots(ax: Axes, run: RunData, j: int, colors: list[tuple[float, float,
         size = max(r, 0.01)
         ax.add_patch(CirclePatch((x, y), size, color=colors[i], alpha=0.5 if run.failed[j, i] else 1))
         ax.plot([x, x + 1.3 * size * np.cos(th)], [y, y + 1.3 * size * np.sin(th)], color="k", lw=0.8)
-        if labels and run.n <= 20:
-            ax.annotate(str(i + 1), (x, y), ha="center", va="center", fontsize=6, color="white",
-                        weight="bold")
+        if labels and run.n <= 20:      # beside the body, which is too small to hold a number
+            ax.annotate(str(i + 1), (x, y), xytext=(5, 5), textcoords="offset points", fontsize=8,
+                        color=colors[i], weight="bold", path_effects=[Stroke(linewidth=2, foreground="white"),
+                                                                      Normal()])
 
 
 def snapshot_times(run: RunData) -> list[float]:
@@ -157,7 +159,7 @@ def fig_paths(run: RunData) -> Figure:
     arena(ax, run, b)
     r = max(run.model.body_radius, 0.01)
     for i in range(run.n):
-        ax.plot(run.pose[:, i, 0], run.pose[:, i, 1], color=colors[i], lw=1.2, label=f"robot {i}")
+        ax.plot(run.pose[:, i, 0], run.pose[:, i, 1], color=colors[i], lw=1.2, label=f"robot {i + 1}")
         ax.add_patch(CirclePatch(tuple(run.pose[0, i, :2]), r, color="0.65"))
         ax.add_patch(CirclePatch(tuple(run.pose[-1, i, :2]), r, color="k"))
     if run.n <= 12:
@@ -178,9 +180,10 @@ def _events(ax: Axes, run: RunData, labels: bool = False) -> None:
 
 
 def _time_panels(fig: Figure, axes: Any, run: RunData, title: str) -> Figure:
-    """Event lines and a grid on every panel of a time plot, then the title and layout."""
-    for ax in axes:
-        _events(ax, run)
+    """Event lines on every panel of a time plot (named on the top one) and a grid, then the
+    title and layout."""
+    for k, ax in enumerate(axes):
+        _events(ax, run, labels=k == 0)
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
@@ -267,7 +270,7 @@ def fig_activity(run: RunData) -> Figure:
     ax.set_xlabel("t (s)")
     ax.set_xlim(run.t[0], run.t[-1] + dt)
     ax.set_title("active obstacle tasks (blue: static obstacles, orange: other robots)")
-    _events(ax, run)
+    _events(ax, run, labels=True)
     fig.tight_layout()
     return fig
 
@@ -277,8 +280,11 @@ def fig_commands(run: RunData) -> Figure:
     colors = robot_colors(run.n)
     fig, axes = new_figure(2, 1, figsize=(7.5, 5.2), sharex=True)
     for i in range(run.n):
-        axes[0].plot(run.t, run.v[:, i], color=colors[i], lw=0.8)
+        axes[0].plot(run.t, run.v[:, i], color=colors[i], lw=0.8, label=f"robot {i + 1}")
         axes[1].plot(run.t, np.rad2deg(run.omega[:, i]), color=colors[i], lw=0.8)
+    if run.n <= 12:
+        axes[0].legend(fontsize=7, ncol=min(run.n, 6), loc="lower right", bbox_to_anchor=(1.0, 1.0),
+                       frameon=False)      # above the panel: the commands fill it
     vmax = getattr(run.model, "max_speed", None)
     wmax = getattr(run.model, "max_turn_rate", None)
     if vmax is not None and np.isfinite(vmax):
@@ -308,6 +314,7 @@ def fig_task_errors(run: RunData) -> Figure:
             ax.plot(run.t, lv.true_error, color="tab:blue", lw=0.8, ls="--", label="true")
         ax.set_ylabel(rf"$\|\tilde{{\sigma}}\|$ {name}", fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_ylim(bottom=0.0)         # a norm: no negative ticks
     if levels:
         axes[len(levels) - 1].legend(fontsize=7, loc="upper right")
     if observer is not None:      # a decentralized run: each robot's error in its estimate of the team
@@ -316,8 +323,21 @@ def fig_task_errors(run: RunData) -> Figure:
             ax.plot(run.t, observer[:, i], color=color, lw=0.8)
         ax.set_ylabel("observer error (m)", fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_ylim(bottom=0.0)
     axes[-1].set_xlabel("t (s)")
     return _time_panels(fig, axes, run, "task errors, highest priority first")
+
+
+def caption(stem: str) -> str:
+    """What a figure shows, for a person: its function's first docstring sentence."""
+    doc = (FIGURES[stem].__doc__ or stem).strip().split("\n\n")[0]
+    return " ".join(doc.split())
+
+
+def verdict_color(ok: bool, stalls: int) -> str:
+    """Green for a safe run that converged with no stall, amber when robots stalled on the way,
+    red for a contact or a phase not reached."""
+    return "#b3261e" if not ok else ("#9a6700" if stalls else "#1a7f37")
 
 
 #: File stem → figure function, in report order.

@@ -8,7 +8,7 @@ import io
 from typing import TYPE_CHECKING
 
 from ..run.summary import summary_sections
-from .figures import DPI, fig_formation_errors, fig_paths, fig_task_errors
+from .figures import DPI, fig_formation_errors, fig_paths, fig_task_errors, verdict_color
 
 if TYPE_CHECKING:
     from ..sim.result import SimulationResult
@@ -37,6 +37,6 @@ def result_html(result: SimulationResult) -> str:
     figs = "".join(f"<img style='max-width:48%' alt='{name}' src='data:image/png;base64,{_png(make(run))}'>"
                    for name, make in (("paths", fig_paths), ("formation errors", fig_formation_errors),
                                       ("task errors", fig_task_errors)))
-    color = "#1a7f37" if ok else "#b3261e"
+    color = verdict_color(ok, s.stalls.count)
     return (f"<div><p style='font-weight:600;color:{color}'>{html.escape(m.name)} (seed {m.seed}): "
             f"{html.escape(text)}</p><table>{phases}</table><table>{rows}</table>{figs}</div>")

@@ -10,7 +10,7 @@ from ..files import write_atomic
 from ..mission.loader import dump_mission
 from ..run.folder import RunData
 from ..run.summary import summary_sections
-from .figures import FIGURES
+from .figures import FIGURES, caption, verdict_color
 
 
 def _rows(rows: list[list[str]]) -> str:
@@ -48,9 +48,10 @@ def build_report(run: RunData) -> str:
         png = run.folder / f"{stem}.png"
         if png.is_file():
             data = base64.b64encode(png.read_bytes()).decode("ascii")
-            figures.append(f'<figure><img alt="{stem}" src="data:image/png;base64,{data}">'
-                           f"<figcaption>{html.escape(stem)}</figcaption></figure>")
-    color = "#1a7f37" if ok else "#b3261e"
+            words = html.escape(caption(stem))
+            figures.append(f'<figure><img alt="{words}" src="data:image/png;base64,{data}">'
+                           f"<figcaption>{words} ({stem}.png)</figcaption></figure>")
+    color = verdict_color(ok, s.stalls.count)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(m.name)} — nsbcontrol report</title>
 <style>
