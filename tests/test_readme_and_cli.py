@@ -188,3 +188,15 @@ def test_an_animation_of_too_many_frames_is_refused_before_the_run(tmp_path: Pat
                             "--out", str(tmp_path / "run"))
     assert code == 2 and f"makes {100 * 60 * 100 + 1} frames of 100 s; at most {MAX_FRAMES}" in err
     assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
+
+
+def test_help_read_from_a_pipe_is_not_cut() -> None:
+    """`nsb CMD --help | less`: no line of any command's help ends cut with "…" (rich's default
+    off a terminal is 80 columns)."""
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("COLUMNS", "LINES")}
+    for command in (["run"], ["study"], ["report"], ["live"], ["validate"], ["robots", "emulate"], []):
+        out = subprocess.run([sys.executable, "-m", "nsbcontrol", *command, "--help"], capture_output=True,
+                             text=True, timeout=120, env=env)
+        assert out.returncode == 0 and "Usage" in out.stdout
+        cut = [ln for ln in out.stdout.splitlines() if re.search(r"\w…\s*│?\s*$", ln)]
+        assert not cut, (command, cut)

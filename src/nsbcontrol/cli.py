@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -729,6 +730,9 @@ def main() -> None:
     keep_heap()     # this process is ours: large steps reuse their freed memory
     _one_line_warnings()
     _SOURCE.clear()         # this command's mission file, once it has read one
+    if not sys.stdout.isatty():
+        # help read from a pipe or a file: rich would cut its lines at 80 columns with "…"
+        os.environ.setdefault("COLUMNS", "160")
     try:
         code = app(prog_name="nsb", standalone_mode=False)
     except _click_error() as exc:
