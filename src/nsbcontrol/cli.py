@@ -364,11 +364,17 @@ def study_cmd(
             Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                      TextColumn("failures {task.fields[failures]}"), TimeElapsedColumn(),
                      TimeRemainingColumn(), console=err_console, transient=True) as bar:
-        task = bar.add_task(f"{m.name} study", total=None, failures=0)
+        starting = workers != 0 and address is None
+        task = bar.add_task(f"{m.name} study" + (" (starting the workers)" if starting else ""), total=None,
+                            failures=0)
         lines = _ProgressLines(f"{m.name} study")
+        first: list[int] = []
 
         def progress(done: int, total: int, fails: int) -> None:
-            bar.update(task, completed=done, total=total, failures=fails)
+            first.append(done)
+            waiting = starting and done == first[0]     # no chunk back yet: the workers start
+            bar.update(task, completed=done, total=total, failures=fails,
+                       description=f"{m.name} study" + (" (starting the workers)" if waiting else ""))
             lines(done, total, fails)
 
         result = study(m, seed_list, set_ or [], client=address, workers=workers, out=folder, resume=resume,
