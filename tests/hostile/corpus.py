@@ -116,32 +116,21 @@ def _written(name: str, text: str | bytes) -> Callable[[Path], Path]:
 def _file_cases() -> Iterator[Case]:
     from nsbcontrol.yamlfile import MAX_BYTES
 
-    def fifo(folder: Path) -> Path:
-        path = folder / "pipe.yaml"
-        os.mkfifo(path)
-        return path
+    def made(name: str, how: Callable[[Path], object]) -> Callable[[Path], Path]:
+        """A maker of the file ``name`` in the case's folder, made by ``how(path)``."""
+        def make(folder: Path) -> Path:
+            how(folder / name)
+            return folder / name
+        return make
 
-    def big(folder: Path) -> Path:
-        path = folder / "big.yaml"
+    def big(path: Path) -> None:
         with path.open("wb") as f:
             f.truncate(MAX_BYTES + 1)
-        return path
 
-    def loop(folder: Path) -> Path:
-        path = folder / "loop.yaml"
-        path.symlink_to(path)
-        return path
-
-    def dangling(folder: Path) -> Path:
-        path = folder / "gone.yaml"
-        path.symlink_to(folder / "nowhere.yaml")
-        return path
-
-    def yaml_dir(folder: Path) -> Path:
-        path = folder / "dir.yaml"
-        path.mkdir()
-        return path
-
+    fifo = made("pipe.yaml", os.mkfifo)
+    loop = made("loop.yaml", lambda p: p.symlink_to(p))
+    dangling = made("gone.yaml", lambda p: p.symlink_to(p.parent / "nowhere.yaml"))
+    yaml_dir = made("dir.yaml", Path.mkdir)
     makers: dict[str, tuple[Callable[[Path], Path], str]] = {
         "/dev/zero": (lambda f: Path("/dev/zero"), "is a device, not a file"),
         "/dev/null": (lambda f: Path("/dev/null"), "is a device, not a file"),
@@ -155,7 +144,7 @@ def _file_cases() -> Iterator[Case]:
         "latin-1": (_written("latin.yaml", "name: caf\xe9\n".encode("latin-1")), "is not UTF-8 text"),
         "control character": (_written("ctrl.yaml", b"duration: 10\x01\n"), "special characters"),
         "UTF-16 with BOM": (_written("u16.yaml", "duration: 10\n".encode("utf-16")), "UTF-8|NUL"),
-        "oversized": (big, "at most 16 MiB"),
+        "oversized": (made("big.yaml", big), "at most 16 MiB"),
         "a list": (_written("list.yaml", "- 1\n- 2\n"), "expected a mapping|mapping"),
         "a scalar": (_written("scalar.yaml", "42\n"), "expected a mapping|mapping"),
         "tabs": (_written("tabs.yaml", "duration:\t10\n\tseed: 1\n"), "not valid YAML|tab"),
