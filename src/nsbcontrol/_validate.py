@@ -61,8 +61,6 @@ def finite(arr: FloatArray, name: str, err: type[ArgumentError] = ArgumentError)
     return arr
 
 
-
-
 def positions(value: ArrayLike, name: str = "positions") -> FloatArray:
     """Robot positions as a finite ``(n, 2)`` float array, n >= 1, coordinates within
     ±:data:`POSITION_LIMIT` m, as the kernels take it (:func:`kernel_array`)."""

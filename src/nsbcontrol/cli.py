@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -130,8 +131,6 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> Non
         from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
-    import time
-
     step_cached = _kernels.on_disk(*_kernels.warmed(threads))
     if in_batch:
         from .sim.batched import kernels as _batch
@@ -159,8 +158,6 @@ class _ProgressLines:
     terminal, where the progress bar draws nothing: a piped or logged study says how far it is."""
 
     def __init__(self, what: str, every: float = 10.0) -> None:
-        import time
-
         self.what, self.every, self.clock = what, every, time.monotonic
         self.start = self.last = self.clock()
         self.on = not err_console.is_terminal
@@ -344,7 +341,6 @@ def study_cmd(
     plugin: PluginOption = None,
 ) -> None:
     """Monte Carlo study or sweep: runs × seeds on Dask; results.parquet, study.json, study.html."""
-    import os
 
     from rich.progress import MofNCompleteColumn, TimeRemainingColumn
 
