@@ -200,6 +200,11 @@ def test_figures_number_robots_from_one_label_events_and_keep_norms_positive(run
     assert event and any(t.get_text() == event for t in fig_distances(run).axes[0].texts)
     for ax in fig_task_errors(run).axes:
         assert ax.get_ylim()[0] >= 0 and all(tick >= 0 for tick in ax.get_yticks() if ax.get_ylim()[0] <= tick)
+    from nsbcontrol.run.summary import summary_sections
+
+    safety = dict(summary_sections(run.summary, run.mission)["safety"])
+    a, b = run.summary.min_robot_distance.robots       # the data: 0-based
+    assert f"(robots {a + 1} and {b + 1}, t = " in safety["min robot–robot centre distance"]
 
 
 def test_report_captions_say_what_each_figure_shows_and_stalls_are_not_green(run_dir: Path,

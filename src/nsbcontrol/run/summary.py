@@ -376,6 +376,13 @@ def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}{unit}"
 
 
+def _robots(indices: list[int]) -> str:
+    """Robots as a person reads them, numbered from 1 as in the paper and the figures (the data,
+    summary.json and the log, keep 0-based indices): "1 and 2", "1, 3 and 4"."""
+    names = [str(i + 1) for i in indices]
+    return " and ".join([", ".join(names[:-1]), names[-1]]) if len(names) > 1 else "".join(names)
+
+
 def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str]]]:
     """The summary as tables of text (the console and report.html both show these):
     ``phases`` (a header row, then one row per phase) and ``safety`` (label, value rows)."""
@@ -387,10 +394,10 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
     m = mission.metrics
     safety = [
         ["min robot–robot centre distance",
-         "—" if mr is None else f"{mr.value:.3f} m (robots {mr.robots}, t = {mr.t:.2f} s)"],
+         "—" if mr is None else f"{mr.value:.3f} m (robots {_robots(mr.robots)}, t = {mr.t:.2f} s)"],
         ["min robot–obstacle clearance (rim)",
          "—" if mc is None else
-         f"{mc.value:.3f} m (robot {mc.robot}, obstacle {mc.obstacle}, t = {mc.t:.2f} s)"],
+         f"{mc.value:.3f} m (robot {mc.robot + 1}, obstacle {mc.obstacle}, t = {mc.t:.2f} s)"],
         ["contacts", str(s.contacts.count)],
         ["safety-area intrusions",
          f"{it.count} ({it.total_time:.1f} s in all, deepest {it.deepest * 100:.1f} cm)"],
@@ -417,7 +424,7 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
         poses = s.io.get("poses")
         if poses:
             safety.append(["pose datagrams", ", ".join(f"{k} {v}" for k, v in poses.items())])
-        safety.append(["robots confirmed stopped", str(s.stopped)])
+        safety.append(["robots confirmed stopped", _robots(s.stopped) or "none"])
         if s.may_be_moving:
             safety.append(["MAY STILL BE MOVING", f"{s.may_be_moving}: " + "; ".join(s.stop_failures)])
     return {"phases": phases, "safety": safety}
