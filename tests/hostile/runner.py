@@ -21,6 +21,7 @@ from typing import Any
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
 OUTCOMES = ("ok", "traceback", "hang", "wrong", "lost")
+PROGRESS = re.compile(r"^\S+ study: \d+/\d+ runs, \d+ failures?, \d+ s$")
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,8 @@ class Answer:
 
     @property
     def lines(self) -> list[str]:
-        return [ln for ln in self.err.splitlines() if ln.strip()]
+        """stderr's lines but a study's progress lines (printed off a terminal as it goes)."""
+        return [ln for ln in self.err.splitlines() if ln.strip() and not PROGRESS.match(ln)]
 
 
 def nsb(*args: str, cwd: Path | None = None) -> Answer:
@@ -89,11 +91,10 @@ def judge(answer: Answer, code: int, says: str | None = None, *, one_line: bool 
     if answer.code != code:
         return Verdict("wrong", f"exit {answer.code}, expected {code}: {answer.err[-300:] or answer.out[-300:]}")
     if says is not None:
-        text = answer.lines[-1] if answer.lines else ""
         if one_line and len(answer.lines) != 1:
             return Verdict("wrong", f"{len(answer.lines)} lines on stderr: {answer.err[-400:]}")
-        if not re.search(says, text):
-            return Verdict("wrong", f"{text!r} does not say {says!r}")
+        if not any(re.search(says, ln) for ln in (answer.lines if not one_line else answer.lines[-1:])):
+            return Verdict("wrong", f"{answer.lines!r} does not say {says!r}")
     return Verdict("ok")
 
 
