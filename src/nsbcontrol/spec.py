@@ -241,6 +241,14 @@ def _describe(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def dotted(loc: Loc) -> str:
+    """A field path as messages write it: ``tasks[1].barycenter.gain``."""
+    out = ""
+    for p in loc:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
 def describe_error(err: Any, root: Any) -> tuple[Loc, str]:
     """A pydantic error of a value validated as ``root`` → (field path, one-line message)."""
     loc: Loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or "-" in p)))

@@ -7,20 +7,13 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import ValidationError
 
 from ..errors import MissionError, NSBError
 from ..registry import load_plugin
-from ..spec import Loc, describe_error
-from ..yamlfile import line_of, load_yaml, read_text
+from ..spec import Loc
+from ..yamlfile import load_yaml, read_text
 from .schema import Mission
-
-
-def _dotted(loc: Loc) -> str:
-    out = ""
-    for p in loc:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out
+from .shipped import example_names, example_text
 
 
 def parse_mission(data: Any, source: str = "mission", lines: dict[Loc, int] | None = None) -> Mission:
@@ -30,12 +23,7 @@ def parse_mission(data: Any, source: str = "mission", lines: dict[Loc, int] | No
     if not isinstance(data, dict):
         raise MissionError("expected a mapping of mission fields at the top level, got "
                            f"{type(data).__name__}", source, 1)
-    data = _load_plugins(data, source, lines)
-    try:
-        return Mission.model_validate(data)
-    except ValidationError as exc:
-        loc, msg = describe_error(exc.errors()[0], Mission)
-        raise MissionError(msg, source, line_of(lines, loc), _dotted(loc) or None) from None
+    return Mission.validated(_load_plugins(data, source, lines), source, lines)
 
 
 def _load_plugins(data: dict[str, Any], source: str, lines: dict[Loc, int]) -> dict[str, Any]:
@@ -74,8 +62,6 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         raise MissionError(f"expected the path of a mission file, got {type(path).__name__} {path!r:.40}")
     name = os.fspath(path)
     if isinstance(name, str) and name and not Path(name).suffix and "/" not in name and not _is_file(name):
-        from . import example_names, load_example
-
         if name in example_names():
             return load_example(name)
         import difflib
@@ -84,6 +70,11 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         if hint:
             raise MissionError(f"no such file, nor a shipped mission; did you mean {hint[0]!r}?", name)
     return loads_mission(read_text(path), str(path))
+
+
+def load_example(name: str) -> Mission:
+    """A shipped mission, validated."""
+    return loads_mission(example_text(name), f"<example {name}>")
 
 
 def loads_mission(text: str, source: str = "mission") -> Mission:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from ..errors import MissionError
 from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
@@ -19,17 +19,21 @@ from ..spec import (
     FieldIssue,
     Finite,
     Gain,
+    Loc,
     NonNegative,
     OneOf,
     Positive,
     Strict,
     describe_error,
+    dotted,
     exactly_one,
     validate_spec,
 )
 from ..tasks.rigid_formation import ShapeSpec
 from ..trajectories import TrajectorySpec, check_waypoints
+from ..yamlfile import line_of
 from . import limits
+from .changes import Setting, apply
 from .layouts import LayoutSpec
 
 __all__ = ["XY", "ControllerSpec", "EventSpec", "FieldIssue", "Finite", "Mission", "NonNegative",
@@ -518,16 +522,24 @@ class Mission(Strict):
         :class:`~nsbcontrol.errors.MissionError` naming it: for instance
         ``load_mission("paper").with_changes({"controller.law": "paper", "seed": 3})``.
         """
-        from .changes import Setting, apply
-        from .loader import parse_mission
-
         if not isinstance(changes, dict) or not all(isinstance(k, str) for k in changes):
             raise MissionError(f"with_changes: expected a dict of dotted paths to values, got "
                                f"{type(changes).__name__}")
         pairs = [(Setting(path.strip(), (value,)), value) for path, value in changes.items()]
         data = apply(self.model_dump(mode="json", exclude_none=True), pairs)
-        return parse_mission(data, "with_changes(" + ", ".join(f"{p!r}: {v!r}" for p, v in changes.items())[:200]
-                             + ")")
+        return self.validated(data, "with_changes(" + ", ".join(f"{p!r}: {v!r}" for p, v in changes.items())[:200]
+                              + ")")
+
+    @classmethod
+    def validated(cls, data: dict[str, Any], source: str = "mission",
+                  lines: dict[Loc, int] | None = None) -> Mission:
+        """``data`` (a mission as plain data, its plug-ins loaded) validated: a problem raises
+        MissionError naming ``source``, the field and, with the ``lines`` of its YAML, the line."""
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            loc, msg = describe_error(exc.errors()[0], cls)
+            raise MissionError(msg, source, line_of(lines or {}, loc), dotted(loc) or None) from None
 
     def changed_spec(self, k: int, ev: TaskEvent, key: str = "change") -> Any:
         """The spec of task ``ev.task`` with the changes of event ``k`` (its ``key`` entry) applied
