@@ -200,3 +200,34 @@ def test_help_read_from_a_pipe_is_not_cut() -> None:
         assert out.returncode == 0 and "Usage" in out.stdout
         cut = [ln for ln in out.stdout.splitlines() if re.search(r"\w…\s*│?\s*$", ln)]
         assert not cut, (command, cut)
+
+
+def test_ctrl_c_of_a_run_says_what_is_kept(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """Ctrl-C (Python's KeyboardInterrupt) while the simulation runs, then while the figures are
+    drawn: exit 130 and one line saying what the folder holds — nothing, then the run whole but
+    some figures, which `nsb report` makes."""
+    import importlib
+
+    from nsbcontrol import sim
+
+    from .test_missions import nsb_here
+
+    render = importlib.import_module("nsbcontrol.viz.render")    # the module (the package exports the function)
+
+    def interrupted(*args: object, **kw: object) -> None:
+        raise KeyboardInterrupt
+
+    out = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        patch.setattr(sim, "simulate", interrupted)
+        code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--set", "duration=0.4", "--set", "events=[]",
+                                "--out", str(out))
+    assert code == 130 and f"interrupted: nothing was written to {out}" in " ".join(err.split()), err
+    assert not out.exists() or not any(out.iterdir())
+    monkeypatch.setattr(render, "render", interrupted)
+    code, _, err = nsb_here(capsys, "run", "paper", "--quiet", "--set", "duration=0.4", "--set", "events=[]",
+                            "--out", str(out))
+    said = " ".join(err.split())
+    assert code == 130 and f"interrupted: {out} holds the run's mission, log and summary" in said, err
+    assert f"`nsb report {out}` makes them" in said and (out / "log.parquet").is_file()
