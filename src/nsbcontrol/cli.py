@@ -626,19 +626,17 @@ def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.
     be reached with the clearance d from its seed's start (exit code 1 when one cannot)."""
     from .control.guidance.feasibility import check
     from .mission.build import resolve_layout
+    from .mission.schema import counted
     from .sim.result import run_streams, start_poses
 
     m = _with_sets(_mission(mission, plugin), set_)
     drawn = resolve_layout(m, run_streams(m, None)[3])
     extra = len(drawn.obstacles) - len(m.obstacles)
-    def count(n: int, word: str) -> str:
-        return f"{n} {word}{'' if n == 1 else 's'}"
-
     console.print(f"[green]ok[/green]: {mission}: {m.name!r}, "
-                  f"{count(m.robots.count, m.robots.model + ' robot')}, {count(len(m.tasks), 'task')}, "
-                  f"{count(len(drawn.obstacles), 'obstacle')}"
+                  f"{counted(m.robots.count, m.robots.model + ' robot')}, {counted(len(m.tasks), 'task')}, "
+                  f"{counted(len(drawn.obstacles), 'obstacle')}"
                   + (f" ({extra} drawn from the layout at seed {m.seed})" if m.layout else "")
-                  + f", {count(len(m.events), 'event')}, {m.duration:g} s")
+                  + f", {counted(len(m.events), 'event')}, {m.duration:g} s")
     found = check(drawn, start_poses(m))
     if not found.feasible:
         console.print(f"[yellow]{found.message()}[/yellow]")

@@ -457,15 +457,18 @@ def run_folders() -> Iterator[Case]:
     yield Case("run folders", "--replace gives a fresh run", _replace_gives_a_fresh_run)
     yield Case("run folders", "a full disk during run", _full_disk(
         _args("run", "paper", "--quiet", *SHORT, "--out", "{f}/r"), "r"))
-    yield Case("run folders", "a full disk during run --replace", _full_disk(
-        lambda f: [str(_base_run(f)) and "run", "paper", "--quiet", *SHORT, "--out", str(f / "run"), "--replace"],
-        "run", keep="run"))
+    yield Case("run folders", "a full disk during run --replace", _full_disk(_replacing, "run", keep="run"))
     yield Case("run folders", "a full disk during report", _full_disk(
         lambda f: ["report", str(_base_run(f))], "run", keep="run"))
     yield Case("run folders", "a full disk during compare", _full_disk(
         lambda f: ["compare", str(_base_run(f)), str(f.parent / "warm"), "--out", str(f / "cmp")], "cmp"))
     yield Case("run folders", "a full disk during the emulator's --write", _full_disk(
         _args("robots", "emulate", "--write", "{f}/robots.yaml", "--count", "300"), "robots.yaml", limit=2000))
+
+
+def _replacing(folder: Path) -> list[str]:
+    """`nsb run --replace` of a run folder (made here) by a new run."""
+    return ["run", "paper", "--quiet", *SHORT, "--out", str(_base_run(folder)), "--replace"]
 
 
 def _study_onto(folder: Path, out: Path) -> Verdict:

@@ -383,6 +383,11 @@ class MetricsSpec(Strict):
     check_feasibility: bool = Field(False, description="Record in the summary whether every slot can be reached with the clearance d (a grid search of the arena each run; on for a mission with a layout).")
 
 
+def counted(n: int, word: str) -> str:
+    """``n word`` or ``n words``, for a person: "1 event", "3 tasks"."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 class Mission(Strict):
     """A complete NSB mission: team, environment, task stack, events and metrics."""
 
@@ -487,14 +492,11 @@ class Mission(Strict):
 
     def describe(self) -> list[tuple[str, str]]:
         """The mission in a few lines a person reads: (what, value) pairs."""
-        def count(n: int, word: str) -> str:
-            return f"{n} {word}{'' if n == 1 else 's'}"
-
         c = self.controller
         return [
-            ("team", f"{count(self.robots.count, self.robots.model + ' robot')}"),
+            ("team", f"{counted(self.robots.count, self.robots.model + ' robot')}"),
             ("tasks (highest priority first)", ", ".join(t.name for t in self.tasks)),
-            ("obstacles", count(len(self.obstacles), "obstacle")
+            ("obstacles", counted(len(self.obstacles), "obstacle")
              + (f", and a layout of {', '.join(e.kind for e in self.layout)} drawn per seed" if self.layout else "")),
             ("events", ", ".join(f"{e.at:g} s" if e.at is not None else "on a condition" for e in self.events)
              or "none"),
