@@ -103,16 +103,18 @@ def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_re
     probe = (
         "import sys\n"
         "from numba.core.dispatcher import Dispatcher\n"
-        "from nsbcontrol import _kernels, cli\n"
+        "from nsbcontrol import _kernels, cli, compiling\n"
         "from nsbcontrol.mission import load_example\n"
-        "assert _kernels.on_disk(*_kernels.warmed()), 'numba cache must hold the kernels'\n"
+        "assert not compiling.missing(compiling.needed(False, True)), 'numba cache must hold the kernels'\n"
         "cli._compiled(load_example('paper'), batched=sys.argv[1] == 'batch')\n"
         "print(' '.join(sorted(n for n, o in vars(_kernels).items()\n"
         "                      if isinstance(o, Dispatcher) and o.signatures)))\n")
-    # this process (a test worker) fills numba's cache with every kernel warm_up names
+    # this process (a test worker) fills numba's cache with every kernel warm_up names, and the batch's
     from nsbcontrol import _kernels
+    from nsbcontrol.sim.batched import planner
 
     _kernels.warm_up()
+    planner.warm_up()
     loaded = {}
     for engine in ("batch", "loop"):
         out = subprocess.run([sys.executable, "-c", probe, engine], capture_output=True, text=True,

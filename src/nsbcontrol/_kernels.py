@@ -9,6 +9,7 @@ numpy's per-call overhead, not the arithmetic, is the cost of a step (``bench/``
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -1296,6 +1297,13 @@ def warm_up(threads: bool = False) -> None:
     cache, which ``cache=True`` keeps beside this file): the compiling happens here, once per
     install, not inside the first control step. ``threads`` also the threaded variants
     (:func:`warmed` lists them)."""
+    for _ in warm_steps(threads):
+        pass
+
+
+def warm_steps(threads: bool = False) -> Iterator[str]:
+    """:func:`warm_up` one kernel at a time: yields each kernel's name, then compiles or loads it
+    (so that a caller can say which one takes the time)."""
     p = np.array([[0.0, 0.0], [0.05, 0.0]])
     w = np.zeros((2, 2))
     shapes = np.array([[CIRCLE, 0, 0]], dtype=np.intp)
@@ -1307,22 +1315,41 @@ def warm_up(threads: bool = False) -> None:
     if threads:
         variants.append((_candidates_threads, _neighbours_threads, _distances_threads, _fold_threads))
     for cand, near, dist, fld in variants:
+        yield _name(near)
         ptr, idx = near(p, 0.1)
+        yield _name(cand)
         ints, flts, _ = cand(p, 0.1, shapes, params, edges, True, ptr, idx, False)
+        yield _name(dist)
         dist(p, shapes, params, edges, False)
+        yield _name(fld)
         fld(p, np.empty((2, 2)), scal, w, *pack(codes, 0.1, 0.5, 0.5, True, shapes, params, edges, True))
     # a run's safety monitor measures a block of every physics step at once: thousands of points
     # however small the team, so the threaded distances always
+    yield _name(_distances_threads)
     _distances_threads(p, shapes, params, edges, False)
+    yield _name(nest)
     nest(w, ints, flts, 0.1, 0.5, 0.5, True, False, True)
+    yield _name(point_paths)
     point_paths(np.zeros((2, 3)), np.zeros((1, 2, 2)), 0.1)
     rows_a, rows_b, vptr2 = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]), np.zeros(3), np.array([0, 3, 3])
+    yield _name(barrier_sets)
     chosen = barrier_sets(w, rows_a, rows_b, vptr2, np.ones(2, dtype=np.bool_), 1e-10)
+    yield _name(barrier_meet)
     barrier_meet(w, rows_a, rows_b, vptr2, chosen)
+    yield _name(pairs_from_lists)
     pairs_from_lists(ptr, idx)
     block, pair = np.zeros((2, 2, 2)), np.zeros((1, 2), dtype=np.intp)     # a large team's monitor
+    yield _name(block_travel)
     block_travel(block)
+    yield _name(pair_block)
     pair_block(block, pair, 0.1, 8)
+    yield _name(obstacle_block)
     obstacle_block(block, pair[:, 0].copy(), shapes, params, edges, 0.1, 32)     # and its obstacles
+    yield _name(episode_block)
     episode_block(pair, 2, pair[:, 0].copy(), np.zeros((2, 1)), 0.1, 0.1, 20)
+    yield _name(vehicle_rank)
     vehicle_rank(ints[:, 0].copy(), flts[:, 1:3].copy(), 1e-9)
+
+
+def _name(kernel: Any) -> str:
+    return str(getattr(kernel, "__name__", kernel))

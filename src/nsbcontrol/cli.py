@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -111,46 +112,93 @@ def _folder(out: str | None) -> Path | None:
 _SOURCE: list[str] = []
 
 
-def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False) -> None:
-    """Load the compiled kernels before a run of ``m`` (``batched``: and the batched simulator's,
-    when it runs ``m``), saying so when they must be compiled first (once per install; numba caches
-    them), so that the wait is not mistaken for a hang. ``elsewhere``: the runs go in other
-    processes, so only compile them if numba's cache lacks them (loading them here too cost a
-    study 1.1 s of its 21)."""
-    from . import _kernels
+def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
+              interpret: bool = True) -> contextlib.AbstractContextManager[None]:
+    """The compiled kernels for a run of ``m`` (``batched``: and the batched simulator's, when
+    it runs ``m``), loaded before it starts; returns the context to run it in.
 
-    if elsewhere:
-        from .sim.batched import kernels as _batch
+    When numba's cache lacks one (once per install) and ``interpret``, a small run reads them as
+    Python (the returned context: the same results) while they compile in the background for
+    later runs; otherwise they are compiled here first, saying which and how far, so that the wait
+    is not mistaken for a hang. ``elsewhere``: the runs go in other processes, so only compile
+    them if numba's cache lacks them (loading them here too cost a study 1.1 s of its 21)."""
+    from . import _kernels, compiling
 
-        if _kernels.on_disk(_batch.run_serial, _kernels.pair_block, _kernels.obstacle_block,
-                            _kernels.episode_block, _kernels._fold_serial):
-            return
+    if elsewhere and not compiling.missing(compiling.batch_kernels() + (_kernels._fold_serial,)):
+        return contextlib.nullcontext()
     threads = m.robots.count >= _kernels.PARALLEL_MIN
     in_batch = False
     if batched:
         from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
-    step_cached = _kernels.on_disk(*_kernels.warmed(threads))
-    if in_batch:
-        from .sim.batched import kernels as _batch
+    lacking = compiling.missing(compiling.needed(threads, in_batch))
+    if not lacking:
+        # a batched run steps in the batch's own loop: the control step's kernels load when first
+        # called, if ever (about 0.1 s of a 2 s `nsb run paper`)
+        if not in_batch:
+            _kernels.warm_up(threads=threads)
+        else:
+            batch.warm_up()
+        return contextlib.nullcontext()
+    steps = round(m.duration / m.timing.control_period)
+    if (interpret and not elsewhere and os.environ.get(compiling.ENV, "") != "wait"
+            and compiling.interpretable(m.robots.count, steps)):
+        failed = compiling.last_failure()
+        compiling.start_background()
+        err_console.print(
+            "numba has not compiled the kernels yet (once per install): this run reads them as Python "
+            "(the same results, a few seconds slower) while they compile in the background for later "
+            "runs (a few minutes; `nsb compile` waits for them)", style="dim", highlight=False)
+        if failed:
+            err_console.print(f"the last background compile failed: see {failed}", style="yellow",
+                              highlight=False, markup=False)
+        return compiling.interpreted()
+    _compile_now(threads, in_batch or elsewhere)
+    return contextlib.nullcontext()
 
-        batch_cached = _kernels.on_disk(_batch.run_threads if threads else _batch.run_serial)
-    # said only when numba's cache lacks a kernel: loading cached ones is silent, however long
-    compiling = not step_cached or (in_batch and not batch_cached)
-    if compiling:
-        err_console.print("compiling the numba kernels: once per install (numba caches them), a few "
-                          "minutes on 2 cores …", style="dim", highlight=False)
+
+def _compile_now(threads: bool, batched: bool) -> float:
+    """Compile the kernels here, with a bar naming the one being compiled; returns the seconds."""
+    from . import compiling
+
+    err_console.print("compiling the numba kernels: once per install (numba caches them), a few minutes "
+                      "on 2 cores …", style="dim", highlight=False)
     began = time.perf_counter()
-    # a batched run steps in the batch's own loop: the control step's kernels, cached, load
-    # when first called, if ever (about 0.1 s of a 2 s `nsb run paper`); compiled here otherwise
-    if not (in_batch and step_cached):
-        _kernels.warm_up(threads=threads)
-    if in_batch:
-        batch.warm_up()
-    if compiling:
-        err_console.print(f"compiled in {time.perf_counter() - began:.0f} s; later runs load them",
-                          style="dim", highlight=False)
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TextColumn("[dim]{task.fields[name]}"), TimeElapsedColumn(), console=err_console,
+                  transient=True) as bar:
+        task = bar.add_task("compiling", total=None, name="")
+        compiling.compile_kernels(threads, batched, lambda done, total, name: bar.update(
+            task, completed=done, total=total, name=name))
+    took = time.perf_counter() - began
+    err_console.print(f"compiled in {took:.0f} s; later runs load them", style="dim", highlight=False)
+    return took
+
+
+@app.command("compile")
+def compile_cmd(
+    threads: Annotated[bool, typer.Option(
+        help="Also the threaded variants, which teams of 2048 robots and more run on.")] = False,
+) -> None:
+    """Compile the numba kernels now (once per install): until then a run reads them as Python."""
+    from . import compiling
+    from .mission.schema import counted
+
+    if compiling.compiling_elsewhere():
+        err_console.print("waiting for the background compile to finish …", style="dim", highlight=False)
+        with Progress(TextColumn("waiting"), TimeElapsedColumn(), console=err_console, transient=True) as bar:
+            bar.add_task("waiting", total=None)
+            with compiling.compile_lock(wait=True):
+                pass
+    kernels = compiling.needed(threads, True)
+    lacking = compiling.missing(kernels)
+    if not lacking:
+        console.print(f"all {len(kernels)} kernels are compiled and in numba's cache")
+        return
+    with compiling.compile_lock(wait=True):
+        took = _compile_now(threads, True)
+    console.print(f"compiled {counted(len(lacking), 'kernel')} in {took:.0f} s")
 
 
 class _ProgressLines:
@@ -219,8 +267,7 @@ def run(
         check_frames(m.duration, fps, speed)      # before the run, not after it
     folder = _folder(out) or default_run_dir(m.name)
     target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
-    with _Interrupt(f"nothing was written to {folder}") as stop:
-        _compiled(m, batched=engine != "loop")
+    with _Interrupt(f"nothing was written to {folder}") as stop, _compiled(m, batched=engine != "loop"):
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
                       TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
             task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
@@ -354,7 +401,7 @@ def study_cmd(
     if resume and out is None:
         raise NSBError("--resume: give the study's folder with --out")
     # compiled here if numba's cache lacks them, before the workers would compile them side by side
-    _compiled(m, batched=True, elsewhere=workers != 0)
+    _compiled(m, batched=True, elsewhere=workers != 0, interpret=False)
     with _Interrupt(f"the finished runs are kept in {folder}: the same command with --resume --out "
                     f"{folder} finishes the study"), \
             Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -569,7 +616,7 @@ def live(
                        "after `-- --ros-args`")
     folder = _folder(out) or default_run_dir(f"{m.name}-live")
     claim_run_dir(folder)       # a folder holding another run is refused before any robot is touched
-    _compiled(m)      # before any robot is connected: no compile inside the loop
+    _compiled(m, interpret=False)      # before any robot is connected: no compile inside the loop
     io: RobotIO
     if cfg.ros2:
         from .io.ros2 import Ros2Robots

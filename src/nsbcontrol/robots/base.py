@@ -44,7 +44,8 @@ class KernelModel(NamedTuple):
     that the kernels take one record type; codes as above).
 
     ``controller`` and ``gain`` (1/s), ``look_ahead`` (m) the heading controller's; ``max_speed``
-    (m/s) and ``max_turn`` (rad/s) the limits, ``clip`` 1 to clip each, 0 to scale both;
+    (m/s) and ``max_turn`` (rad/s) the limits, ``clips`` 1 to clip each, 0 to scale both (not ``clip``: a record
+    read in Python would give its ``clip`` method);
     ``wheel_base`` (m); ``unit`` (m/s) and ``max_units`` the wheel units (0 for none); ``kind``."""
 
     controller: float
@@ -52,7 +53,7 @@ class KernelModel(NamedTuple):
     look_ahead: float
     max_speed: float
     max_turn: float
-    clip: float
+    clips: float
     wheel_base: float
     unit: float
     max_units: float

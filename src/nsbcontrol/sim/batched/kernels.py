@@ -152,7 +152,7 @@ def _command(poses, u, model, units_on, out_wheels, out_units, out_v, out_om, sa
     """The model's command: a point's velocity limited to its top speed (direction kept); a
     unicycle's heading controller, saturation and wheels (quantized to units)."""
     controller, gain, look_ahead = int(model.controller), model.gain, model.look_ahead
-    max_speed, max_turn, clip = model.max_speed, model.max_turn, model.clip != 0.0
+    max_speed, max_turn, clip = model.max_speed, model.max_turn, model.clips != 0.0
     if model.kind == POINT:
         for i in range(poses.shape[0]):
             ux, uy = u[i, 0], u[i, 1]

@@ -1,0 +1,196 @@
+"""The kernels' one-time compile: what numba's cache holds, a run that does not wait for it, the compile.
+
+numba compiles the kernels of :mod:`nsbcontrol._kernels` and :mod:`nsbcontrol.sim.batched.kernels`
+once per install (minutes on 2 cores) and caches them on disk. Until it has, a small mission runs
+on the same kernels read as Python (:func:`interpreted`: the same source, so the same results bit
+for bit, a few seconds slower) while :func:`start_background` compiles them in a process of its
+own for later runs; ``nsb compile`` compiles them in the foreground and says which one takes the
+time. ``NSBCONTROL_COMPILE=wait`` makes ``nsb`` compile in the foreground instead of interpreting.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from . import _kernels
+
+#: The modules whose numba dispatchers :func:`interpreted` reads as Python.
+KERNEL_MODULES = ("nsbcontrol._kernels", "nsbcontrol.sim.batched.kernels")
+#: The most robot-steps (robots × control steps) a run interprets instead of waiting for the
+#: compiler: the paper's mission (5 robots, 500 steps) interprets in about 2 s on 2 cores.
+INTERPRET_MAX = 20_000
+ENV = "NSBCONTROL_COMPILE"
+
+
+def batch_kernels() -> tuple[Any, ...]:
+    """The batched simulator's kernels (its loop and the safety monitor's passes over a run)."""
+    from .sim.batched import kernels as batch
+
+    return (batch.run_serial, _kernels.pair_block, _kernels.obstacle_block, _kernels.episode_block,
+            _kernels.block_travel)
+
+
+def needed(threads: bool, batched: bool) -> tuple[Any, ...]:
+    """The kernels a run loads: the control step's (``threads``: their threaded variants too) and,
+    ``batched``, the batched simulator's."""
+    from .sim.batched import kernels as batch
+
+    out = _kernels.warmed(threads)
+    if batched:
+        out += (batch.run_threads if threads else batch.run_serial,)
+    return out
+
+
+def missing(kernels: tuple[Any, ...]) -> list[str]:
+    """The names of ``kernels`` that numba's cache does not hold compiled from their current source."""
+    return [_kernels._name(k) for k in kernels if not _kernels.on_disk(k)]
+
+
+def interpretable(robots: int, steps: int) -> bool:
+    """Whether a run of ``robots`` for ``steps`` control steps takes seconds read as Python."""
+    return robots * steps <= INTERPRET_MAX
+
+
+def _dispatchers(module: Any) -> dict[str, Any]:
+    return {name: f for name, f in vars(module).items()
+            if callable(getattr(f, "py_func", None)) and hasattr(f, "overloads")}
+
+
+@contextlib.contextmanager
+def interpreted() -> Iterator[None]:
+    """Within the block, every kernel runs as the Python it is written in (as with
+    ``NUMBA_DISABLE_JIT``, for this process and this block only): nothing is compiled, and the
+    results are the compiled ones bit for bit (the tests hold them to it), at Python's speed."""
+    import importlib
+
+    compose: Any = importlib.import_module("nsbcontrol.compose")    # the package exports a function so named
+    modules = [importlib.import_module(name) for name in KERNEL_MODULES]
+    saved = [(module, _dispatchers(module)) for module in modules]
+    hot = compose._HOT
+    try:
+        for module, kernels in saved:
+            for name, kernel in kernels.items():
+                setattr(module, name, kernel.py_func)
+        compose._HOT = (None, _kernels.fold_kernel(0), ())     # not a compiled entry held from before
+        yield
+    finally:
+        for module, kernels in saved:
+            for name, kernel in kernels.items():
+                setattr(module, name, kernel)
+        compose._HOT = hot
+
+
+def compile_kernels(threads: bool = False, batched: bool = True,
+                    progress: Callable[[int, int, str], None] | None = None) -> None:
+    """Compile (or load) the control step's kernels and, ``batched``, the batched simulator's,
+    calling ``progress(done, total, name)`` before each one."""
+    from .sim.batched import planner
+
+    names = [_kernels._name(k) for k in _kernels.warmed(threads)]
+    total = len(names) + (1 if batched else 0)
+    for done, name in enumerate(_kernels.warm_steps(threads)):
+        if progress is not None:
+            progress(min(done, total - 1), total, name)
+    if batched:
+        if progress is not None:
+            progress(total - 1, total, "the batched simulator")
+        planner.warm_up(threads)
+    if progress is not None:
+        progress(total, total, "")
+
+
+def _lock_path() -> Path:
+    """One lock per install and numba cache: two background compiles of the same cache would do
+    the same work twice."""
+    key = f"{Path(_kernels.__file__).resolve()}|{os.environ.get('NUMBA_CACHE_DIR', '')}"
+    digest = hashlib.sha1(key.encode()).hexdigest()[:12]
+    return Path(tempfile.gettempdir()) / f"nsbcontrol-compile-{digest}.lock"
+
+
+@contextlib.contextmanager
+def compile_lock(wait: bool) -> Iterator[bool]:
+    """The install's compile lock (``fcntl.flock``: released when its holder ends, however it
+    ends): yields whether this process holds it (with ``wait``, once the holder has let go)."""
+    import fcntl
+
+    path = _lock_path()
+    try:
+        handle = open(path, "a+")      # noqa: SIM115 - held for the block
+    except OSError:
+        yield True                     # no lock to be had: compile without one
+        return
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except OSError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def compiling_elsewhere() -> bool:
+    """Whether another process holds the compile lock (a background compile is under way)."""
+    with compile_lock(wait=False) as mine:
+        return not mine
+
+
+def start_background() -> bool:
+    """Start compiling the small teams' kernels in a process of its own, at low priority, that
+    outlives this one (numba writes each kernel to its cache as it is done). False when one is
+    already under way or none can be started."""
+    if compiling_elsewhere():
+        return False
+    try:
+        subprocess.Popen([sys.executable, "-m", "nsbcontrol.compiling"], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                         close_fds=True)
+    except OSError:
+        return False
+    return True
+
+
+def _failure_path() -> Path:
+    return _lock_path().with_suffix(".failed")
+
+
+def last_failure() -> Path | None:
+    """The file where the last background compile wrote why it failed, if it did (it is removed
+    when one succeeds)."""
+    path = _failure_path()
+    return path if path.is_file() else None
+
+
+def _main() -> int:
+    """The background compile: the small teams' kernels, under the install's lock; why it failed,
+    if it does, goes to :func:`last_failure`'s file."""
+    import traceback
+
+    with contextlib.suppress(OSError, AttributeError):
+        os.nice(10)         # behind whatever the machine runs in the foreground
+    with compile_lock(wait=False) as mine:
+        if not mine:
+            return 0        # another process is at it
+        try:
+            compile_kernels(threads=False, batched=True)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                _failure_path().write_text(traceback.format_exc())
+            return 1
+    with contextlib.suppress(OSError):
+        _failure_path().unlink(missing_ok=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
