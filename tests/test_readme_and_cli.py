@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -36,11 +37,20 @@ def test_the_readmes_python_example_runs_as_written_and_is_the_cli_run(tmp_path:
 
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     block = re.search(r"## In Python\s+```python\n(.*?)```", text, flags=re.S)
-    assert block is not None and len([ln for ln in block.group(1).splitlines() if ln.strip()]) == 4
+    assert block is not None and len([ln for ln in block.group(1).splitlines() if ln.strip()]) == 5
     out = io.StringIO()
     ns: dict[str, object] = {}
-    with contextlib.redirect_stdout(out):
-        exec(block.group(1), ns)
+    here = Path.cwd()
+    os.chdir(tmp_path)          # the example writes paths.png where it runs
+    try:
+        with contextlib.redirect_stdout(out):
+            exec(block.group(1), ns)
+    finally:
+        os.chdir(here)
+    from PIL import Image
+
+    with Image.open(tmp_path / "paths.png") as im:
+        assert im.size[0] >= 600 and im.size[1] >= 300
     mission = ns["mission"]
     assert mission.controller.law == "paper" and mission.seed == 3  # type: ignore[attr-defined]
     cli = nsb("run", "paper", "--set", "controller.law=paper", "--seed", "3", "--out", str(tmp_path / "r"),

@@ -225,3 +225,33 @@ def test_report_captions_say_what_each_figure_shows_and_stalls_are_not_green(run
     assert len({green, amber, red}) == 3
     ok, _ = run.summary.verdict()
     assert verdict_color(ok, run.summary.stalls.count) in page
+
+
+def _drawn(fig: object) -> list[tuple[str, list[np.ndarray]]]:
+    """What a figure shows, panel by panel: its labels and the data of its lines."""
+    return [(ax.get_xlabel() + "|" + ax.get_ylabel(), [np.asarray(ln.get_xydata()) for ln in ax.get_lines()])
+            for ax in fig.axes]  # type: ignore[attr-defined]
+
+
+def test_a_result_draws_its_figures_without_a_folder(run_dir: Path) -> None:
+    """result.figure / result.figures: the figures `nsb run` writes, from memory, the same lines
+    as those drawn from the run's folder; names as stems or the part that names one alone."""
+    from nsbcontrol.errors import ArgumentError
+    from nsbcontrol.mission import load_mission
+
+    result = simulate(load_mission(run_dir / "mission.yaml"))
+    from_disk = RunData.load(run_dir)
+    figures = result.figures()
+    assert list(figures) == list(FIGURES)
+    for stem, fig in figures.items():
+        theirs = _drawn(FIGURES[stem](from_disk))
+        mine = _drawn(fig)
+        assert [label for label, _ in mine] == [label for label, _ in theirs], stem
+        for (_, a), (_, b) in zip(mine, theirs, strict=True):
+            assert len(a) == len(b) and all(np.allclose(x, y, equal_nan=True) for x, y in zip(a, b, strict=True)), stem
+    for name, stem in [("fig5", "fig5_paths"), ("paths", "fig5_paths"), ("fig5_paths", "fig5_paths"),
+                       ("activity", "obstacle_activity"), ("task_errors", "task_errors")]:
+        assert _drawn(result.figure(name))[0][0] == _drawn(figures[stem])[0][0], name
+    for bad in ("errors", "fig9", "", "fig"):
+        with pytest.raises(ArgumentError, match="figure: expected one of fig4_snapshots"):
+            result.figure(bad)

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patheffects import Normal, Stroke
 
+from ..errors import ArgumentError
 from ..obstacles import Obstacle
 from ..run.folder import RunData
 
@@ -351,6 +352,19 @@ FIGURES: dict[str, Callable[[RunData], Figure]] = {
     "commands": fig_commands,
     "task_errors": fig_task_errors,
 }
+
+
+def figure_stem(name: str) -> str:
+    """The :data:`FIGURES` stem a name stands for: the stem itself ("fig5_paths"), or one part of
+    it that names no other figure ("fig5", "paths", "task_errors")."""
+    if name in FIGURES:
+        return name
+    found = [stem for stem in FIGURES
+             if isinstance(name, str) and name and (stem.startswith(name + "_") or stem.endswith("_" + name))]
+    if len(found) != 1:
+        raise ArgumentError("figure", f"one of {', '.join(FIGURES)} (or a part of one that names it "
+                                      "alone, as 'fig5' or 'paths')", repr(name))
+    return found[0]
 
 
 def save_figure(fig: Figure, folder: Path, stem: str) -> list[Path]:
