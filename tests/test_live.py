@@ -93,7 +93,7 @@ def test_position_counters_follow_the_wheels(emu: KheperaEmulator) -> None:
 def test_bounds_are_checked_before_and_after_the_wire(emu: KheperaEmulator) -> None:
     k = Khepera2(emu.port, robot=1, retries=1)
     sent = len(emu.received)
-    with pytest.raises(RobotIOError, match=r"robot 1 \(/dev/pts/\d+\): left speed 128 outside ±127"):
+    with pytest.raises(RobotIOError, match=r"robot 2 \(/dev/pts/\d+\): left speed 128 outside ±127"):
         k.set_speed(128, 0)
     with pytest.raises(RobotIOError, match="LED 3"):
         k.led(3, 1)
@@ -107,7 +107,7 @@ def test_bounds_are_checked_before_and_after_the_wire(emu: KheperaEmulator) -> N
 def test_garbled_answers_are_retried_then_raised(emu: KheperaEmulator) -> None:
     k = Khepera2(emu.port, robot=2, retries=2)
     emu.garble = True
-    with pytest.raises(RobotIOError, match=rf"robot 2 \({emu.port}\): E failed after 3 tries: garbled"):
+    with pytest.raises(RobotIOError, match=rf"robot 3 \({emu.port}\): E failed after 3 tries: garbled"):
         k.read_speed()
     assert k.stats.garbled == 3 and k.stats.retries == 2
     emu.garble = False
@@ -127,7 +127,7 @@ def test_a_port_that_disappears(emu: KheperaEmulator) -> None:
     k = Khepera2(emu.port, robot=4)
     assert k.version() == ("5.02", "5.01")
     emu.close()
-    with pytest.raises(RobotIOError, match=r"robot 4 .*(link failed|no answer|tries)"):
+    with pytest.raises(RobotIOError, match=r"robot 5 .*(link failed|no answer|tries)"):
         k.read_speed()
     with pytest.raises(RobotIOError, match="cannot open"):
         Khepera2("/dev/nonexistent-port", robot=5)
@@ -139,7 +139,7 @@ def test_a_port_is_opened_exclusively(emu: KheperaEmulator) -> None:
     """A second driver (another nsb live, a stray terminal program) on a robot's port is refused."""
     first = Khepera2(emu.port, robot=0)
     try:
-        with pytest.raises(RobotIOError, match=r"robot 1 .*cannot open the port"):
+        with pytest.raises(RobotIOError, match=r"robot 2 .*cannot open the port"):
             Khepera2(emu.port, robot=1)
         assert first.version() == ("5.02", "5.01")
     finally:
@@ -406,10 +406,10 @@ def test_a_dead_link_halts_and_the_healthy_robots_are_stopped_first(rig: Rig, tm
     assert not thread.is_alive()
     s = result["s"]
     # whichever comes first: its tries' timeouts, or max_late periods without a reply
-    assert s.halted is not None and s.halted.count("robot 2") == 1
+    assert s.halted is not None and s.halted.count("robot 3") == 1     # index 2, numbered from 1
     assert "no answer" in s.halted or "no reply within the deadline" in s.halted
     assert s.stopped == [0, 1, 3, 4] and s.may_be_moving == [2]
-    assert len(s.stop_failures) == 1 and "robot 2" in s.stop_failures[0]
+    assert len(s.stop_failures) == 1 and "robot 3" in s.stop_failures[0]
     last_try = dead.received_at[-1]
     for i, e in enumerate(rig.emus):
         if i == 2:
@@ -753,7 +753,7 @@ def test_a_killed_live_run_keeps_a_readable_log(tmp_path: Path) -> None:
     ({"robots": {0: {"port": "/dev/a", "topic": "/robot0"}}}, "robot 0: give exactly one of port or topic"),
     ({"robots": {0: {"port": "/dev/a"}, 1: {"topic": "/robot1"}}}, "not a mix"),
     ({"robots": {0: {"port": "/dev/a"}}}, r"no port for robot\(s\) \[1, 2, 3, 4\]"),
-    ({"robots": {i: {"port": f"/dev/nope{i}"} for i in range(5)}}, r"robot 0 \(/dev/nope0\): cannot open the port"),
+    ({"robots": {i: {"port": f"/dev/nope{i}"} for i in range(5)}}, r"robot 1 \(/dev/nope0\): cannot open the port"),
     ({"robots": {}, "stale_periods": -1}, "stale_periods"),
     ({"robots": {0: {"port": "/dev/a"}, 1: {"port": "/dev/a"}, 2: {"port": "/dev/c"}, 3: {"port": "/dev/d"},
                  4: {"port": "/dev/e"}}}, "robots 0 and 1 are both on /dev/a: one link per robot"),

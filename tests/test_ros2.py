@@ -147,7 +147,7 @@ def test_odometry_in_and_twist_stamped_out_from_a_reliable_publisher(tmp_path: P
     ("wrong frame", ("--frame", "odom"), {"frame_id": "world"},
      r"poses arrived in frame\(s\) \['odom'\], expected 'world'"),
     ("stale header stamps", ("--stamp-age", "100"), {"start_timeout": 3.0},
-     r"no fresh pose within 3 s for robot\(s\) \[0, 1, 2, 3, 4\]"),
+     r"no fresh pose within 3 s for robots 1, 2, 3, 4 and 5 \(ROBOTS.yaml \[0, 1, 2, 3, 4\]\)"),
     ("no pose at all", ("--no-poses",), {"start_timeout": 3.0}, r"no fresh pose within 3 s"),
 ], ids=["incompatible-qos", "wrong-frame", "stale-stamps", "no-poses"])
 def test_start_failures_say_why_and_write_the_summary(tmp_path: Path, case: str, fake_opts: tuple[str, ...],

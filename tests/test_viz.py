@@ -145,14 +145,14 @@ def test_mcap_round_trip_with_an_independent_reader(run_dir: Path) -> None:
             msg = store.deserialize_cdr(message.data, schema.name)
             topic = channel.topic
             if topic.endswith("/pose"):
-                i = int(topic.split("/")[1].removeprefix("robot"))
+                i = int(topic.split("/")[1].removeprefix("robot")) - 1      # /robot1 is index 0
                 assert schema.name == "geometry_msgs/msg/PoseStamped" and msg.header.frame_id == "world"
                 assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == message.log_time
                 q = msg.pose.orientation
                 poses[i].append((message.log_time / 1e9, msg.pose.position.x, msg.pose.position.y,
                                  2 * np.arctan2(q.z, q.w)))
             elif topic.endswith("/cmd_vel"):
-                i = int(topic.split("/")[1].removeprefix("robot"))
+                i = int(topic.split("/")[1].removeprefix("robot")) - 1      # /robot1 is index 0
                 assert schema.name == "geometry_msgs/msg/Twist"
                 cmds[i].append((msg.linear.x, msg.angular.z))
             elif topic.startswith("/scene"):
@@ -255,3 +255,44 @@ def test_a_result_draws_its_figures_without_a_folder(run_dir: Path) -> None:
     for bad in ("errors", "fig9", "", "fig"):
         with pytest.raises(ArgumentError, match="figure: expected one of fig4_snapshots"):
             result.figure(bad)
+
+
+#: A robot's name in text a person reads: "robot 3", "robots 2 and 4", "robots 1, 3 and 5", "/robot2/".
+_NAMED = re.compile(r"\brobots? (\d+(?:(?:, | and )\d+)*)\b|/robot(\d+)/")
+
+
+def _numbers(text: str) -> set[int]:
+    found: set[int] = set()
+    for listed, topic in _NAMED.findall(text):
+        found |= {int(x) for x in re.findall(r"\d+", listed or topic)}
+    return found
+
+
+def test_every_output_a_person_reads_numbers_the_robots_from_1(run_dir: Path, tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """The figures' text, the console's tables, report.html and log.mcap's topics of one run all
+    name the paper's robots 1…n, never 0 (the data keep 0-based indices)."""
+    from matplotlib.text import Text
+    from mcap.reader import make_reader
+
+    from .test_missions import nsb_here
+
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir, folder)
+    code, out, err = nsb_here(capsys, "report", str(folder))
+    assert code == 0, err
+    run = RunData.load(folder)
+    everyone = set(range(1, run.n + 1))
+    figures = {stem: " ".join(t.get_text() for t in make(run).findobj(Text)) for stem, make in FIGURES.items()}
+    with (folder / "log.mcap").open("rb") as f:
+        topics = " ".join(f"{c.topic}/" for c in make_reader(f).get_summary().channels.values())  # type: ignore[union-attr]
+    page = re.sub(r"<[^>]+>|data:image/png;base64,[^\"]+", " ", (folder / "report.html").read_text())
+    outputs = {**{f"figure {stem}": text for stem, text in figures.items()}, "console": out,
+               "report.html": page, "log.mcap topics": topics}
+    for where, text in outputs.items():
+        assert _numbers(text) <= everyone, f"{where} names robots {sorted(_numbers(text) - everyone)}"
+    # the outputs that name every robot name each of them
+    for where in ("figure fig5_paths", "figure fig6_formation_errors", "figure commands",
+                  "figure obstacle_activity", "log.mcap topics"):
+        assert _numbers(outputs[where]) == everyone, where
+    assert _numbers(out) and _numbers(page), "the tables name the robots closest to each other"

@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from . import numbering
 from .errors import NSBError
 from .mission import Mission, example_names, example_text, load_example, load_mission
 from .run.summary import RunSummary, summary_sections
@@ -564,7 +565,7 @@ def robots_emulate(
     config = {"robots": {i: {"port": e.port} for i, e in enumerate(emus)},
               "poses": {"host": "127.0.0.1", "port": udp_port}}
     for i, e in enumerate(emus):
-        console.print(f"robot {i}: {e.port}")
+        console.print(f"{numbering.robot(i)} (ROBOTS.yaml {i}): {e.port}")
     text = yaml.safe_dump(config, sort_keys=False)
     if write is not None:
         from .files import write_atomic
@@ -657,11 +658,13 @@ def live(
     if summary.halted:
         err_console.print(f"halted: {summary.halted}", style="red", markup=False, soft_wrap=True)
     if summary.may_be_moving:
-        err_console.print(f"ROBOT(S) {summary.may_be_moving} MAY STILL BE MOVING: their stop was not "
+        moving = numbering.robots(summary.may_be_moving).upper()
+        err_console.print(f"{moving} MAY STILL BE MOVING: their stop was not "
                           f"confirmed ({'; '.join(summary.stop_failures)}). Switch them off by hand.",
                           style="bold red", markup=False, soft_wrap=True)
     elif summary.halted:
-        err_console.print(f"robots {summary.stopped} were confirmed stopped", markup=False, soft_wrap=True)
+        err_console.print(f"{numbering.robots(summary.stopped)} confirmed stopped", markup=False,
+                          soft_wrap=True)
     if summary.halted or summary.may_be_moving:
         raise typer.Exit(1)
 

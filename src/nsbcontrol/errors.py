@@ -41,11 +41,13 @@ class MissionError(NSBError):
 
 
 class RobotIOError(NSBError):
-    """A robot link failed (no answer, garbled answers, a port that is gone, stale poses)."""
+    """A robot link failed (no answer, garbled answers, a port that is gone, stale poses).
+
+    ``robot`` is the robot's 0-based index (its ROBOTS.yaml key); the message numbers it from 1."""
 
     def __init__(self, message: str, robot: int | None = None, port: str | None = None) -> None:
         self.robot, self.port = robot, port
-        who = "" if robot is None else f"robot {robot}"
+        who = "" if robot is None else f"robot {robot + 1}"     # numbered from 1 (numbering.py)
         if port:
             who += f" ({port})" if who else port
         super().__init__(f"{who}: {message}" if who else message)

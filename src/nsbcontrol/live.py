@@ -32,6 +32,7 @@ from .control.loop import ControlLoop, run_loop, summarize_loop
 from .errors import RobotIOError
 from .mission.build import build_model
 from .mission.schema import EventSpec, Mission
+from .numbering import robot, robots
 from .robotio import Clock, RobotIO, WallClock
 from .robots_file import RobotsFile
 from .run.folder import make_run_dir, write_mission
@@ -112,8 +113,8 @@ class LiveRunner:
                 return
         stale = np.flatnonzero(~(self.io.poses().age <= self.stale_after)).tolist()
         why = self.io.missing_poses(stale)
-        raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for robot(s) "
-                           f"{stale}{f' ({why})' if why else ''}; nothing was moved")
+        raise RobotIOError(f"no fresh pose within {self.config.start_timeout:g} s for {robots(stale)} "
+                           f"(ROBOTS.yaml {stale}){f' ({why})' if why else ''}; nothing was moved")
 
     def _warm_up(self, m: Mission, start: np.ndarray) -> None:
         """One step of a throwaway loop and one log write, so that the real loop never compiles a
@@ -220,7 +221,7 @@ class LiveRunner:
     def _check_fresh(self, age: np.ndarray, loop: ControlLoop, t: float) -> None:
         for i in np.flatnonzero(~(age <= self.stale_after)):
             if int(i) not in loop.ctrl.failed:
-                self._fail(int(i), f"the pose of robot {i} is stale ({age[i]:.2f} s old, "
+                self._fail(int(i), f"the pose of {robot(int(i))} is stale ({age[i]:.2f} s old, "
                                    f"limit {self.stale_after:.2f} s)", loop, t)
 
     def _send(self, cmd: Any, loop: ControlLoop, t: float) -> None:
@@ -243,6 +244,6 @@ class LiveRunner:
             self.suspect.add(i)
         for i in np.flatnonzero(self._streak >= self.config.max_late).tolist():
             if i not in loop.ctrl.failed:
-                self._fail(i, f"robot {i}: no reply within the deadline "
+                self._fail(i, f"{robot(i)}: no reply within the deadline "
                               f"({self.config.reply_deadline * self.T * 1e3:.0f} ms) "
                               f"{int(self._streak[i])} periods in a row", loop, t, link=True)

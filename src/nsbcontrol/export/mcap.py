@@ -1,7 +1,8 @@
 """``log.mcap``: a run in the ROS 2 MCAP profile, which Foxglove replays and ``ros2 bag`` reads.
 
-Topics (frame ``world``, SI units, REP 103): ``/robot<i>/pose`` (geometry_msgs/msg/PoseStamped,
-true pose), ``/robot<i>/pose_measured`` (the controller's input), ``/robot<i>/cmd_vel``
+Topics (frame ``world``, SI units, REP 103; robots numbered 1…n as in every output a person reads):
+``/robot<k>/pose`` (geometry_msgs/msg/PoseStamped, true pose), ``/robot<k>/pose_measured`` (the
+controller's input), ``/robot<k>/cmd_vel``
 (geometry_msgs/msg/Twist, body frame), ``/scene/obstacles`` (visualization_msgs/msg/MarkerArray:
 obstacles and their safety bands, once at t = 0) and ``/scene/robots`` (bodies, and their safety
 rings as translucent discs of diameter d, at every control step). Times are simulation time from 0.
@@ -79,12 +80,12 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
         robots = []
         for i in range(run.n):
             x, y, th = run.pose[j, i]
-            writer.write_message(f"/robot{i}/pose", s_pose, rm.pose_stamped(t, x, y, th), log_time=ns,
+            writer.write_message(f"/robot{i + 1}/pose", s_pose, rm.pose_stamped(t, x, y, th), log_time=ns,
                                  publish_time=ns)
             mx, my, mth = run.measured[j, i]
-            writer.write_message(f"/robot{i}/pose_measured", s_pose, rm.pose_stamped(t, mx, my, mth),
+            writer.write_message(f"/robot{i + 1}/pose_measured", s_pose, rm.pose_stamped(t, mx, my, mth),
                                  log_time=ns, publish_time=ns)
-            writer.write_message(f"/robot{i}/cmd_vel", s_twist, rm.twist(run.v[j, i], run.omega[j, i]),
+            writer.write_message(f"/robot{i + 1}/cmd_vel", s_twist, rm.twist(run.v[j, i], run.omega[j, i]),
                                  log_time=ns, publish_time=ns)
             robots.append(rm.marker(t, "robots", i, rm.CYLINDER, center=(x, y), scale=(2 * r, 2 * r, 0.03),
                                     color=(0.9, 0.4, 0.1, 1.0)))

@@ -44,8 +44,8 @@ class KernelModel(NamedTuple):
     that the kernels take one record type; codes as above).
 
     ``controller`` and ``gain`` (1/s), ``look_ahead`` (m) the heading controller's; ``max_speed``
-    (m/s) and ``max_turn`` (rad/s) the limits, ``clips`` 1 to clip each, 0 to scale both (not ``clip``: a record
-    read in Python would give its ``clip`` method);
+    (m/s) and ``max_turn`` (rad/s) the limits, ``clips`` 1 to clip each, 0 to scale both (not
+    ``clip``: a record read in Python would give its ``clip`` method);
     ``wheel_base`` (m); ``unit`` (m/s) and ``max_units`` the wheel units (0 for none); ``kind``."""
 
     controller: float

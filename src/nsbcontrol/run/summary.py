@@ -20,6 +20,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from ..errors import NSBError
 from ..files import json_safe, write_json
+from ..numbering import numbers, robots
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -194,7 +195,7 @@ class RunSummary:
         if self.halted:
             words.append(f"halted: {self.halted}")
         if self.may_be_moving:
-            words.append(f"robot(s) {self.may_be_moving} MAY STILL BE MOVING")
+            words.append(f"{robots(self.may_be_moving)} MAY STILL BE MOVING")
         return (not c and self.converged and not self.halted and not self.may_be_moving), ", ".join(words)
 
     def judge(self, mission: Mission) -> tuple[bool, str]:
@@ -376,13 +377,6 @@ def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}{unit}"
 
 
-def _robots(indices: list[int]) -> str:
-    """Robots as a person reads them, numbered from 1 as in the paper and the figures (the data,
-    summary.json and the log, keep 0-based indices): "1 and 2", "1, 3 and 4"."""
-    names = [str(i + 1) for i in indices]
-    return " and ".join([", ".join(names[:-1]), names[-1]]) if len(names) > 1 else "".join(names)
-
-
 def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str]]]:
     """The summary as tables of text (the console and report.html both show these):
     ``phases`` (a header row, then one row per phase) and ``safety`` (label, value rows)."""
@@ -394,7 +388,7 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
     m = mission.metrics
     safety = [
         ["min robot–robot centre distance",
-         "—" if mr is None else f"{mr.value:.3f} m (robots {_robots(mr.robots)}, t = {mr.t:.2f} s)"],
+         "—" if mr is None else f"{mr.value:.3f} m (robots {numbers(mr.robots)}, t = {mr.t:.2f} s)"],
         ["min robot–obstacle clearance (rim)",
          "—" if mc is None else
          f"{mc.value:.3f} m (robot {mc.robot + 1}, obstacle {mc.obstacle}, t = {mc.t:.2f} s)"],
@@ -424,7 +418,8 @@ def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str
         poses = s.io.get("poses")
         if poses:
             safety.append(["pose datagrams", ", ".join(f"{k} {v}" for k, v in poses.items())])
-        safety.append(["robots confirmed stopped", _robots(s.stopped) or "none"])
+        safety.append(["robots confirmed stopped", numbers(s.stopped) or "none"])
         if s.may_be_moving:
-            safety.append(["MAY STILL BE MOVING", f"{s.may_be_moving}: " + "; ".join(s.stop_failures)])
+            safety.append(["MAY STILL BE MOVING",
+                           f"{robots(s.may_be_moving)}: " + "; ".join(s.stop_failures)])
     return {"phases": phases, "safety": safety}
