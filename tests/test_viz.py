@@ -296,3 +296,49 @@ def test_every_output_a_person_reads_numbers_the_robots_from_1(run_dir: Path, tm
                   "figure obstacle_activity", "log.mcap topics"):
         assert _numbers(outputs[where]) == everyone, where
     assert _numbers(out) and _numbers(page), "the tables name the robots closest to each other"
+
+
+def test_mcap_messages_are_the_bytes_mcap_ros2_encodes_for_each(run_dir: Path, tmp_path: Path) -> None:
+    """log.mcap fills stand-in fields of messages encoded once; every message it holds is the one
+    mcap_ros2 encodes from that message's own fields, byte for byte."""
+    import io
+
+    from mcap.reader import make_reader
+    from mcap_ros2.writer import Writer
+
+    from nsbcontrol.export import ros_msgs as rm
+    from nsbcontrol.export.mcap import RING, write_mcap
+
+    run = RunData.load(run_dir)
+    buf = io.BytesIO()
+    ref = Writer(buf)
+    schemas = {name: ref.register_msgdef(name, text) for name, text in (rm.POSE_STAMPED, rm.TWIST, rm.MARKER_ARRAY)}
+    r, d = max(run.model.body_radius, 0.01), run.safety_distance
+    assert d is not None
+    for j, t in enumerate(run.t):
+        ns = round(float(t) * 1e9)
+        scene = []
+        for i in range(run.n):
+            x, y, th = run.pose[j, i]
+            ref.write_message(f"/robot{i + 1}/pose", schemas[rm.POSE_STAMPED[0]], rm.pose_stamped(t, x, y, th), ns, ns)
+            mx, my, mth = run.measured[j, i]
+            ref.write_message(f"/robot{i + 1}/pose_measured", schemas[rm.POSE_STAMPED[0]],
+                              rm.pose_stamped(t, mx, my, mth), ns, ns)
+            ref.write_message(f"/robot{i + 1}/cmd_vel", schemas[rm.TWIST[0]], rm.twist(run.v[j, i], run.omega[j, i]),
+                              ns, ns)
+            scene.append(rm.marker(t, "robots", i, rm.CYLINDER, center=(x, y), scale=(2 * r, 2 * r, 0.03),
+                                   color=(0.9, 0.4, 0.1, 1.0)))
+            scene.append(rm.marker(t, "safety_rings", i, rm.CYLINDER, center=(x, y), scale=(d, d, 0.002), color=RING))
+        ref.write_message("/scene/robots", schemas[rm.MARKER_ARRAY[0]], {"markers": scene}, ns, ns)
+    ref.finish()
+
+    def messages(f: object) -> dict[tuple[str, int], bytes]:
+        return {(c.topic, m.log_time): bytes(m.data) for _, c, m in make_reader(f).iter_messages()  # type: ignore[arg-type]
+                if c.topic != "/scene/obstacles"}
+
+    buf.seek(0)
+    expected = messages(buf)
+    with write_mcap(run, tmp_path / "log.mcap").open("rb") as f:
+        got = messages(f)
+    assert len(got) == len(expected) == len(run.t) * (3 * run.n + 1)
+    assert got == expected

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from ..compose import CompositionResult, compose
 from ..errors import MissionError
@@ -183,6 +182,8 @@ class MissionController:
         centre = target if target is not None else points[act].mean(axis=0)
         slots = centre + self.slot_offsets[:len(act)]
         cost = np.hypot(points[act, None, 0] - slots[None, :, 0], points[act, None, 1] - slots[None, :, 1])
+        from scipy.optimize import linear_sum_assignment  # 0.7 s to import: only when slots are assigned
+
         rows, cols = linear_sum_assignment(cost)
         new = self.slots.copy()
         new[act[rows]] = cols

@@ -11,9 +11,11 @@ rings as translucent discs of diameter d, at every control step). Times are simu
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mcap_ros2.writer import Writer
+from numpy.typing import NDArray
 
 from ..files import write_atomic
 from ..run.folder import RunData
@@ -47,16 +49,117 @@ def _band(run: RunData, k: int) -> list[list[tuple[float, float]]]:
     return [[(float(x), float(y)) for x, y in seg] for seg in cs.allsegs[0]]
 
 
+class _Template:
+    """One message's CDR bytes as mcap_ros2 encodes them, with stand-in values in the fields that
+    change from message to message, and where those fields lie: :meth:`fill` writes the values
+    of many messages at once (numpy) instead of encoding each message field by field in Python,
+    which took most of the time of writing the paper's ``log.mcap``."""
+
+    def __init__(self, data: bytes, fields: dict[str, tuple[str, list[float], int]]) -> None:
+        """``fields``: name -> (numpy format, its stand-in values, how often each occurs)."""
+        self.data = data
+        self.fields: dict[str, tuple[np.dtype[Any], NDArray[np.intp]]] = {}
+        for name, (fmt, values, each) in fields.items():
+            dt = np.dtype(fmt)
+            found = _find(data, dt, values)
+            offsets = []
+            for v in values:
+                if len(found.get(v, [])) != each:
+                    raise RuntimeError(f"log.mcap: {name}'s stand-in {v} occurs {len(found.get(v, []))} "
+                                       f"times in its message, not {each}")
+                offsets += found[v]
+            self.fields[name] = (dt, np.array(offsets, dtype=np.intp))
+
+    def fill(self, columns: dict[str, Any]) -> list[bytes]:
+        """The messages whose fields take ``columns``: per field an (m,) array (one value for
+        all its places) or (m, places) in the order of the stand-ins."""
+        m = len(next(iter(columns.values())))
+        raw = np.tile(np.frombuffer(self.data, dtype=np.uint8), (m, 1))
+        for name, values in columns.items():
+            dt, offsets = self.fields[name]
+            vals = np.asarray(values, dtype=dt).reshape(m, -1)
+            if vals.shape[1] != len(offsets):
+                vals = np.repeat(vals, len(offsets), axis=1)
+            raw[:, offsets[:, None] + np.arange(dt.itemsize)] = \
+                np.ascontiguousarray(vals).view(np.uint8).reshape(m, len(offsets), dt.itemsize)
+        return [row.tobytes() for row in raw]
+
+
+def _find(data: bytes, dt: np.dtype[Any], values: list[float]) -> dict[float, list[int]]:
+    """The byte offsets in ``data`` where each of ``values`` lies, as ``dt``, at any alignment."""
+    found: dict[float, list[int]] = {}
+    size = dt.itemsize
+    for a in range(size):
+        words = np.frombuffer(data, dtype=dt, count=(len(data) - a) // size, offset=a)
+        for k in np.flatnonzero(np.isin(words, values)).tolist():
+            found.setdefault(words[k].item(), []).append(a + k * size)
+    return {v: sorted(offsets) for v, offsets in found.items()}
+
+
+def _encoded(schema: tuple[str, str], message: dict[str, Any]) -> bytes:
+    """``message`` as mcap_ros2 encodes it (written to a scratch MCAP and read back)."""
+    import io
+
+    from mcap.reader import make_reader
+
+    buf = io.BytesIO()
+    writer = Writer(buf)
+    writer.write_message("/t", writer.register_msgdef(*schema), message, log_time=0, publish_time=0)
+    writer.finish()  # type: ignore[no-untyped-call]
+    buf.seek(0)
+    return bytes(next(iter(make_reader(buf).iter_messages()))[2].data)
+
+
+#: Stand-in values: none of them is a number a run writes, and each is found exactly where it was put.
+_SEC, _NSEC = 1_234_567_891, 987_654_321
+_STAND = (-7_777.125, -8_888.375, -9_999.625, -6_666.875)
+
+
 def write_mcap(run: RunData, path: Path | None = None) -> Path:
     """Write the run as ``log.mcap`` (atomically) and return its path."""
     import io
 
+    from mcap.writer import Writer as McapWriter
+
     path = run.folder / "log.mcap" if path is None else path
+    sx, sy, sz, sw = _STAND
+    when = {"sec": _SEC, "nanosec": _NSEC}
+    stamp_fields: dict[str, tuple[str, list[float], int]] = {"sec": ("<i4", [_SEC], 1),
+                                                              "nanosec": ("<u4", [_NSEC], 1)}
+    pose_t = _Template(_encoded(rm.POSE_STAMPED, {
+        "header": {"stamp": when, "frame_id": "world"},
+        "pose": {"position": {"x": sx, "y": sy, "z": 0.0},
+                 "orientation": {"x": 0.0, "y": 0.0, "z": sz, "w": sw}}}),
+        {**stamp_fields, "x": ("<f8", [sx], 1), "y": ("<f8", [sy], 1), "qz": ("<f8", [sz], 1),
+         "qw": ("<f8", [sw], 1)})
+    twist_t = _Template(_encoded(rm.TWIST, rm.twist(sx, sy)),
+                        {"v": ("<f8", [sx], 1), "omega": ("<f8", [sy], 1)})
+    r = max(run.model.body_radius, 0.01)
+    d = run.safety_distance
+    per_robot = 1 if d is None else 2
+    scene = []
+    xs, ys = [sx - i for i in range(run.n)], [sy - i for i in range(run.n)]     # robot i's stand-ins
+    for i in range(run.n):
+        scene.append(rm.marker(0.0, "robots", i, rm.CYLINDER, center=(xs[i], ys[i]),
+                               scale=(2 * r, 2 * r, 0.03), color=(0.9, 0.4, 0.1, 1.0)))
+        if d is not None:       # a flat translucent disc: one marker, not a ring of 49 points
+            scene.append(rm.marker(0.0, "safety_rings", i, rm.CYLINDER, center=(xs[i], ys[i]),
+                                   scale=(d, d, 0.002), color=RING))
+    for m in scene:
+        m["header"]["stamp"] = m["texture"]["header"]["stamp"] = when
+    scene_t = _Template(_encoded(rm.MARKER_ARRAY, {"markers": scene}), {
+        "sec": ("<i4", [_SEC], 2 * len(scene)), "nanosec": ("<u4", [_NSEC], 2 * len(scene)),
+        "x": ("<f8", xs, per_robot), "y": ("<f8", ys, per_robot)})
+
     buf = io.BytesIO()
-    writer = Writer(buf)
-    s_pose = writer.register_msgdef(*rm.POSE_STAMPED)
-    s_twist = writer.register_msgdef(*rm.TWIST)
-    s_markers = writer.register_msgdef(*rm.MARKER_ARRAY)
+    writer = McapWriter(buf)
+    writer.start(profile="ros2", library="nsbcontrol (mcap, messages encoded by mcap-ros2-support)")
+    schemas = {name: writer.register_schema(name, "ros2msg", text.encode())
+               for name, text in (rm.POSE_STAMPED, rm.TWIST, rm.MARKER_ARRAY)}
+
+    def channel(topic: str, schema: str) -> int:
+        return writer.register_channel(topic, "cdr", schemas[schema])
+
     markers = []
     for k, ob in enumerate(run.obstacles):
         o = ob.outline()
@@ -72,27 +175,27 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
         for b, band in enumerate(_band(run, k)):
             markers.append(rm.marker(0.0, f"safety_band/{k}", b, rm.LINE_STRIP, points=band,
                                      scale=(0.004, 0, 0), color=BAND))
-    writer.write_message("/scene/obstacles", s_markers, {"markers": markers}, log_time=0, publish_time=0)
-    r = max(run.model.body_radius, 0.01)
-    d = run.safety_distance
-    for j, t in enumerate(run.t):
-        ns = round(float(t) * 1e9)
-        robots = []
-        for i in range(run.n):
-            x, y, th = run.pose[j, i]
-            writer.write_message(f"/robot{i + 1}/pose", s_pose, rm.pose_stamped(t, x, y, th), log_time=ns,
-                                 publish_time=ns)
-            mx, my, mth = run.measured[j, i]
-            writer.write_message(f"/robot{i + 1}/pose_measured", s_pose, rm.pose_stamped(t, mx, my, mth),
-                                 log_time=ns, publish_time=ns)
-            writer.write_message(f"/robot{i + 1}/cmd_vel", s_twist, rm.twist(run.v[j, i], run.omega[j, i]),
-                                 log_time=ns, publish_time=ns)
-            robots.append(rm.marker(t, "robots", i, rm.CYLINDER, center=(x, y), scale=(2 * r, 2 * r, 0.03),
-                                    color=(0.9, 0.4, 0.1, 1.0)))
-            if d is not None:       # a flat translucent disc: one marker, not a ring of 49 points
-                robots.append(rm.marker(t, "safety_rings", i, rm.CYLINDER, center=(x, y), scale=(d, d, 0.002),
-                                        color=RING))
-        writer.write_message("/scene/robots", s_markers, {"markers": robots}, log_time=ns, publish_time=ns)
+    obstacles = channel("/scene/obstacles", rm.MARKER_ARRAY[0])
+    writer.add_message(obstacles, 0, _encoded(rm.MARKER_ARRAY, {"markers": markers}), 0)
+
+    ns = np.array([round(float(t) * 1e9) for t in run.t], dtype=np.int64)     # rm.stamp's rounding
+    sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    topics, messages = [], []
+    for i in range(run.n):
+        k = i + 1                   # topics number the robots from 1, as every output a person reads
+        for name, poses in (("pose", run.pose[:, i]), ("pose_measured", run.measured[:, i])):
+            topics.append(channel(f"/robot{k}/{name}", rm.POSE_STAMPED[0]))
+            messages.append(pose_t.fill({"sec": sec, "nanosec": nanosec, "x": poses[:, 0], "y": poses[:, 1],
+                                         "qz": np.sin(poses[:, 2] / 2), "qw": np.cos(poses[:, 2] / 2)}))
+        topics.append(channel(f"/robot{k}/cmd_vel", rm.TWIST[0]))
+        messages.append(twist_t.fill({"v": run.v[:, i], "omega": run.omega[:, i]}))
+    topics.append(channel("/scene/robots", rm.MARKER_ARRAY[0]))
+    columns = {"sec": sec, "nanosec": nanosec, "x": np.repeat(run.pose[:, :, 0], per_robot, axis=1),
+               "y": np.repeat(run.pose[:, :, 1], per_robot, axis=1)}
+    messages.append(scene_t.fill(columns))
+    for j, t_ns in enumerate(ns.tolist()):
+        for topic, encoded in zip(topics, messages, strict=True):
+            writer.add_message(topic, t_ns, encoded[j], t_ns)
     writer.finish()  # type: ignore[no-untyped-call]
     write_atomic(path, buf.getvalue())
     return path

@@ -15,9 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 
 from ...obstacles import Obstacle, ObstacleField
 
@@ -104,6 +101,8 @@ class FreeSpace:
         here = self.cell(p)
         if free[here]:
             return here
+        from scipy import ndimage  # 0.3 s to import: only when a point lies outside free space
+
         _, idx = ndimage.distance_transform_edt(~free, return_indices=True)
         return (int(idx[0][here]), int(idx[1][here]))
 
@@ -147,6 +146,9 @@ class FreeSpace:
             return alone
         # a maximum spanning tree as the minimum one of (top − w); weights must stay positive
         weight = (w.max() + 1.0) - w
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
         tree = minimum_spanning_tree(coo_matrix((weight, (a, b)), shape=(ny * nx, ny * nx)).tocsr())
         _, found = breadth_first_order(tree, key, directed=False, return_predecessors=True)
         parent: IntArray = np.asarray(found).astype(np.intp)

@@ -28,8 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ...obstacles import Obstacle
 from .free_space import FreeSpace
@@ -399,6 +397,9 @@ class Guide:
             rows.append(a)
             cols.append(b)
             wts.append(np.hypot(da, db) * space.h * np.maximum(cost[a], cost[b]))
+        from scipy.sparse import coo_matrix  # only when a way is planned (0.3 s to import)
+        from scipy.sparse.csgraph import dijkstra
+
         graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
                            shape=(ny * nx, ny * nx)).tocsr()
         dist, pred = dijkstra(graph, directed=False, indices=slot[0] * nx + slot[1], return_predecessors=True)
