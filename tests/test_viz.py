@@ -342,3 +342,41 @@ def test_mcap_messages_are_the_bytes_mcap_ros2_encodes_for_each(run_dir: Path, t
         got = messages(f)
     assert len(got) == len(expected) == len(run.t) * (3 * run.n + 1)
     assert got == expected
+
+
+def test_a_large_team_is_drawn_and_logged_as_a_whole(tmp_path: Path) -> None:
+    """From LARGE_TEAM robots on: no label, legend line or topic per robot; Fig. 5 says how many
+    paths it draws; Fig. 6 shows the team's spread (its largest error is the log's); log.mcap
+    holds the team as SPHERE_LIST markers whose points are the robots' positions."""
+    from matplotlib.collections import EllipseCollection
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from nsbcontrol.export.mcap import write_mcap
+    from nsbcontrol.mission import load_example
+    from nsbcontrol.run.folder import LARGE_TEAM
+
+    mission = load_example("circle_100").with_changes({"duration": 4.0})
+    assert mission.robots.count >= LARGE_TEAM
+    folder = write_run(simulate(mission), tmp_path / "team")
+    run = RunData.load(folder)
+    snapshots = FIGURES["fig4_snapshots"](run)
+    assert not snapshots.axes[0].texts and any(isinstance(c, EllipseCollection) for c in snapshots.axes[0].collections)
+    errors = FIGURES["fig6_formation_errors"](run)
+    largest = next(ln for ln in errors.axes[0].get_lines() if ln.get_label() == "largest")
+    np.testing.assert_allclose(largest.get_ydata(), np.nanmax(run.formation_error, axis=1))
+    assert len(errors.axes[0].get_lines()) < 10
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    steps = 0
+    with write_mcap(run).open("rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic for c in reader.get_summary().channels.values()}  # type: ignore[union-attr]
+        assert topics == {"/scene/obstacles", "/scene/robots"}
+        for schema, channel, message in reader.iter_messages(topics=["/scene/robots"]):
+            msg = store.deserialize_cdr(message.data, schema.name)
+            bodies = next(m for m in msg.markers if m.ns == "robots")
+            assert bodies.type == 7 and len(bodies.points) == run.n
+            xy = np.array([(p.x, p.y) for p in bodies.points])
+            assert np.array_equal(xy, run.pose[steps, :, :2])
+            steps += 1
+    assert steps == len(run.t)

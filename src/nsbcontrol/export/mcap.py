@@ -6,6 +6,8 @@ controller's input), ``/robot<k>/cmd_vel``
 (geometry_msgs/msg/Twist, body frame), ``/scene/obstacles`` (visualization_msgs/msg/MarkerArray:
 obstacles and their safety bands, once at t = 0) and ``/scene/robots`` (bodies, and their safety
 rings as translucent discs of diameter d, at every control step). Times are simulation time from 0.
+A team of ``LARGE_TEAM`` robots or more has no topic per robot: ``/scene/robots`` holds it as two
+SPHERE_LIST markers per step (bodies, rings), which a viewer draws at once.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from mcap_ros2.writer import Writer
 from numpy.typing import NDArray
 
 from ..files import write_atomic
-from ..run.folder import RunData
+from ..run.folder import LARGE_TEAM, RunData
 from . import ros_msgs as rm
 
 BLUE = (0.12, 0.47, 0.71, 1.0)
@@ -137,9 +139,17 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
     r = max(run.model.body_radius, 0.01)
     d = run.safety_distance
     per_robot = 1 if d is None else 2
+    team = run.n >= LARGE_TEAM      # the team as one marker per kind, no topic per robot
     scene = []
     xs, ys = [sx - i for i in range(run.n)], [sy - i for i in range(run.n)]     # robot i's stand-ins
-    for i in range(run.n):
+    if team:
+        stand_ins = list(zip(xs, ys, strict=True))
+        scene.append(rm.marker(0.0, "robots", 0, rm.SPHERE_LIST, points=stand_ins,
+                               scale=(2 * r, 2 * r, 0.03), color=(0.9, 0.4, 0.1, 1.0)))
+        if d is not None:
+            scene.append(rm.marker(0.0, "safety_rings", 0, rm.SPHERE_LIST, points=stand_ins,
+                                   scale=(d, d, 0.002), color=RING))
+    for i in range(0 if team else run.n):
         scene.append(rm.marker(0.0, "robots", i, rm.CYLINDER, center=(xs[i], ys[i]),
                                scale=(2 * r, 2 * r, 0.03), color=(0.9, 0.4, 0.1, 1.0)))
         if d is not None:       # a flat translucent disc: one marker, not a ring of 49 points
@@ -181,7 +191,7 @@ def write_mcap(run: RunData, path: Path | None = None) -> Path:
     ns = np.array([round(float(t) * 1e9) for t in run.t], dtype=np.int64)     # rm.stamp's rounding
     sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
     topics, messages = [], []
-    for i in range(run.n):
+    for i in range(0 if team else run.n):
         k = i + 1                   # topics number the robots from 1, as every output a person reads
         for name, poses in (("pose", run.pose[:, i]), ("pose_measured", run.measured[:, i])):
             topics.append(channel(f"/robot{k}/{name}", rm.POSE_STAMPED[0]))

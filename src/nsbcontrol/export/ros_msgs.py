@@ -75,7 +75,7 @@ MARKER_ARRAY = ("visualization_msgs/msg/MarkerArray", _msgdef(
      ("visualization_msgs/MeshFile", "string filename\nuint8[] data")]))
 
 #: visualization_msgs/Marker types and actions used here
-LINE_STRIP, CYLINDER = 4, 3
+LINE_STRIP, CYLINDER, SPHERE_LIST = 4, 3, 7
 ADD = 0
 
 

@@ -110,6 +110,14 @@ def write_run(result: SimulationResult, out: str | Path) -> Path:
     return out
 
 
+#: From this many robots on, what a person reads shows the team as a whole: figures draw it as
+#: collections (one artist each, a bitmap inside an SVG) and time plots its spread instead of a
+#: line per robot, and log.mcap draws it as one marker per step instead of a topic per robot —
+#: 10 000 lines, labels or topics are more than a person can see (and took minutes and 84 MB of
+#: SVG to draw).
+LARGE_TEAM = 50
+
+
 @dataclass
 class RunData:
     """A run read back from its folder: the mission, the summary, the log, and what the figures

@@ -10,16 +10,19 @@ import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patheffects import Normal, Stroke
 
 from ..errors import ArgumentError
 from ..obstacles import Obstacle
-from ..run.folder import RunData
+from ..run.folder import LARGE_TEAM, RunData
 
 DPI = 150
 OBSTACLE_COLOR = "tab:blue"
+#: The most paths a large team's Fig. 5 draws (robots evenly spread over the team).
+MAX_PATHS = 400
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
@@ -93,11 +96,38 @@ def arena_of(ax: Axes, obstacles: list[Obstacle], d: float | None,
     ax.grid(alpha=0.3)
 
 
+def _discs(ax: Axes, centres: Any, radius: float, **style: Any) -> None:
+    """Discs of one radius (m) at ``centres`` (k, 2), as one collection, a bitmap inside an SVG."""
+    discs = EllipseCollection(2 * radius, 2 * radius, 0.0, units="xy", offsets=np.asarray(centres),
+                              offset_transform=ax.transData, **style)
+    discs.set_rasterized(True)
+    ax.add_collection(discs)
+
+
+def _draw_team(ax: Axes, run: RunData, j: int, colors: list[tuple[float, float, float, float]]) -> None:
+    """:func:`draw_robots` for a large team: bodies, headings and rings as three collections."""
+    r, d = max(run.model.body_radius, 0.01), run.safety_distance
+    pose = run.pose[j]
+    if d is not None:
+        _discs(ax, run.model.control_points(pose), d / 2, facecolors="none", edgecolors="0.6", linewidths=0.5)
+    alpha = np.where(run.failed[j], 0.5, 1.0)
+    _discs(ax, pose[:, :2], r, facecolors=[(*c[:3], a) for c, a in zip(colors, alpha, strict=True)],
+           linewidths=0)
+    tips = pose[:, :2] + 1.3 * r * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+    segments: Any = np.stack([pose[:, :2], tips], axis=1)
+    heads = LineCollection(segments, colors="k", linewidths=0.4)
+    heads.set_rasterized(True)
+    ax.add_collection(heads)
+
+
 def draw_robots(ax: Axes, run: RunData, j: int, colors: list[tuple[float, float, float, float]],
                 labels: bool = True) -> None:
     """Robots at step j at their true size, numbered from 1 as in the paper, with a grey ring of
     radius d/2 around the point the obstacle task steers (two rings touch at distance d: what the
     task keeps apart; the safe law keeps the bodies apart)."""
+    if run.n >= LARGE_TEAM:
+        _draw_team(ax, run, j, colors)
+        return
     r = run.model.body_radius
     d = run.safety_distance
     points = run.model.control_points(run.pose[j])
@@ -159,13 +189,25 @@ def fig_paths(run: RunData) -> Figure:
     fig, ax = new_figure(figsize=(6.5, 6))
     arena(ax, run, b)
     r = max(run.model.body_radius, 0.01)
-    for i in range(run.n):
-        ax.plot(run.pose[:, i, 0], run.pose[:, i, 1], color=colors[i], lw=1.2, label=f"robot {i + 1}")
-        ax.add_patch(CirclePatch(tuple(run.pose[0, i, :2]), r, color="0.65"))
-        ax.add_patch(CirclePatch(tuple(run.pose[-1, i, :2]), r, color="k"))
+    title = f"{run.mission.name}: paths (grey: initial, black: final)"
+    if run.n >= LARGE_TEAM:     # a sample of paths, evenly over the team; every start and end
+        drawn = np.unique(np.linspace(0, run.n - 1, min(run.n, MAX_PATHS)).round().astype(int))
+        way: Any = np.transpose(run.pose[:, drawn, :2], (1, 0, 2))
+        paths = LineCollection(way, colors=[colors[i] for i in drawn], linewidths=0.6)
+        paths.set_rasterized(True)
+        ax.add_collection(paths)
+        _discs(ax, run.pose[0, :, :2], r, facecolors="0.65", linewidths=0)
+        _discs(ax, run.pose[-1, :, :2], r, facecolors="k", linewidths=0)
+        if len(drawn) < run.n:
+            title += f"; {len(drawn)} of {run.n} paths"
+    else:
+        for i in range(run.n):
+            ax.plot(run.pose[:, i, 0], run.pose[:, i, 1], color=colors[i], lw=1.2, label=f"robot {i + 1}")
+            ax.add_patch(CirclePatch(tuple(run.pose[0, i, :2]), r, color="0.65"))
+            ax.add_patch(CirclePatch(tuple(run.pose[-1, i, :2]), r, color="k"))
     if run.n <= 12:
         ax.legend(fontsize=7, loc="best")
-    ax.set_title(f"{run.mission.name}: paths (grey: initial, black: final)")
+    ax.set_title(title)
     fig.tight_layout()
     return fig
 
@@ -191,11 +233,27 @@ def _time_panels(fig: Figure, axes: Any, run: RunData, title: str) -> Figure:
     return fig
 
 
+def _spread(ax: Axes, t: Any, values: Any, color: str = "k", low: bool = False) -> None:
+    """A large team's values over time (T, n) as their spread: the 5–95 % band, the median and
+    the largest (``low``: and the smallest) value at each time."""
+    with np.errstate(all="ignore"):
+        lo, med, hi = np.nanpercentile(values, [5, 50, 95], axis=1)
+        top, bottom = np.nanmax(values, axis=1), np.nanmin(values, axis=1)
+    n = values.shape[1]
+    ax.fill_between(t, lo, hi, color=color, alpha=0.25, lw=0, label=f"5–95 % of the {n} robots")
+    ax.plot(t, med, color=color, lw=1, label="median")
+    ax.plot(t, top, color=color, lw=0.6, ls=":", label="largest" + (", smallest" if low else ""))
+    if low:
+        ax.plot(t, bottom, color=color, lw=0.6, ls=":")
+
+
 def fig_formation_errors(run: RunData) -> Figure:
     """Fig. 6: norms of the rigid-formation error per robot, event times marked."""
     colors = robot_colors(run.n)
     fig, ax = new_figure(figsize=(7.5, 3.6))
-    for i in range(run.n):
+    if run.n >= LARGE_TEAM:
+        _spread(ax, run.t, run.formation_error)
+    for i in range(run.n if run.n < LARGE_TEAM else 0):
         ax.plot(run.t, run.formation_error[:, i], color=colors[i], lw=1, label=f"robot {i + 1}")
     _events(ax, run, labels=True)
     ax.axhline(run.mission.metrics.tolerance, color="0.3", ls="--", lw=0.8, label="tolerance")
@@ -203,7 +261,7 @@ def fig_formation_errors(run: RunData) -> Figure:
     ax.set_ylabel(r"$\|\tilde{\sigma}_{f,i}\|$ (m)")
     ax.set_title("rigid formation task errors")
     ax.grid(alpha=0.3)
-    if run.n <= 12:
+    if run.n <= 12 or run.n >= LARGE_TEAM:
         ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     return fig
@@ -227,15 +285,26 @@ def fig_barycenter(run: RunData) -> Figure:
     return fig
 
 
+def _closest_pairs(p: Any) -> Any:
+    """The smallest centre distance between two robots at each step of p (T, n, 2): over every
+    pair for a small team, from a KD-tree for a large one (10 000 robots have 5·10⁷ pairs)."""
+    n = p.shape[1]
+    if n < LARGE_TEAM:
+        i, j = np.triu_indices(n, 1)
+        return np.min(np.linalg.norm(p[:, i] - p[:, j], axis=2), axis=1)
+    from scipy.spatial import cKDTree
+
+    nearest: Any = [cKDTree(step).query(step, k=2)[0] for step in p]     # (n, 2): itself, then the nearest
+    return np.array([dist[:, 1].min() for dist in nearest])
+
+
 def fig_distances(run: RunData) -> Figure:
     """Minimum robot–robot centre distance and minimum obstacle clearance over time."""
     fig, axes = new_figure(2, 1, figsize=(7.5, 5.2), sharex=True)
     p = run.pose[..., :2]
     r = run.model.body_radius
     if run.n > 1:
-        i, j = np.triu_indices(run.n, 1)
-        dmin = np.min(np.linalg.norm(p[:, i] - p[:, j], axis=2), axis=1)
-        axes[0].plot(run.t, dmin, color="k", lw=1)
+        axes[0].plot(run.t, _closest_pairs(p), color="k", lw=1)
     axes[0].axhline(2 * r, color="tab:red", lw=1, label="contact (2r)")
     if run.safety_distance is not None:
         axes[0].axhline(run.safety_distance, color="tab:blue", ls="--", lw=0.8, label="safety distance d")
@@ -256,9 +325,23 @@ def fig_distances(run: RunData) -> Figure:
 
 def fig_activity(run: RunData) -> Figure:
     """When each robot's obstacle tasks were active: environment obstacles and other robots."""
-    fig, ax = new_figure(figsize=(7.5, max(2.4, 0.6 + 0.3 * run.n)))
     dt = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 1.0
     sources = {s: run.avoiding(s) for s in ("obstacle", "robot")}
+    if run.n >= LARGE_TEAM:     # how many robots avoid, not a row per robot
+        fig, ax = new_figure(figsize=(7.5, 3.2))
+        for source, color in (("obstacle", OBSTACLE_COLOR), ("robot", "tab:orange")):
+            ax.step(run.t, sources[source].sum(axis=1), where="post", color=color, lw=1,
+                    label=f"avoiding {'static obstacles' if source == 'obstacle' else 'other robots'}")
+        ax.set_ylabel(f"robots (of {run.n})")
+        ax.set_xlabel("t (s)")
+        ax.set_xlim(run.t[0], run.t[-1] + dt)
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=7)
+        ax.set_title("robots whose obstacle tasks are active")
+        _events(ax, run, labels=True)
+        fig.tight_layout()
+        return fig
+    fig, ax = new_figure(figsize=(7.5, max(2.4, 0.6 + 0.3 * run.n)))
     for i in range(run.n):
         for source, color, off in (("obstacle", OBSTACLE_COLOR, 0.0), ("robot", "tab:orange", 0.4)):
             on = sources[source][:, i]
@@ -280,7 +363,11 @@ def fig_commands(run: RunData) -> Figure:
     """Commanded v and ω per robot with their saturation limits."""
     colors = robot_colors(run.n)
     fig, axes = new_figure(2, 1, figsize=(7.5, 5.2), sharex=True)
-    for i in range(run.n):
+    if run.n >= LARGE_TEAM:
+        _spread(axes[0], run.t, run.v, low=True)
+        _spread(axes[1], run.t, np.rad2deg(run.omega), low=True)
+        axes[0].legend(fontsize=7, ncol=3, loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    for i in range(run.n if run.n < LARGE_TEAM else 0):
         axes[0].plot(run.t, run.v[:, i], color=colors[i], lw=0.8, label=f"robot {i + 1}")
         axes[1].plot(run.t, np.rad2deg(run.omega[:, i]), color=colors[i], lw=0.8)
     if run.n <= 12:
@@ -320,7 +407,9 @@ def fig_task_errors(run: RunData) -> Figure:
         axes[len(levels) - 1].legend(fontsize=7, loc="upper right")
     if observer is not None:      # a decentralized run: each robot's error in its estimate of the team
         ax = axes[-1]
-        for i, color in enumerate(robot_colors(run.n)):
+        if run.n >= LARGE_TEAM:
+            _spread(ax, run.t, observer)
+        for i, color in enumerate(robot_colors(run.n) if run.n < LARGE_TEAM else []):
             ax.plot(run.t, observer[:, i], color=color, lw=0.8)
         ax.set_ylabel("observer error (m)", fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-3)
