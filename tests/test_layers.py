@@ -16,7 +16,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "nsbcontrol"
 
 #: Bottom first. A name is a top-level module or package of ``nsbcontrol``.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("version", "errors"),
+    ("version", "errors", "numbering"),
     ("files", "yamlfile", "heap", "_validate"),
     ("registry",),
     ("spec", "linalg", "_kernels"),
@@ -33,6 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("viz",),
     ("control",),
     ("sim",),
+    ("compiling",),
     ("studies",),
     ("robots_file",),
     ("io",),

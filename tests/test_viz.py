@@ -372,7 +372,7 @@ def test_a_large_team_is_drawn_and_logged_as_a_whole(tmp_path: Path) -> None:
         reader = make_reader(f)
         topics = {c.topic for c in reader.get_summary().channels.values()}  # type: ignore[union-attr]
         assert topics == {"/scene/obstacles", "/scene/robots"}
-        for schema, channel, message in reader.iter_messages(topics=["/scene/robots"]):
+        for schema, _, message in reader.iter_messages(topics=["/scene/robots"]):
             msg = store.deserialize_cdr(message.data, schema.name)
             bodies = next(m for m in msg.markers if m.ns == "robots")
             assert bodies.type == 7 and len(bodies.points) == run.n

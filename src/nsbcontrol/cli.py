@@ -266,6 +266,13 @@ def run(
         from .viz.animate import check_frames
 
         check_frames(m.duration, fps, speed)      # before the run, not after it
+    if engine == "batch":       # refused before any kernel is loaded or compiled for it
+        from .errors import NotBatchable
+        from .sim.batched.planner import batch_reason
+
+        reason = batch_reason(m)
+        if reason is not None:
+            raise NotBatchable(reason)
     folder = _folder(out) or default_run_dir(m.name)
     target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
     with _Interrupt(f"nothing was written to {folder}") as stop, _compiled(m, batched=engine != "loop"):

@@ -152,12 +152,14 @@ def start_background() -> bool:
     if compiling_elsewhere():
         return False
     try:
-        subprocess.Popen([sys.executable, "-m", "nsbcontrol.compiling"], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                         close_fds=True)
-    except OSError:
+        # the child forks the compiler off and ends at once: nothing of it is left to this process
+        # (no child to reap, no "subprocess still running" when this one ends first)
+        starter = subprocess.Popen([sys.executable, "-m", "nsbcontrol.compiling"], stdin=subprocess.DEVNULL,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   start_new_session=True, close_fds=True)
+        return starter.wait(timeout=60) == 0
+    except (OSError, subprocess.TimeoutExpired):
         return False
-    return True
 
 
 def _failure_path() -> Path:
@@ -176,6 +178,8 @@ def _main() -> int:
     if it does, goes to :func:`last_failure`'s file."""
     import traceback
 
+    if os.fork() > 0:       # the starter ends here; the compiler goes on, adopted by init
+        os._exit(0)
     with contextlib.suppress(OSError, AttributeError):
         os.nice(10)         # behind whatever the machine runs in the foreground
     with compile_lock(wait=False) as mine:

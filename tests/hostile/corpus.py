@@ -733,7 +733,7 @@ LIVE: list[tuple[str, dict[str, object] | str | bytes, str]] = [
     ("port /dev/null (not a serial port)", {"robots": {i: {"port": "/dev/null" if i == 0 else f"/dev/x{i}"}
                                                        for i in range(5)}}, "/dev/null"),
     ("port a folder", {"robots": {i: {"port": "/tmp" if i == 0 else f"/dev/x{i}"} for i in range(5)}}, "/tmp"),
-    ("ports that do not exist", _ports(), r"robot 0 \(/dev/nsb-none0\): cannot open the port"),
+    ("ports that do not exist", _ports(), r"robot 1 \(/dev/nsb-none0\): cannot open the port"),
     ("robots a list", {"robots": ["/dev/a"] * 5}, "robots"),
     ("robots missing", {"udp": {"port": 5600}}, "robots"),
     ("robots empty", {"robots": {}}, "robots|no port"),
