@@ -13,10 +13,10 @@ import numba
 import pyarrow.parquet as pq
 import pytest
 
-from nsbcontrol import _kernels, compiling
+from nsbcontrol import _kernels
 from nsbcontrol.mission import load_example
 from nsbcontrol.run.folder import write_run
-from nsbcontrol.sim import simulate
+from nsbcontrol.sim import compiling, simulate
 from nsbcontrol.sim.batched import kernels as batch_kernels
 
 from .test_batch import _assert_same_run
@@ -108,3 +108,35 @@ def _assert_same_run_on_disk(folder: Path, compiled: Path) -> None:
     a, b = (json.loads((f / "summary.json").read_text()) for f in (folder, compiled))
     a.pop("wall_time"), b.pop("wall_time")
     assert a == b
+
+
+def test_a_library_run_in_an_empty_cache_warns_and_is_the_compiled_run(tmp_path: Path,
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """simulate() in a new install (an empty numba cache): a CompileWarning, the kernels read as
+    Python, the compiled run's numbers, and the compile started in the background."""
+    import signal
+
+    cache = tmp_path / "numba-cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    probe = ("import sys, warnings\n"
+             "from nsbcontrol import load_mission, simulate\n"
+             "from nsbcontrol.errors import CompileWarning\n"
+             "from nsbcontrol.run.folder import write_run\n"
+             "with warnings.catch_warnings(record=True) as caught:\n"
+             "    warnings.simplefilter('always')\n"
+             "    result = simulate(load_mission('paper'))\n"
+             "assert [w.category for w in caught] == [CompileWarning], [str(w.message) for w in caught]\n"
+             "assert 'reads them as Python' in str(caught[0].message)\n"
+             "write_run(result, sys.argv[1])\n")
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    env.pop(compiling.ENV, None)
+    out = subprocess.run([sys.executable, "-c", probe, str(tmp_path / "python")], capture_output=True, text=True,
+                         env=env, timeout=600, check=False)
+    try:
+        assert out.returncode == 0, out.stderr
+        _assert_same_run_on_disk(tmp_path / "python", write_run(simulate(load_example("paper")), tmp_path / "c"))
+        assert _wait_until(compiling.compiling_elsewhere, 60), "no background compile took the lock"
+    finally:
+        pid = compiling.holder()
+        if pid is not None and compiling.compiling_elsewhere():
+            os.kill(pid, signal.SIGTERM)      # this cache is thrown away: no need to finish it

@@ -33,7 +33,6 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("viz",),
     ("control",),
     ("sim",),
-    ("compiling",),
     ("studies",),
     ("robots_file",),
     ("io",),

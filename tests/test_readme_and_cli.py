@@ -113,7 +113,7 @@ def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_re
     probe = (
         "import sys\n"
         "from numba.core.dispatcher import Dispatcher\n"
-        "from nsbcontrol import _kernels, cli, compiling\n"
+        "from nsbcontrol import _kernels, cli\nfrom nsbcontrol.sim import compiling\n"
         "from nsbcontrol.mission import load_example\n"
         "assert not compiling.missing(compiling.needed(False, True)), 'numba cache must hold the kernels'\n"
         "cli._compiled(load_example('paper'), batched=sys.argv[1] == 'batch')\n"

@@ -123,7 +123,8 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
     later runs; otherwise they are compiled here first, saying which and how far, so that the wait
     is not mistaken for a hang. ``elsewhere``: the runs go in other processes, so only compile
     them if numba's cache lacks them (loading them here too cost a study 1.1 s of its 21)."""
-    from . import _kernels, compiling
+    from . import _kernels
+    from .sim import compiling
 
     if elsewhere and not compiling.missing(compiling.batch_kernels() + (_kernels._fold_serial,)):
         return contextlib.nullcontext()
@@ -161,7 +162,7 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
 
 def _compile_now(threads: bool, batched: bool) -> float:
     """Compile the kernels here, with a bar naming the one being compiled; returns the seconds."""
-    from . import compiling
+    from .sim import compiling
 
     err_console.print("compiling the numba kernels: once per install (numba caches them), a few minutes "
                       "on 2 cores …", style="dim", highlight=False)
@@ -183,8 +184,8 @@ def compile_cmd(
         help="Also the threaded variants, which teams of 2048 robots and more run on.")] = False,
 ) -> None:
     """Compile the numba kernels now (once per install): until then a run reads them as Python."""
-    from . import compiling
     from .mission.schema import counted
+    from .sim import compiling
 
     if compiling.compiling_elsewhere():
         err_console.print("waiting for the background compile to finish …", style="dim", highlight=False)

@@ -71,3 +71,7 @@ class RecoveryWarning(NSBWarning):
 
 class PerformanceWarning(NSBWarning):
     """Something works but runs on a slower path (e.g. an obstacle type the compiled kernels lack)."""
+
+
+class CompileWarning(PerformanceWarning):
+    """numba has not compiled the kernels yet (once per install): a run reads them as Python."""

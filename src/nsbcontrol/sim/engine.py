@@ -42,6 +42,15 @@ def simulate(mission: Mission, rng: np.random.Generator | None = None,
                             type(rng).__name__)
     if engine not in ENGINES:
         raise ArgumentError("engine", f"one of {ENGINES}", repr(engine))
+    from .compiling import for_run
+
+    steps = round(mission.duration / mission.timing.control_period)
+    with for_run(mission.robots.count, steps, batched=engine != "loop"):
+        return _simulate(mission, rng, progress, engine)
+
+
+def _simulate(mission: Mission, rng: np.random.Generator | None, progress: Progress | None,
+              engine: Engine) -> SimulationResult:
     if engine != "loop":
         try:
             result = simulate_batch(mission, [mission.seed], rngs=None if rng is None else [rng])[0]

@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from . import _kernels
+from .. import _kernels
 
 #: The modules whose numba dispatchers :func:`interpreted` reads as Python.
 KERNEL_MODULES = ("nsbcontrol._kernels", "nsbcontrol.sim.batched.kernels")
@@ -32,7 +32,7 @@ ENV = "NSBCONTROL_COMPILE"
 
 def batch_kernels() -> tuple[Any, ...]:
     """The batched simulator's kernels (its loop and the safety monitor's passes over a run)."""
-    from .sim.batched import kernels as batch
+    from .batched import kernels as batch
 
     return (batch.run_serial, _kernels.pair_block, _kernels.obstacle_block, _kernels.episode_block,
             _kernels.block_travel)
@@ -41,7 +41,7 @@ def batch_kernels() -> tuple[Any, ...]:
 def needed(threads: bool, batched: bool) -> tuple[Any, ...]:
     """The kernels a run loads: the control step's (``threads``: their threaded variants too) and,
     ``batched``, the batched simulator's."""
-    from .sim.batched import kernels as batch
+    from .batched import kernels as batch
 
     out = _kernels.warmed(threads)
     if batched:
@@ -59,6 +59,34 @@ def interpretable(robots: int, steps: int) -> bool:
     return robots * steps <= INTERPRET_MAX
 
 
+#: Whether this process runs the kernels as Python now (inside :func:`interpreted`).
+_INTERPRETING: list[bool] = [False]
+
+
+def for_run(robots: int, steps: int, batched: bool) -> contextlib.AbstractContextManager[None]:
+    """The context a library run (``simulate``) goes in: when numba's cache lacks the kernels of
+    a small run (:func:`interpretable`), the kernels read as Python, with a
+    :class:`~nsbcontrol.errors.CompileWarning` and the compile started in the background, as
+    ``nsb run`` does; otherwise none (numba loads the kernels, or compiles what it lacks, when
+    first called). Free once a kernel ran in this process: only its first run reads the cache."""
+    from .batched import kernels as batch
+
+    first = batch.run_serial if batched else _kernels._fold_serial
+    if _INTERPRETING[0] or getattr(first, "signatures", True) or os.environ.get(ENV, "") == "wait":
+        return contextlib.nullcontext()      # loaded here already (or NUMBA_DISABLE_JIT)
+    if not interpretable(robots, steps) or not missing(needed(False, batched)):
+        return contextlib.nullcontext()
+    import warnings
+
+    from ..errors import CompileWarning
+
+    start_background()
+    warnings.warn("numba has not compiled nsbcontrol's kernels yet (once per install): this run reads "
+                  "them as Python (the same results, a few seconds slower) while they compile in the "
+                  "background; `nsb compile` waits for them", CompileWarning, stacklevel=3)
+    return interpreted()
+
+
 def _dispatchers(module: Any) -> dict[str, Any]:
     return {name: f for name, f in vars(module).items()
             if callable(getattr(f, "py_func", None)) and hasattr(f, "overloads")}
@@ -74,8 +102,9 @@ def interpreted() -> Iterator[None]:
     compose: Any = importlib.import_module("nsbcontrol.compose")    # the package exports a function so named
     modules = [importlib.import_module(name) for name in KERNEL_MODULES]
     saved = [(module, _dispatchers(module)) for module in modules]
-    hot = compose._HOT
+    hot, was = compose._HOT, _INTERPRETING[0]
     try:
+        _INTERPRETING[0] = True
         for module, kernels in saved:
             for name, kernel in kernels.items():
                 setattr(module, name, kernel.py_func)
@@ -85,14 +114,14 @@ def interpreted() -> Iterator[None]:
         for module, kernels in saved:
             for name, kernel in kernels.items():
                 setattr(module, name, kernel)
-        compose._HOT = hot
+        compose._HOT, _INTERPRETING[0] = hot, was
 
 
 def compile_kernels(threads: bool = False, batched: bool = True,
                     progress: Callable[[int, int, str], None] | None = None) -> None:
     """Compile (or load) the control step's kernels and, ``batched``, the batched simulator's,
     calling ``progress(done, total, name)`` before each one."""
-    from .sim.batched import planner
+    from .batched import planner
 
     names = [_kernels._name(k) for k in _kernels.warmed(threads)]
     total = len(names) + (1 if batched else 0)
@@ -133,10 +162,23 @@ def compile_lock(wait: bool) -> Iterator[bool]:
         except OSError:
             yield False
             return
+        with contextlib.suppress(OSError):        # who holds it, for holder()
+            handle.seek(0)
+            handle.truncate()
+            handle.write(str(os.getpid()))
+            handle.flush()
         try:
             yield True
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def holder() -> int | None:
+    """The process id of the last process that held the compile lock (None when unknown)."""
+    try:
+        return int(_lock_path().read_text().strip())
+    except (OSError, ValueError):
+        return None
 
 
 def compiling_elsewhere() -> bool:
@@ -154,9 +196,9 @@ def start_background() -> bool:
     try:
         # the child forks the compiler off and ends at once: nothing of it is left to this process
         # (no child to reap, no "subprocess still running" when this one ends first)
-        starter = subprocess.Popen([sys.executable, "-m", "nsbcontrol.compiling"], stdin=subprocess.DEVNULL,
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                   start_new_session=True, close_fds=True)
+        starter = subprocess.Popen([sys.executable, "-m", "nsbcontrol.sim.compiling"],
+                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL, start_new_session=True, close_fds=True)
         return starter.wait(timeout=60) == 0
     except (OSError, subprocess.TimeoutExpired):
         return False
