@@ -144,18 +144,11 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
             batch.warm_up()
         return contextlib.nullcontext()
     steps = round(m.duration / m.timing.control_period)
-    if (interpret and not elsewhere and os.environ.get(compiling.ENV, "") != "wait"
-            and compiling.interpretable(m.robots.count, steps)):
-        failed = compiling.last_failure()
-        compiling.start_background()
-        err_console.print(
-            "numba has not compiled the kernels yet (once per install): this run reads them as Python "
-            "(the same results, a few seconds slower) while they compile in the background for later "
-            "runs (a few minutes; `nsb compile` waits for them)", style="dim", highlight=False)
-        if failed:
-            err_console.print(f"the last background compile failed: see {failed}", style="yellow",
-                              highlight=False, markup=False)
-        return compiling.interpreted()
+    # a small run reads them as Python (saying so, as a warning) while they compile elsewhere
+    as_python = compiling.interpreting(m.robots.count, steps, in_batch) if interpret and not elsewhere \
+        else None
+    if as_python is not None:
+        return as_python
     _compile_now(threads, in_batch or elsewhere)
     return contextlib.nullcontext()
 

@@ -5,7 +5,7 @@ once per install (minutes on 2 cores) and caches them on disk. Until it has, a s
 on the same kernels read as Python (:func:`interpreted`: the same source, so the same results bit
 for bit, a few seconds slower) while :func:`start_background` compiles them in a process of its
 own for later runs; ``nsb compile`` compiles them in the foreground and says which one takes the
-time. ``NSBCONTROL_COMPILE=wait`` makes ``nsb`` compile in the foreground instead of interpreting.
+time. ``NSBCONTROL_COMPILE=wait`` makes ``nsb`` and ``simulate`` compile first instead of interpreting.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from .. import _kernels
 #: The modules whose numba dispatchers :func:`interpreted` reads as Python.
 KERNEL_MODULES = ("nsbcontrol._kernels", "nsbcontrol.sim.batched.kernels")
 #: The most robot-steps (robots × control steps) a run interprets instead of waiting for the
-#: compiler: the paper's mission (5 robots, 500 steps) interprets in about 2 s on 2 cores.
-INTERPRET_MAX = 20_000
+#: compiler: the paper's mission (5 robots, 500 steps) runs in about 2 s so, a guided one in 6 s.
+INTERPRET_MAX = 10_000
 ENV = "NSBCONTROL_COMPILE"
 
 
@@ -64,26 +64,35 @@ _INTERPRETING: list[bool] = [False]
 
 
 def for_run(robots: int, steps: int, batched: bool) -> contextlib.AbstractContextManager[None]:
-    """The context a library run (``simulate``) goes in: when numba's cache lacks the kernels of
-    a small run (:func:`interpretable`), the kernels read as Python, with a
-    :class:`~nsbcontrol.errors.CompileWarning` and the compile started in the background, as
-    ``nsb run`` does; otherwise none (numba loads the kernels, or compiles what it lacks, when
-    first called). Free once a kernel ran in this process: only its first run reads the cache."""
+    """The context a library run (``simulate``) goes in: :func:`interpreting`'s, or none (numba
+    loads the kernels, or compiles what it lacks, when first called). Free once a kernel ran in
+    this process: only the first run reads numba's cache."""
     from .batched import kernels as batch
 
     first = batch.run_serial if batched else _kernels._fold_serial
-    if _INTERPRETING[0] or getattr(first, "signatures", True) or os.environ.get(ENV, "") == "wait":
+    if _INTERPRETING[0] or getattr(first, "signatures", True):
         return contextlib.nullcontext()      # loaded here already (or NUMBA_DISABLE_JIT)
-    if not interpretable(robots, steps) or not missing(needed(False, batched)):
-        return contextlib.nullcontext()
+    return interpreting(robots, steps, batched) or contextlib.nullcontext()
+
+
+def interpreting(robots: int, steps: int, batched: bool) -> contextlib.AbstractContextManager[None] | None:
+    """When numba's cache lacks the kernels of a small run (:func:`interpretable`) and
+    ``NSBCONTROL_COMPILE`` is not ``wait``: start compiling them in the background, warn
+    (:class:`~nsbcontrol.errors.CompileWarning`) and return :func:`interpreted`; else None."""
+    if (os.environ.get(ENV, "") == "wait" or not interpretable(robots, steps)
+            or not missing(needed(False, batched))):
+        return None
     import warnings
 
     from ..errors import CompileWarning
 
+    failed = last_failure()
     start_background()
     warnings.warn("numba has not compiled nsbcontrol's kernels yet (once per install): this run reads "
                   "them as Python (the same results, a few seconds slower) while they compile in the "
-                  "background; `nsb compile` waits for them", CompileWarning, stacklevel=3)
+                  "background; `nsb compile` waits for them"
+                  + (f" (the last background compile failed: see {failed})" if failed else ""),
+                  CompileWarning, stacklevel=3)
     return interpreted()
 
 
