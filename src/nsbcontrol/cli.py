@@ -176,7 +176,8 @@ def compile_cmd(
     threads: Annotated[bool, typer.Option(
         help="Also the threaded variants, which teams of 2048 robots and more run on.")] = False,
 ) -> None:
-    """Compile the numba kernels now (once per install): until then a run reads them as Python."""
+    """Compile the numba kernels now (once per install): until then a small run reads them as
+    Python and a larger one, a study or a live run compiles them first."""
     from .mission.schema import counted
     from .sim import compiling
 
