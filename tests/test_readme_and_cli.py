@@ -106,18 +106,22 @@ def test_a_folder_named_like_a_shipped_mission_does_not_hide_it(tmp_path: Path) 
     assert out.returncode == 0 and "'paper'" in out.stdout, out.stderr
 
 
-def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_rest() -> None:
-    """`nsb run` warms up before the run. A run in the batched engine steps in the batch's own
-    loop, so with every kernel in numba's cache it loads the batch's and leaves the control
-    step's to load if ever called; the loop engine loads the control step's fold first."""
+def test_with_every_kernel_cached_a_run_loads_them_as_it_goes_and_a_live_run_before_it_starts() -> None:
+    """`nsb run` prepares nothing when numba's cache holds every kernel: the run loads each one at
+    its first call (a warm-up run before it cost 0.4 s). `nsb live` loads the control step's
+    kernels before any robot is connected, so that its loop never waits for one."""
     probe = (
         "import sys\n"
         "from numba.core.dispatcher import Dispatcher\n"
-        "from nsbcontrol import _kernels, cli\nfrom nsbcontrol.sim import compiling\n"
+        "from nsbcontrol import _kernels, cli\n"
+        "from nsbcontrol.sim import compiling\n"
+        "from nsbcontrol.sim.batched import kernels as batch\n"
         "from nsbcontrol.mission import load_example\n"
         "assert not compiling.missing(compiling.needed(False, True)), 'numba cache must hold the kernels'\n"
-        "cli._compiled(load_example('paper'), batched=sys.argv[1] == 'batch')\n"
-        "print(' '.join(sorted(n for n, o in vars(_kernels).items()\n"
+        "with cli._compiled(load_example('paper'), batched=sys.argv[1] == 'batch', interpret=sys.argv[1] != 'live',\n"
+        "                   preload=sys.argv[1] == 'live'):\n"
+        "    pass\n"
+        "print(' '.join(sorted(n for m in (_kernels, batch) for n, o in vars(m).items()\n"
         "                      if isinstance(o, Dispatcher) and o.signatures)))\n")
     # this process (a test worker) fills numba's cache with every kernel warm_up names, and the batch's
     from nsbcontrol import _kernels
@@ -126,15 +130,13 @@ def test_a_batched_run_loads_only_its_own_kernels_when_numbas_cache_holds_the_re
     _kernels.warm_up()
     planner.warm_up()
     loaded = {}
-    for engine in ("batch", "loop"):
-        out = subprocess.run([sys.executable, "-c", probe, engine], capture_output=True, text=True,
-                             timeout=600)
+    for mode in ("batch", "loop", "live"):
+        out = subprocess.run([sys.executable, "-c", probe, mode], capture_output=True, text=True, timeout=600)
         assert out.returncode == 0, out.stderr
-        loaded[engine] = set(out.stdout.split())
-    warmed = {k.__name__ for k in _kernels.warmed()}
-    assert warmed <= loaded["loop"]
-    assert "_fold_serial" not in loaded["batch"] and "_candidates_serial" not in loaded["batch"]
-    assert {"pair_block", "episode_block"} <= loaded["batch"]     # the monitor's, run in the batch
+        assert "compil" not in out.stderr and "Python" not in out.stderr, out.stderr
+        loaded[mode] = set(out.stdout.split())
+    assert loaded["batch"] == loaded["loop"] == set()
+    assert {k.__name__ for k in _kernels.warmed()} <= loaded["live"]
 
 
 def test_a_scheduler_that_is_no_address_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:

@@ -114,7 +114,7 @@ _SOURCE: list[str] = []
 
 
 def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
-              interpret: bool = True) -> contextlib.AbstractContextManager[None]:
+              interpret: bool = True, preload: bool = False) -> contextlib.AbstractContextManager[None]:
     """The compiled kernels for a run of ``m`` (``batched``: and the batched simulator's, when
     it runs ``m``), loaded before it starts; returns the context to run it in.
 
@@ -122,7 +122,10 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
     Python (the returned context: the same results) while they compile in the background for
     later runs; otherwise they are compiled here first, saying which and how far, so that the wait
     is not mistaken for a hang. ``elsewhere``: the runs go in other processes, so only compile
-    them if numba's cache lacks them (loading them here too cost a study 1.1 s of its 21)."""
+    them if numba's cache lacks them (loading them here too cost a study 1.1 s of its 21).
+    ``preload``: load cached kernels now rather than at their first call (a live run, whose loop
+    must not wait for them; a simulation loads them as it goes, which its warm-up run cost
+    `nsb run` 0.4 s more)."""
     from . import _kernels
     from .sim import compiling
 
@@ -136,12 +139,8 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
         in_batch = batch.batch_reason(m) is None
     lacking = compiling.missing(compiling.needed(threads, in_batch))
     if not lacking:
-        # a batched run steps in the batch's own loop: the control step's kernels load when first
-        # called, if ever (about 0.1 s of a 2 s `nsb run paper`)
-        if not in_batch:
+        if preload:
             _kernels.warm_up(threads=threads)
-        else:
-            batch.warm_up()
         return contextlib.nullcontext()
     steps = round(m.duration / m.timing.control_period)
     # a small run reads them as Python (saying so, as a warning) while they compile elsewhere
@@ -619,7 +618,8 @@ def live(
                        "after `-- --ros-args`")
     folder = _folder(out) or default_run_dir(f"{m.name}-live")
     claim_run_dir(folder)       # a folder holding another run is refused before any robot is touched
-    _compiled(m, interpret=False)      # before any robot is connected: no compile inside the loop
+    _compiled(m, interpret=False, preload=True)      # before any robot is connected: nothing compiled
+                                                    # or loaded inside the loop
     io: RobotIO
     if cfg.ros2:
         from .io.ros2 import Ros2Robots

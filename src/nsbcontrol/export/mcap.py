@@ -34,8 +34,10 @@ def _ring(cx: float, cy: float, radius: float, k: int = 48) -> list[tuple[float,
 
 
 def _band(run: RunData, k: int) -> list[list[tuple[float, float]]]:
-    """The safety band of obstacle k (distance d) as closed polylines, from a distance contour."""
-    from matplotlib.figure import Figure
+    """The safety band of obstacle k (distance d) as closed polylines, from a distance contour
+    (contourpy's, with matplotlib's algorithm: the lines Fig. 5 draws, without importing matplotlib,
+    0.6 s of `nsb run --no-report`)."""
+    import contourpy
 
     d = run.safety_distance
     if d is None:
@@ -47,8 +49,8 @@ def _band(run: RunData, k: int) -> list[list[tuple[float, float]]]:
         return [_ring(float(o.points[0, 0]), float(o.points[0, 1]), o.radius + d)]
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 160), np.linspace(lo[1], hi[1], 160))
     dist = ob.distance(np.column_stack([gx.ravel(), gy.ravel()])).distance.reshape(gx.shape)
-    cs = Figure().subplots().contour(gx, gy, dist, levels=[d])
-    return [[(float(x), float(y)) for x, y in seg] for seg in cs.allsegs[0]]
+    lines: Any = contourpy.contour_generator(gx, gy, dist, name="mpl2014", line_type="SeparateCode").lines(d)
+    return [[(float(x), float(y)) for x, y in seg] for seg in lines[0]]
 
 
 class _Template:
