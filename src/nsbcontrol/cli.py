@@ -129,11 +129,9 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
     from . import _kernels
     from .sim import compiling
 
-    if elsewhere and not compiling.missing(compiling.batch_kernels() + (_kernels._fold_serial,)):
-        return contextlib.nullcontext()
     threads = m.robots.count >= _kernels.PARALLEL_MIN
-    in_batch = False
-    if batched:
+    in_batch = elsewhere      # a study's workers run the batch wherever it runs a variant
+    if batched and not elsewhere:
         from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
@@ -148,7 +146,7 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
         else None
     if as_python is not None:
         return as_python
-    _compile_now(threads, in_batch or elsewhere)
+    _compile_now(threads, in_batch)
     return contextlib.nullcontext()
 
 

@@ -30,14 +30,6 @@ INTERPRET_MAX = 10_000
 ENV = "NSBCONTROL_COMPILE"
 
 
-def batch_kernels() -> tuple[Any, ...]:
-    """The batched simulator's kernels (its loop and the safety monitor's passes over a run)."""
-    from .batched import kernels as batch
-
-    return (batch.run_serial, _kernels.pair_block, _kernels.obstacle_block, _kernels.episode_block,
-            _kernels.block_travel)
-
-
 def needed(threads: bool, batched: bool) -> tuple[Any, ...]:
     """The kernels a run loads: the control step's (``threads``: their threaded variants too) and,
     ``batched``, the batched simulator's."""
