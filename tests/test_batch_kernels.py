@@ -111,9 +111,12 @@ def _packed(obstacles: tuple) -> tuple:
     return pk.shapes, pk.params, pk.edges, np.concatenate(verts), vptr
 
 
-def test_escape_follows_the_numpy_escape_step_after_step() -> None:
+@pytest.mark.parametrize("exempt_from", [None, 6])
+def test_escape_follows_the_numpy_escape_step_after_step(exempt_from: int | None) -> None:
     """Robots driven head-on at a segment, a disc and each other: the kernel's demands and
-    latches equal ``Escape.apply``'s through the obstacle task, over a run of steps."""
+    latches equal ``Escape.apply``'s through the obstacle task, over a run of steps; from step
+    ``exempt_from`` on, robots 0 and 3 are guided (exempt from the environment's escapes, a latched
+    one dropped, not from each other's)."""
     obstacles = (Segment((0.0, 0.5), (0.6, 0.5)), Circle((1.2, 0.4), 0.1), Polygon([(-0.8, 0.3), (-0.5, 0.3),
                                                                                    (-0.65, 0.6)]))
     d, dt = 0.16, 0.2
@@ -124,17 +127,24 @@ def test_escape_follows_the_numpy_escape_step_after_step() -> None:
     shapes, params, edges, verts, vptr = _packed(obstacles)
     latch = np.full((len(p), 4), -1, dtype=np.intp)
     latched_steps = 0
-    for _ in range(25):
+    exempt = np.zeros(len(p), dtype=bool)
+    dropped = False
+    for step in range(25):
+        if step == exempt_from:
+            escape.exempt = frozenset({0, 3})
+            exempt[[0, 3]] = True
+            dropped = escape.latched.get(0, (-1,))[0] == 0
         w = 0.1 * (goal - p) / np.linalg.norm(goal - p, axis=1)[:, None]
         want = task.demand(p, w.reshape(-1)).reshape(-1, 2)
         ints, flts, _ = K._candidates_serial(p, d, shapes, params, edges, True, K._NONE, K._NONE, True)
         got = w.copy()
-        K._escape(got, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
+        K._escape(got, ints, flts, p, d, latch, exempt, shapes, params, edges, verts, vptr)
         np.testing.assert_allclose(got, want, rtol=0, atol=ATOL)
         assert {i: tuple(int(x) for x in latch[i]) for i in range(len(p)) if latch[i, 0] >= 0} == escape.latched
         latched_steps += bool(escape.latched)
         p = p + dt * want
     assert latched_steps >= 5                         # the escapes were exercised, not only idle
+    assert dropped or exempt_from is None             # a latched escape from the segment was dropped
 
 
 @pytest.mark.parametrize(("n", "robots"), [(6, True), (6, False), (90, True)])

@@ -336,6 +336,45 @@ def test_a_long_detour_is_guided_from_the_phase_start_a_short_one_is_not() -> No
     assert not guide.guided
 
 
+@pytest.mark.parametrize(("name", "seed"), [("cup", 1), ("cup", 3), ("mixed", 0), ("discs", 3)])
+def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name: str, seed: int,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Whole layout missions (both phases) in which the guide takes robots, lets them go, takes
+    them again and has robots make way: the batch runs them on its kernels, the guide stepping
+    between calls, and its robots move as the Python loop's, to the bit."""
+    from nsbcontrol.control.guidance import geodesic
+
+    made: list[int] = []
+    real = geodesic.Yield.__init__
+
+    def counted(self: Any, *args: Any, **kwargs: Any) -> None:
+        made.append(1)
+        real(self, *args, **kwargs)
+
+    monkeypatch.setattr(geodesic.Yield, "__init__", counted)
+    m = load_example(name).model_copy(update={"seed": seed})
+    batch = simulate(m, engine="batch")
+    assert batch.engine == "batch"          # on the kernels, not run again on the loop
+    yields = len(made)
+    loop = simulate(m, engine="loop")
+    assert len(made) == 2 * yields          # the loop's guide made the same ways
+    for column in ("pose", "measured", "wheels", "phase"):
+        np.testing.assert_array_equal(getattr(batch.log, column), getattr(loop.log, column), err_msg=column)
+    # the demands and errors come from the compiled fold, the loop's from numpy: equal to rounding
+    np.testing.assert_allclose(batch.log.u, loop.log.u, rtol=0, atol=1e-12)
+    for level, rec in loop.log.levels.items():
+        np.testing.assert_allclose(batch.log.levels[level].robot_error, rec.robot_error, rtol=0, atol=1e-12,
+                                   err_msg=level)
+        for key, values in rec.values.items():
+            np.testing.assert_array_equal(batch.log.levels[level].values[key], values, err_msg=key)
+    assert batch.summary.contacts.count == loop.summary.contacts.count
+    assert batch.summary.judge(m) == loop.summary.judge(m)
+    off = m.model_copy(update={"controller": m.controller.model_copy(update={"guidance": "none"})})
+    assert not np.array_equal(simulate(off, engine="batch").log.pose, loop.log.pose)   # the guide acted
+    if (name, seed) == ("cup", 1):
+        assert yields                       # robots made way
+
+
 @pytest.mark.parametrize(("name", "seed", "acts"), [("cup", 0, True), ("paper", 0, False)])
 def test_the_batched_engine_gives_the_guided_run_whether_guidance_acts_or_not(name: str, seed: int,
                                                                              acts: bool) -> None:

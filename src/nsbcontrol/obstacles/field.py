@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -38,7 +39,22 @@ def kernel_shape(ob: Obstacle) -> KernelShape | None:
 
 def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
     """Pack the obstacles that give a :meth:`~.base.Obstacle.kernel_shape`; ``None`` if any does
-    not (the numpy path then, with a :class:`~nsbcontrol.errors.PerformanceWarning` naming it)."""
+    not (the numpy path then, with a :class:`~nsbcontrol.errors.PerformanceWarning` naming it).
+    The same obstacles are packed once: a stack is rebuilt whenever its references change (a
+    guided run: every step), with the same obstacles (the cache keeps them, so no other takes
+    their identity)."""
+    try:
+        return _pack_once(obstacles)
+    except TypeError:           # an obstacle that defines __eq__ and no __hash__
+        return _pack(obstacles)
+
+
+@functools.lru_cache(maxsize=64)
+def _pack_once(obstacles: tuple[Obstacle, ...]) -> Packed | None:
+    return _pack(obstacles)
+
+
+def _pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
     shapes: list[tuple[int, int, int]] = []
     params: list[tuple[float, ...]] = []
     edges: list[FloatArray] = []
@@ -48,7 +64,7 @@ def pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
         if ks is None:
             warnings.warn(f"obstacle {ob!r} ({type(ob).__name__}) is not a shape the compiled kernels "
                           "know: every obstacle of this task runs on the numpy path (about 8x slower)",
-                          PerformanceWarning, stacklevel=3)
+                          PerformanceWarning, stacklevel=4)
             return None
         k = 0 if ks.edges is None else len(ks.edges)
         shapes.append((ks.code, count, count + k))

@@ -67,9 +67,12 @@ class FreeSpace:
     # -- cells and points -------------------------------------------------------------------------
     def cell(self, p: ArrayLike) -> tuple[int, int]:
         """The (row, column) of the cell holding point ``p`` (clipped to the grid)."""
-        q = (np.asarray(p, dtype=np.float64) - self.lo) / self.h
+        # Python floats: the same IEEE arithmetic and round-half-to-even as numpy's, at a tenth
+        # of the cost on two numbers (the guide asks this several times a control step)
+        x, y = (float(c) for c in np.asarray(p, dtype=np.float64).reshape(2))
         ny, nx = self.clearance.shape
-        return (int(np.clip(np.rint(q[1]), 0, ny - 1)), int(np.clip(np.rint(q[0]), 0, nx - 1)))
+        return (_index((y - float(self.lo[1])) / self.h, ny - 1),
+                _index((x - float(self.lo[0])) / self.h, nx - 1))
 
     def point(self, cell: tuple[int, int]) -> tuple[float, float]:
         return (float(self.lo[0] + self.h * cell[1]), float(self.lo[1] + self.h * cell[0]))
@@ -156,3 +159,12 @@ class FreeSpace:
         parent[key] = key
         self._tree = (parent, key)
         return parent
+
+
+def _index(q: float, top: int) -> int:
+    """``int(np.clip(np.rint(q), 0, top))`` (q finite or infinite; NaN raises ValueError, as there)."""
+    if q <= 0.0:
+        return 0
+    if q >= top:
+        return top
+    return round(q)

@@ -17,14 +17,16 @@ makes way (:class:`Yield`). The ways are shortest paths on the grid of
 per slot.
 
 A run in which no robot is guided is the run without guidance, to the bit; the batched engine
-relies on it (:func:`first_guided` finds, from a log, whether the guide would have acted, and such
-a run goes on the stepped engine, where guidance decides).
+relies on it (:func:`first_guided` finds, from a log, whether and where the guide would have
+acted; from there the batch steps its kernels one control period at a time with the guide
+between the calls, and runs ahead again whenever nobody is guided).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,23 +68,28 @@ class StallRule:
 
 def stalled(errors: FloatArray, positions: FloatArray, rule: StallRule) -> NDArray[np.bool_]:
     """Per robot, whether the formation errors ``errors`` (steps, n) and the positions
-    (steps, n, 2) of the steps so far of this phase (oldest first) show a stall at the last one."""
-    if len(errors) < rule.window:
+    (steps, n, 2) of the steps so far of this phase (oldest first) show a stall at the last one:
+    the window of :func:`stall_steps` ending there, inclusive (once a step, so on its rows alone)."""
+    W = rule.window
+    if len(errors) < W:
         return np.zeros(errors.shape[1], dtype=bool)
-    out: NDArray[np.bool_] = stall_steps(errors[-rule.window:], positions[-rule.window:],
-                                         np.zeros(rule.window, dtype=np.int64), rule, last=True)[0]
+    win, q = errors[-W:], positions[-W:]
+    with np.errstate(invalid="ignore"):
+        out: NDArray[np.bool_] = (win.min(axis=0) > rule.error) & (win[0] - win[-1] < rule.progress)
+    if np.isfinite(rule.motion):
+        out &= np.hypot(q[:, :, 0] - q[:1, :, 0], q[:, :, 1] - q[:1, :, 1]).max(axis=0) < rule.motion
     return out
 
 
-def stall_steps(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int64], rule: StallRule,
-                last: bool = False) -> NDArray[np.bool_]:
+def stall_steps(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int64],
+                rule: StallRule) -> NDArray[np.bool_]:
     """(steps, n): at which control steps which robots stall, the window being the ``rule.window``
-    steps before each step, all of that step's phase (``last``: the one window ending at the last
-    step, inclusive, as :func:`stalled` asks). The same arithmetic as step by step, at once."""
+    steps before each step, all of that step's phase: the arithmetic of :func:`stalled` step by
+    step, at once."""
     W = rule.window
     J, n = errors.shape
-    out = np.zeros((1 if last else J, n), dtype=bool)
-    if W + (0 if last else 1) > J:
+    out = np.zeros((J, n), dtype=bool)
+    if W + 1 > J:
         return out
     win = np.lib.stride_tricks.sliding_window_view(errors, W, axis=0)       # (J-W+1, n, W)
     with np.errstate(invalid="ignore"):
@@ -91,9 +98,6 @@ def stall_steps(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int
         q = np.lib.stride_tricks.sliding_window_view(positions, W, axis=0)  # (J-W+1, n, 2, W)
         moved = np.hypot(q[:, :, 0] - q[:, :, 0, :1], q[:, :, 1] - q[:, :, 1, :1]).max(axis=2)
         hit &= moved < rule.motion
-    if last:
-        out[0] = hit[-1]
-        return out
     # step j looks at the window of steps j-W … j-1, which must lie in j's phase
     same = phase[:J - W] == phase[W:]
     out[W:] = hit[:J - W] & same[:, None]
@@ -111,18 +115,19 @@ def first_stall(errors: FloatArray, positions: FloatArray, phase: NDArray[np.int
 
 def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
                  points: Callable[[int], FloatArray], slots: FloatArray,
-                 phase: NDArray[np.int64]) -> int | None:
-    """The first control step at which ``guide`` would guide a robot, from a run's formation
-    errors (steps, n), measured positions (steps, n, 2), its controlled points at a step
-    (``points(j)``, (n, 2)), each step's slots (steps, n, 2) and phases; None when it never would
-    (the run is then the run without guidance). While nobody is guided the guide's decisions
-    depend on these alone."""
+                 phase: NDArray[np.int64], since: int = 0) -> int | None:
+    """The first control step from ``since`` on at which ``guide`` would guide a robot, from a
+    run's formation errors (steps, n), measured positions (steps, n, 2), its controlled points at
+    a step (``points(j)``, (n, 2)), each step's slots (steps, n, 2) and phases; None when it never
+    would (from ``since`` on the run is then the run without guidance). While nobody is guided
+    (nor makes way) the guide's decisions depend on these alone."""
     hits = stall_steps(errors, positions, phase, guide.rule)
     firsts = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]]) if len(phase) else np.zeros(0, np.intp)
-    for j in sorted(set(np.flatnonzero(hits.any(axis=1)).tolist()) | set(firsts.tolist())):
+    for j in sorted(set((np.flatnonzero(hits[since:].any(axis=1)) + since).tolist())
+                    | set(firsts[firsts >= since].tolist())):
         at = points(j)
         if j in firsts:
-            if any(guide.starts(at[k], slots[j, k], at) for k in range(at.shape[0])):
+            if guide.starts_any(at, slots[j]):
                 return j
         elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j]).tolist()):
             return j
@@ -165,6 +170,7 @@ class Guide:
     _space: FreeSpace | None = field(default=None, repr=False)
     _ways: dict[tuple[int, int], tuple[NDArray[np.int32], FloatArray]] = field(default_factory=dict,
                                                                                repr=False)
+    _graph: Any = field(default=None, repr=False)
 
     def space(self, around: FloatArray) -> FreeSpace:
         """The grid of the environment (made once): around :attr:`extent` where it is given, so that
@@ -292,6 +298,11 @@ class Guide:
         (a long detour, where a reactive law parks; round a small obstacle it finds its way)."""
         return self.takes(p, slot, around) and self.detour(p, slot, around) > self.detour_ratio
 
+    def starts_any(self, points: FloatArray, slots: FloatArray) -> bool:
+        """Whether a phase whose first step has the team at ``points`` (n, 2), with ``slots``
+        (n, 2), starts with a robot guided (:meth:`starts`; the points are the grid's extent)."""
+        return any(self.starts(points[k], slots[k], points) for k in range(points.shape[0]))
+
     def takes(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a stalled robot at ``p`` is guided to ``slot``: it has one, and its straight way
         there is blocked (nor is it there already)."""
@@ -343,7 +354,8 @@ class Guide:
         ahead = self._walk(space, parent, here, slot, self.look_ahead)
         if not ahead:
             return None                  # no free way from here
-        if np.allclose(ahead[-1], space.point(space.cell(slot))):
+        end = space.point(space.cell(slot))
+        if all(abs(a - b) <= 1e-8 + 1e-5 * abs(b) for a, b in zip(ahead[-1], end, strict=True)):  # allclose
             return np.asarray(slot, dtype=np.float64)
         return np.asarray(ahead[-1])
 
@@ -381,10 +393,29 @@ class Guide:
         found = self._ways.get(slot)
         if found is not None:
             return found
+        nx = space.clearance.shape[1]
+        from scipy.sparse.csgraph import dijkstra  # only when a way is planned (0.3 s to import)
+
+        home = slot[0] * nx + slot[1]
+        passable = space.clearance.ravel() > space.h
+        if passable[home]:              # the graph of every slot in the open: made once
+            if self._graph is None:
+                self._graph = self._grid_graph(space, passable)
+            graph = self._graph
+        else:                           # the slot itself, even near a wall
+            passable[home] = True
+            graph = self._grid_graph(space, passable)
+        dist, pred = dijkstra(graph, directed=False, indices=home, return_predecessors=True)
+        parent: NDArray[np.int32] = np.asarray(pred, dtype=np.int32)
+        self._ways[slot] = (parent, np.asarray(dist, dtype=np.float64))
+        return self._ways[slot]
+
+    def _grid_graph(self, space: FreeSpace, passable: NDArray[np.bool_]) -> Any:
+        """The grid's graph (a CSR matrix) on its ``passable`` cells, each cell joined to its eight
+        neighbours by the step's length, :data:`TIGHT` times that where either cell is narrower
+        than the free space."""
         ny, nx = space.clearance.shape
         clear = space.clearance.ravel()
-        passable = clear > space.h
-        passable[slot[0] * nx + slot[1]] = True            # the slot itself, even near a wall
         cost = np.where(clear >= self.d + self.margin, 1.0, TIGHT)
         idx = np.arange(ny * nx).reshape(ny, nx)
         rows, cols, wts = [], [], []
@@ -397,12 +428,7 @@ class Guide:
             rows.append(a)
             cols.append(b)
             wts.append(np.hypot(da, db) * space.h * np.maximum(cost[a], cost[b]))
-        from scipy.sparse import coo_matrix  # only when a way is planned (0.3 s to import)
-        from scipy.sparse.csgraph import dijkstra
+        from scipy.sparse import coo_matrix
 
-        graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
-                           shape=(ny * nx, ny * nx)).tocsr()
-        dist, pred = dijkstra(graph, directed=False, indices=slot[0] * nx + slot[1], return_predecessors=True)
-        parent: NDArray[np.int32] = np.asarray(pred, dtype=np.int32)
-        self._ways[slot] = (parent, np.asarray(dist, dtype=np.float64))
-        return self._ways[slot]
+        return coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(ny * nx, ny * nx)).tocsr()

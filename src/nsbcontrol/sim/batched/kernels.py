@@ -285,13 +285,19 @@ def _escape_vehicle(out, i, src, idx, sigma, rx, ry, p, d, latch, shapes, params
 
 
 @njit(nogil=True)
-def _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr):
+def _escape(w, ints, flts, p, d, latch, exempt, shapes, params, edges, verts, vptr):
     """``Escape.apply`` on the candidates (rows of ``_candidates``) of a team without failures:
-    ``latch[i] = [source, index, s, corner]``, source −1 for none."""
+    ``latch[i] = [source, index, s, corner]``, source −1 for none; ``exempt[i]``: guidance leads
+    vehicle i round the environment's obstacles, which it then does not escape."""
     n = p.shape[0]
     seen = np.zeros(n, np.bool_)
+    for i in range(n):
+        if exempt[i] and latch[i, 0] == 0:
+            latch[i, 0] = -1
     for k in range(ints.shape[0]):
         i, src, idx = ints[k, 0], ints[k, 1], ints[k, 2]
+        if src == 0 and exempt[i]:
+            continue
         if latch[i, 0] >= 0 and (latch[i, 0] != src or latch[i, 1] != idx):
             continue
         if latch[i, 0] < 0 and ints[k, 3] != 0:
@@ -573,17 +579,16 @@ def _run(r, inputs, outputs, state, j0, j1):
     err, rerr, terr, trerr = outputs.err, outputs.rerr, outputs.terr, outputs.trerr
     act, act_dist, act_count = outputs.act, outputs.act_dist, outputs.act_count
     true, meas, running, pending = state.true[r], state.measured[r], state.running[r], state.pending[r]
-    latch, counters = state.latch[r], state.counters[r]
+    latch, exempt, counters = state.latch[r], state.exempt[r], state.counters[r]
     dt = timing.physics_step
     per_control, per_measure = int(timing.per_control), int(timing.per_measure)
     latency, total = int(timing.latency), int(timing.total)
     latency_s = timing.latency_s
     grid_min, pair_grid = int(timing.grid_min), int(timing.pair_grid)
     escape_on, check_on = safe.escape != 0.0, check.on != 0.0
-    steps = pose.shape[1]
     n = start.shape[1]
     L_count = codes.shape[1]
-    if j0 == 0:     # the world at time zero: the first measurement, nothing running, no latch
+    if j0 == 0 and counters[2] == 0:    # time zero: the first measurement, nothing running, no latch
         true[:, :] = start[r]
         _measure(true, draws[r, 0], scale, noisy, meas)
         running[:, :] = 0.0
@@ -591,17 +596,14 @@ def _run(r, inputs, outputs, state, j0, j1):
         latch[:, :] = -1
         counters[0], counters[1], counters[2] = 0, 0, 1
     tick, measured_tick, drawn = counters[0], counters[1], counters[2]
-    counters[3] = tick          # this call's trajectory starts here
     block = np.empty((max(per_control, 4), n, 3))
     p = np.empty((n, 2))
     q = np.empty((n, 2))
     ahead_poses = np.empty((4, n, 3))
     units_now = np.zeros((n, 2), np.int64)
     none = np.zeros(1, np.intp)
-    rows = 0
+    rows = act_count[r]     # the records since the caller last read them
     for j in range(j0, j1 + 1):
-        if j == j1 and j1 < steps:
-            break               # the next call integrates up to step j1
         target = min(j * per_control, total)
         while tick < target:
             S = min(per_control, total - tick)
@@ -614,8 +616,8 @@ def _run(r, inputs, outputs, state, j0, j1):
                 drawn += 1
                 measured_tick = last
             tick += S
-        if j == steps:
-            break
+        if j == j1:
+            break               # integrated up to step j1: its measurement is in
         s = seg[j]
         top = tops[s]
         age_now = (tick - measured_tick) * dt
@@ -648,7 +650,7 @@ def _run(r, inputs, outputs, state, j0, j1):
                 ints, flts, cptr = _candidates_serial(p, d, shapes, params, edges, avoid_robots, nbr_ptr,
                                                       nbr_idx, all_pairs)
                 if escape_on:
-                    _escape(w, ints, flts, p, d, latch, shapes, params, edges, verts, vptr)
+                    _escape(w, ints, flts, p, d, latch, exempt, shapes, params, edges, verts, vptr)
                 _nest_into(w, ints, flts, cptr, d, lam, speed, advancing, False, True)
                 oa_level = L
             else:
@@ -694,7 +696,12 @@ def _run(r, inputs, outputs, state, j0, j1):
 def run_serial(inputs, outputs, state, j0, j1):
     """Control steps ``j0:j1`` of every run ``r`` of the batch, one after the other, filling
     ``outputs`` and carrying ``state`` in place (call it with consecutive ranges from 0; the last
-    range also integrates the physics to the end).
+    range also integrates the physics to the end). A call ends having integrated up to step j1,
+    so that its measurement is in ``state.measured`` before the step itself runs (a guided run's
+    references are made from it, between the calls); ``j0 == j1`` only integrates. The
+    trajectory goes to ``outputs.traj`` from tick ``state.counters[r, 3]`` and the active records
+    to ``outputs.act`` from row ``outputs.act_count[r]``: the caller resets both when it has read
+    them.
 
     ``inputs``, ``outputs`` and ``state`` are the records of :mod:`.records`
     (:class:`~.records.Inputs`, :class:`~.records.Outputs`, :class:`~.records.State`), as

@@ -18,7 +18,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -257,7 +257,8 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
     arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason. A mission with
     a layout has obstacles of its own in every run, so each run is planned on its own."""
     if mission.layout:
-        _plan(mission)      # what cannot be batched cannot be, whatever the layout
+        if len(seeds) > 1:
+            _plan(mission)  # what cannot be batched cannot be, whatever the layout: before any run
         out = []
         for k, s in enumerate(seeds):
             m = mission.model_copy(update={"seed": int(s)})
@@ -310,22 +311,35 @@ def _bytes_per_run(plan: _Plan) -> int:
     return int(8 * (2 * ticks * n + 17 * J * n + 2 * J * L * (n + 1) + 6 * _capacity(plan)))
 
 
-def _run_group(plan: _Plan, seeds: list[int], threads: bool,
-               rngs: list[np.random.Generator] | None) -> list[SimulationResult]:
-    wall = time.perf_counter()
+@dataclass
+class _Batch:
+    """The arrays of a group of runs: what they share and draw, fill and carry."""
+
+    runs: list[Mission]
+    kept: list[list[np.random.Generator]]   # each run's streams, for a run that must go on the loop
+    start: FloatArray                       # (R, n, 3)
+    inputs: Inputs
+    out: Outputs
+    state: State
+    monitors: list[SafetyMonitor]
+    active: list[ActiveRecords]
+    overflow: NDArray[np.bool_]
+
+
+def _batch_arrays(plan: _Plan, runs: list[Mission], streams: list[list[np.random.Generator]]) -> _Batch:
+    """The arrays of the runs ``runs`` of ``plan`` on their streams (run_streams'), which give
+    their initial poses and noise draws here."""
     mission, model = plan.mission, plan.model
-    n, R, J = mission.robots.count, len(seeds), plan.steps
+    n, R, J = mission.robots.count, len(runs), plan.steps
     dt, per_control, per_measure, latency, total = _timing(mission)
     noise = mission.sensing.noise
     D = _draw_count(total, per_control, per_measure)
-    runs = [mission.model_copy(update={"seed": int(s)}) for s in seeds]
     start = np.empty((R, n, 3))
     draws = np.zeros((R, D, n, 3))
     kept = []
     for r, m in enumerate(runs):
-        streams = run_streams(m, None if rngs is None else rngs[r])
-        kept.append(copy.deepcopy(streams))     # for a run that must go on the loop after all
-        init_rng, noise_rng, _, _ = streams
+        kept.append(copy.deepcopy(streams[r]))
+        init_rng, noise_rng, _, _ = streams[r]
         start[r] = initial_poses(m, init_rng)
         # one call draws what the single run draws one measurement at a time, in the same order
         if noise.kind == "uniform":
@@ -349,41 +363,183 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         act=np.zeros((R, capacity, 5), dtype=np.intp), act_dist=np.zeros((R, capacity)),
         act_count=np.zeros(R, dtype=np.intp))
     state = State(np.empty((R, n, 3)), np.empty((R, n, 3)), np.zeros((R, n, 2)), np.zeros((R, n, 2)),
-                  np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, 4), dtype=np.int64))
+                  np.full((R, n, 4), -1, dtype=np.intp), np.zeros((R, n), dtype=np.bool_),
+                  np.zeros((R, 4), dtype=np.int64))
     inputs = Inputs(start, draws, scale, noise.kind != "none", plan.kernel_model, model.has_units, timing,
                     plan.seg, plan.tops, plan.codes, plan.scal, plan.offsets, plan.off_rows, plan.avoid,
                     shapes, params, edges, plan.verts, plan.vptr, plan.safe, plan.check)
-    kernel = _batch.run_threads if threads else _batch.run_serial
-    monitors = [SafetyMonitor(*plan.monitor) for _ in range(R)]
-    active = [ActiveRecords(J, n) for _ in range(R)]
-    overflow = np.zeros(R, dtype=bool)
-    for j0 in range(0, J, segment):
-        kernel(inputs, out, state, j0, min(j0 + segment, J))
-        for r in range(R):
-            first, now = int(state.counters[r, 3]), int(state.counters[r, 0])
-            _observe(monitors[r], out.traj[r, :now - first], first, dt, per_control)
-            count = int(out.act_count[r])
-            overflow[r] |= count > capacity
-            if not overflow[r] and count:
-                cols = out.act[r, :count]       # by step, then robot
-                active[r].add_columns(cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3],
-                                      out.act_dist[r, :count], cols[:, 4])
-    share = (time.perf_counter() - wall) / max(R, 1)
+    return _Batch(runs, kept, start, inputs, out, state, [SafetyMonitor(*plan.monitor) for _ in range(R)],
+                  [ActiveRecords(J, n) for _ in range(R)], np.zeros(R, dtype=bool))
+
+
+def _call(plan: _Plan, b: _Batch, threads: bool, j0: int, j1: int, read: bool = True) -> None:
+    """Control steps j0:j1 of every run of ``b``, integrated up to step j1, then (``read``) what
+    the monitors and the active records take from them and the calls before since the last read."""
+    (_batch.run_threads if threads else _batch.run_serial)(b.inputs, b.out, b.state, j0, j1)
+    if read:
+        _read(plan, b)
+
+
+def _read(plan: _Plan, b: _Batch) -> None:
+    """Give the monitors the trajectory and the active records the rows the kernel has written
+    since the last read, and start both buffers afresh."""
+    dt, per_control = _timing(plan.mission)[:2]
+    capacity = b.out.act.shape[1]
+    for r in range(len(b.runs)):
+        first, now = int(b.state.counters[r, 3]), int(b.state.counters[r, 0])
+        _observe(b.monitors[r], b.out.traj[r, :now - first], first, dt, per_control)
+        count = int(b.out.act_count[r])
+        b.overflow[r] |= count > capacity
+        if not b.overflow[r] and count:
+            cols = b.out.act[r, :count]       # by step, then robot
+            b.active[r].add_columns(cols[:, 0], cols[:, 1], cols[:, 2], cols[:, 3],
+                                    b.out.act_dist[r, :count], cols[:, 4])
+        b.state.counters[r, 3], b.out.act_count[r] = now, 0
+
+
+def _run_group(plan: _Plan, seeds: list[int], threads: bool,
+               rngs: list[np.random.Generator] | None) -> list[SimulationResult]:
+    wall = time.perf_counter()
+    runs = [plan.mission.model_copy(update={"seed": int(s)}) for s in seeds]
+    b = _batch_arrays(plan, runs, [run_streams(m, None if rngs is None else rngs[r])
+                                   for r, m in enumerate(runs)])
+    J, segment = plan.steps, _segment(plan)
+    at_start = [False] * len(runs)
+    if plan.guide is not None and plan.guided is not None:
+        _call(plan, b, threads, 0, 0)      # the first measurement: whose guide acts from the start
+        at_start = [plan.guide.starts_any(plan.model.control_points(b.state.measured[r]), plan.slots[0])
+                    for r in range(len(runs))]
+    if not all(at_start):
+        for j0 in range(0, J, segment):
+            _call(plan, b, threads, j0, min(j0 + segment, J))
+    share = (time.perf_counter() - wall) / max(len(seeds), 1)
     results = []
     for r, m in enumerate(runs):
-        if overflow[r]:
-            results.append(simulate_streams(m, kept[r]))
+        if at_start[r]:
+            results.append(_guided_run(plan, m, b.kept[r], 0))
             continue
-        res = _result(plan, m, r, start[r], out, monitors[r], active[r], time.perf_counter() - share)
-        # the batch has no guidance; until a robot stalls guidance does nothing, so a run in which
-        # none stalls is the guided run, and one in which a robot stalls goes on the loop from its start
-        if plan.guide is not None and plan.guided is not None and first_guided(
-                plan.guide, res.log.levels[plan.guided].robot_error, res.log.measured[:, :, :2],
-                _points_at(model, res.log.measured), plan.slots,
-                res.log.phase) is not None:
-            res = simulate_streams(m, kept[r])
+        if b.overflow[r]:
+            results.append(simulate_streams(m, b.kept[r]))
+            continue
+        res = _result(plan, m, r, b.start[r], b.out, b.monitors[r], b.active[r], time.perf_counter() - share)
+        # until the guide takes a robot guidance does nothing, so a run in which it never would is
+        # the guided run; one in which it would runs again, guided from that step on
+        first = None if plan.guide is None or plan.guided is None else first_guided(
+            plan.guide, res.log.levels[plan.guided].robot_error, res.log.measured[:, :, :2],
+            _points_at(plan.model, res.log.measured), plan.slots, res.log.phase)
+        if first is not None:
+            res = _guided_run(plan, m, b.kept[r], first)
         results.append(res)
     return results
+
+
+def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator],
+                first: int) -> SimulationResult:
+    """The guided run of one seed (on its streams) whose guide first acts at control step
+    ``first``: the kernel runs the steps before it at once (they are the unguided run's), then
+    one step at a time; between two calls the mission's controller makes the step's references
+    from its measurement (:meth:`~nsbcontrol.control.controller.MissionController.guide_step`, as
+    the loop does) and the step's fold reads them: the formation's offsets, the barycenter's
+    target and the robots that escape no obstacle. The loop's run; a turning formation, a stack
+    whose shape the references would change and a run with more active records than the room
+    for them go on the loop."""
+    wall = time.perf_counter()
+    n, J, G = mission.robots.count, plan.steps, len(plan.tops)
+    ctrl = MissionController(mission, plan.model)
+    guide = ctrl.guide
+    if guide is None or plan.guide is None or plan.guided is None or len(plan.offsets) > G:
+        return simulate_streams(mission, copy.deepcopy(streams))
+    # the mission's grid and ways, made already
+    guide._space, guide._ways, guide._graph = plan.guide._space, plan.guide._ways, plan.guide._graph
+    b = _batch_arrays(plan, [mission], [copy.deepcopy(streams)])
+    scal, off_rows = plan.scal.copy(), plan.off_rows.copy()
+    offsets = np.concatenate([plan.offsets, np.zeros((J, n, 2))])      # row G + j: step j's, when guided
+    b.inputs = b.inputs._replace(scal=scal, offsets=offsets, off_rows=off_rows)
+    values = {name: {k: v.copy() for k, v in vals.items()} for name, vals in plan.values.items()}
+    dt, per_control = _timing(mission)[:2]
+    level = np.array([names.index(plan.guided) for names in plan.names])[plan.seg]
+    exempt = b.state.exempt[0]
+    p0 = np.zeros((n, 2))
+    phase_step = 0
+    for j in range(first):          # the unguided steps' events, as the loop applies them
+        if _apply_due(ctrl, j * per_control * dt):
+            phase_step = j
+    segment = _segment(plan)
+    for j0 in range(0, max(first, 1), segment):     # up to step ``first``: its measurement is in
+        _call(plan, b, False, j0, min(j0 + segment, first))
+    j = first
+    while j < J:
+        if j > first and not guide.guided and not guide.yielding and segment == J:
+            # nobody is guided: run ahead, unguided, to where the guide would act next
+            k = _run_ahead(plan, b, guide, level, j)
+            if k is None:
+                break
+            for jj in range(j, k):
+                if _apply_due(ctrl, jj * per_control * dt):
+                    phase_step = jj
+            j = k
+        t = j * per_control * dt
+        points = plan.model.control_points(b.state.measured[0])
+        due = _apply_due(ctrl, t)
+        if due:
+            phase_step = j
+        rows = np.arange(phase_step, j)
+        ctrl.guide_step(t, points, b.out.rerr[0, rows, level[rows]], b.out.measured[0, rows, :, :2], due)
+        if ctrl.references:
+            stack, g = ctrl.stack(), plan.seg[j]
+            top, args = fold_args(stack, p0, t, ctrl.damping)
+            if args is None or top != plan.tops[g] or not np.array_equal(args[0], plan.codes[g, top:]) \
+                    or not len(args[2]):
+                return simulate_streams(mission, copy.deepcopy(streams))
+            scal[j, top:] = args[1]
+            offsets[G + j] = args[2]
+            off_rows[j] = G + j
+            for task in stack:
+                for key, value in task.log_values(t).items():
+                    if task.name in values and key in values[task.name]:
+                        values[task.name][key][j] = value
+        exempt[:] = False
+        if ctrl.escape is not None and ctrl.escape.exempt:
+            exempt[sorted(ctrl.escape.exempt)] = True
+        _call(plan, b, False, j, j + 1, read=(j + 1 - first) % segment == 0 or j + 1 == J)
+        j += 1
+    if b.overflow[0]:
+        return simulate_streams(mission, copy.deepcopy(streams))
+    guided = replace(plan, values=values)
+    return _result(guided, mission, 0, b.start[0], b.out, b.monitors[0], b.active[0], wall)
+
+
+def _run_ahead(plan: _Plan, b: _Batch, guide: Guide, level: NDArray[np.intp], j: int) -> int | None:
+    """Run the one run of ``b`` from step ``j``, where nobody is guided or makes way, to its end
+    (``level``: each step's level of the formation whose errors the guide watches):
+    the guide acts next at the step :func:`first_guided` finds from ``j`` on, the run's own until
+    then. None when it never does (the run is done); else the run is back at ``j`` and run up to
+    that step, which is returned."""
+    _read(plan, b)
+    saved = [a.copy() for a in b.state]
+    J = plan.steps
+    _call(plan, b, False, j, J, read=False)
+    k = first_guided(guide, b.out.rerr[0, np.arange(J), level], b.out.measured[0, :, :, :2],
+                     _points_at(plan.model, b.out.measured[0]), plan.slots, plan.phase, since=j)
+    if k is None:
+        _read(plan, b)
+        return None
+    for now, then in zip(b.state, saved, strict=True):
+        now[...] = then
+    b.out.act_count[0] = 0
+    for errors in (b.out.err, b.out.rerr, b.out.terr, b.out.trerr):
+        errors[0, j:] = np.nan      # the kernel keeps a step's largest obstacle error: start afresh
+    if k > j:
+        _call(plan, b, False, j, k, read=False)
+    return k
+
+
+def _apply_due(ctrl: MissionController, t: float) -> bool:
+    """Apply the timed events due at ``t`` (the batch has no others); whether a phase starts."""
+    due = ctrl.due_events(t)
+    for ev in due:
+        ctrl.apply(ev)
+    return bool(due)
 
 
 def _points_at(model: RobotModel, measured: FloatArray) -> Callable[[int], FloatArray]:

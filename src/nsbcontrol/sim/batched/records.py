@@ -138,4 +138,5 @@ class State(NamedTuple):
     running: FloatArray        # (R, n, 2) the command the robots run
     pending: FloatArray        # (R, n, 2) the command after the latency
     latch: IntArray            # (R, n, 4) the escape's latches: source, index, side, corner
+    exempt: NDArray[np.bool_]  # (R, n) robots that guidance leads round the obstacles: no escape from them
     counters: NDArray[np.int64]  # (R, 4) tick, measurement tick, draws used, this call's first tick
