@@ -5,8 +5,10 @@ one compiled loop), the same on the Python control loop (``engine="loop"``, the 
 batched engine is measured against) and on the loop with the obstacle task on the numpy reference
 path (`controller: {compiled: false}`), which shows what the compiled kernels buy inside the loop;
 then `circle_100` and (``--large``)
-`grid_10000`; then the start-up of the command line: `nsb run paper` as a user types it (no report,
-no MCAP), beside the simulate() call inside it.
+`grid_10000`; then guided runs of the layout missions `cup` and `mixed` over seeds (the batched
+engine with the guide between its kernel calls, beside the same seeds with `guidance: none` and
+guided on the loop); then the start-up of the command line: `nsb run paper` as a user types it (no
+report, no MCAP), beside the simulate() call inside it.
 Usage: python bench/bench_simulation.py [--repeats 5] [--large]
 """
 
@@ -52,6 +54,23 @@ def mission_wall(name: str, repeats: int, engine: Engine = "auto") -> tuple[floa
     return statistics.median(times), mission.duration
 
 
+def guided_wall(name: str, seeds: int) -> dict[str, float]:
+    """Mean wall time per run of simulate() over seeds 0…seeds−1 of a shipped layout mission:
+    guided on the batched engine (the default), with ``guidance: none``, and guided on the loop."""
+    guided = load_example(name)
+    variants = {"guided, batch": (guided, "auto"),
+                "guidance none, batch": (guided.with_changes({"controller.guidance": "none"}), "auto"),
+                "guided, loop": (guided, "loop")}
+    out = {}
+    for label, (mission, engine) in variants.items():
+        simulate(mission.model_copy(update={"seed": seeds}), engine=engine)     # warm-up
+        t0 = time.perf_counter()
+        for s in range(seeds):
+            simulate(mission.model_copy(update={"seed": s}), engine=engine)
+        out[label] = (time.perf_counter() - t0) / seeds
+    return out
+
+
 def startup(repeats: int) -> float:
     """Median wall time of `nsb run paper --quiet --no-report --no-mcap` in a new process."""
     nsb = Path(sys.executable).parent / "nsb"
@@ -87,6 +106,11 @@ def main() -> None:
         w_loop, _ = mission_wall(name, repeats, engine="loop")
         print(f"{name}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time "
               f"(loop: {w_loop:.2f} s, {duration / w_loop:.1f}×; loop / default {w_loop / w:.1f}×)")
+    for name in ("cup", "mixed"):
+        walls = guided_wall(name, 4 * args.repeats)
+        base = walls["guidance none, batch"]
+        print(f"{name}, seeds 0-{4 * args.repeats - 1}, per run: " + "; ".join(
+            f"{label} {w:.3f} s ({w / base:.1f}x)" for label, w in walls.items()))
     cli = startup(args.repeats)
     print(f"nsb run paper (new process, no report): {cli:.2f} s, of which simulate() {fast:.2f} s: "
           f"start-up and files {cli - fast:.2f} s")
