@@ -13,9 +13,9 @@ from nsbcontrol import simulate
 from nsbcontrol.control.guidance import FreeSpace
 from nsbcontrol.control.guidance.feasibility import check
 from nsbcontrol.mission import load_example, parse_mission
-from nsbcontrol.mission.build import build_obstacles, resolve_layout
+from nsbcontrol.mission.build import build_obstacles, resolve_layout, run_streams
 from nsbcontrol.obstacles import Segment
-from nsbcontrol.sim.result import run_streams, start_poses
+from nsbcontrol.sim.result import start_poses
 
 from .test_missions import nsb_here
 

@@ -675,9 +675,9 @@ def validate(mission: Annotated[str, typer.Argument(help="Mission file to check.
     """Check a mission file; print its summary or the first problem, and whether every slot can
     be reached with the clearance d from its seed's start (exit code 1 when one cannot)."""
     from .control.guidance.feasibility import check
-    from .mission.build import resolve_layout
+    from .mission.build import resolve_layout, run_streams
     from .mission.schema import counted
-    from .sim.result import run_streams, start_poses
+    from .sim.result import start_poses
 
     m = _with_sets(_mission(mission, plugin), set_)
     drawn = resolve_layout(m, run_streams(m, None)[3])

@@ -100,3 +100,9 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
     else:
         heading = np.full(n, np.deg2rad(init.random.heading_deg))
     return np.column_stack([np.array(pts, dtype=np.float64).reshape(-1, 2), heading])
+
+
+def run_streams(mission: Mission, rng: np.random.Generator | None) -> list[np.random.Generator]:
+    """Independent streams of a run: [initial poses, measurement noise, message losses, layout]
+    (spawned in that order, so adding a stream leaves the earlier ones unchanged)."""
+    return (np.random.default_rng(mission.seed) if rng is None else rng).spawn(4)

@@ -92,6 +92,15 @@ class RobotModel(ABC):
         """The model as the compiled simulator runs it, or None (default: the Python loop runs it)."""
         return None
 
+    def take(self, commands: FloatArray) -> Command:
+        """The robots' command from a loop's ``commands`` (n, 2) in the model's own terms (what
+        :meth:`nsbcontrol.Controller.commands` returns): as the robots take them, within their limits.
+        A model whose robots take no such command raises."""
+        from ..errors import ArgumentError
+
+        raise ArgumentError(f"{type(self).__name__}.take", "a robot model that takes commands from a loop",
+                            type(self).__name__)
+
     def stop(self, n: int) -> Command:
         """The all-zero command (robots stopped)."""
         z = np.zeros(n)

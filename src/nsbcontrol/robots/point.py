@@ -55,6 +55,16 @@ class PointRobot(RobotModel):
         return Command(vel, np.hypot(vel[:, 0], vel[:, 1]), np.zeros(len(u)), None, sat,
                        np.zeros(len(u), dtype=bool))
 
+    def take(self, commands: FloatArray) -> Command:
+        """[vx, vy] (n, 2), m/s, as the robots take them: within the top speed (to rounding, so that a
+        command this model made comes back the same)."""
+        speed = np.hypot(commands[:, 0], commands[:, 1])
+        over = speed > self.max_speed * (1.0 + 1e-12)
+        if not over.any():
+            return Command(commands.copy(), speed, np.zeros(len(speed)), None, over,
+                           np.zeros(len(speed), dtype=bool))
+        return self.command(np.zeros((len(speed), 3)), commands)
+
     def kernel_model(self) -> KernelModel:
         return KernelModel(HEADING, 0.0, 0.0, self.max_speed, np.inf, 0.0, 0.0, 0.0, 0.0, POINT)
 

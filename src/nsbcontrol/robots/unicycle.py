@@ -174,6 +174,16 @@ class Unicycle(RobotModel):
         v, omega, sat_v, sat_w = self.saturate(v, omega)
         return self._wheel_command(v, omega, sat_v, sat_w)
 
+    def take(self, commands: FloatArray) -> Command:
+        """[v, ω] (n, 2), m/s and rad/s, as the robots take them: within the speed limits, then as
+        wheel speeds (quantized to the robot's units, clipped to its largest, where it takes them;
+        a command this model made comes back the same, unit for unit)."""
+        v, omega = commands[:, 0], commands[:, 1]
+        sat_v, sat_w = np.zeros(len(v), dtype=bool), np.zeros(len(v), dtype=bool)
+        if self.speed_unit is None:     # a quantized command may lie above the limit by half a unit
+            v, omega, sat_v, sat_w = self.saturate(v, omega)
+        return self._wheel_command(v, omega, sat_v, sat_w)
+
     def _wheel_command(self, v: FloatArray, omega: FloatArray, sat_v: BoolArray, sat_w: BoolArray) -> Command:
         """(v, ω) as wheel speeds, quantized to the robot's units where it takes them."""
         wheel = self.wheels(v, omega)

@@ -14,9 +14,10 @@ from typing import Literal
 import numpy as np
 
 from ..errors import ArgumentError, NotBatchable
+from ..mission.build import run_streams
 from ..mission.schema import Mission
 from .batched.planner import simulate_batch
-from .result import SimulationResult, run_streams
+from .result import SimulationResult
 from .stepped import Progress, simulate_streams
 
 Engine = Literal["auto", "loop", "batch"]

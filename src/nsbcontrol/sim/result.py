@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mission.build import initial_poses, resolve_layout
+from ..mission.build import initial_poses, resolve_layout, run_streams
 from ..mission.schema import Mission
 from ..run.log import Log
 from ..run.summary import RunSummary
@@ -56,12 +56,6 @@ class SimulationResult:
         from ..viz.inline import result_html
 
         return result_html(self)
-
-
-def run_streams(mission: Mission, rng: np.random.Generator | None) -> list[np.random.Generator]:
-    """Independent streams of a run: [initial poses, measurement noise, message losses, layout]
-    (spawned in that order, so adding a stream leaves the earlier ones unchanged)."""
-    return (np.random.default_rng(mission.seed) if rng is None else rng).spawn(4)
 
 
 def start_poses(mission: Mission, rng: np.random.Generator | None = None) -> FloatArray:

@@ -31,7 +31,7 @@ from ...control.guidance.feasibility import feasibility_record
 from ...control.guidance.geodesic import Guide, first_guided
 from ...control.loop import monitor_args
 from ...errors import ArgumentError, NotBatchable
-from ...mission.build import build_model, initial_poses, resolve_layout
+from ...mission.build import build_model, initial_poses, resolve_layout, run_streams
 from ...mission.schema import Mission
 from ...obstacles import ObstacleField
 from ...robots import RobotModel, kernel_model
@@ -40,7 +40,7 @@ from ...run.metrics import DENSE_PAIRS_MAX, SafetyMonitor
 from ...run.summary import summarize
 from ...tasks import FoldOp, Task
 from ...tasks.obstacle_avoidance import GRID_MIN_ROBOTS
-from ..result import SimulationResult, run_streams
+from ..result import SimulationResult
 from ..stepped import simulate_streams
 from . import kernels as _batch
 from .records import AVOIDANCE, BarrierRecord, CheckRecord, Inputs, Outputs, State, Timing
