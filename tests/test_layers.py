@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("viz",),
     ("control",),
     ("sim",),
-    ("studies",),
+    ("studies", "learning"),
     ("robots_file",),
     ("io",),
     ("live",),

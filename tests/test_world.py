@@ -15,6 +15,8 @@ import pytest
 
 from nsbcontrol import ArgumentError, Controller, World, load_mission, simulate
 from nsbcontrol.mission import parse_mission
+from nsbcontrol.robotio import Clock, PoseSample, RobotIO
+from nsbcontrol.robots import Command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,36 +81,69 @@ def _same(a: Any, b: Any, skip: set[str], path: str = "") -> None:
         assert a == b, path
 
 
-def test_a_controller_drives_a_plant_it_knows_nothing_of() -> None:
-    """A differential-drive plant integrated here, in closed form, from the [v, ω] the controller
-    returns (no noise, no latency): the paper's team forms the line, inverts it, and no body ever
-    touches another or the segment."""
-    mission = load_mission("paper")
-    controller = Controller(mission)
-    radius = controller.model.body_radius
-    segment = np.asarray(mission.obstacles[0].spec, dtype=np.float64)
-    rng = np.random.default_rng(4)
-    poses = np.column_stack([rng.uniform(0.2, 1.4, 5), rng.uniform(0.2, 0.7, 5), rng.uniform(-np.pi, np.pi, 5)])
-    while np.min([np.hypot(*(a - b)) for i, a in enumerate(poses[:, :2]) for b in poses[i + 1:, :2]]) < 0.2:
-        poses[:, :2] = np.column_stack([rng.uniform(0.2, 1.4, 5), rng.uniform(0.2, 0.7, 5)])
-    dt, closest, wall = 0.005, np.inf, np.inf
-    while not controller.done:
-        u = controller.commands(poses, t=controller.t)
-        for _ in range(round(controller.period / dt)):          # exact arcs of constant (v, ω)
-            v, w = u[:, 0], u[:, 1]
-            th = poses[:, 2]
+class _ArcPlant(RobotIO, Clock):
+    """Differential drives integrated here, in closed form, from the [v, ω] they were sent (no
+    noise, no latency), recording the closest approach of two bodies and of a body and a segment."""
+
+    def __init__(self, poses: np.ndarray, segment: np.ndarray) -> None:
+        self.n, self.p, self.segment = len(poses), poses.copy(), segment
+        self.v, self.w, self.now = np.zeros(self.n), np.zeros(self.n), 0.0
+        self.closest, self.wall = np.inf, np.inf
+
+    def poses(self) -> PoseSample:
+        return PoseSample(self.p.copy(), np.full(self.n, self.now), np.zeros(self.n))
+
+    def send(self, command: Command, robots: Any = None) -> None:
+        self.v, self.w = command.v.copy(), command.omega.copy()
+
+    def stop(self, robots: Any = None, suspect: frozenset[int] = frozenset()) -> list[Any]:
+        self.v[:], self.w[:] = 0.0, 0.0
+        return []
+
+    def start(self) -> None:
+        self.now = 0.0
+
+    def wait_until(self, t: float) -> bool:
+        dt = 0.005
+        while self.now < t - 1e-9:
+            v, w, th = self.v, self.w, self.p[:, 2]
             small = np.abs(w) < 1e-9
             ws = np.where(small, 1.0, w)
-            poses[:, 0] += np.where(small, v * dt * np.cos(th), v / ws * (np.sin(th + w * dt) - np.sin(th)))
-            poses[:, 1] += np.where(small, v * dt * np.sin(th), -v / ws * (np.cos(th + w * dt) - np.cos(th)))
-            poses[:, 2] = th + w * dt
-            d = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
-            closest = min(closest, float(d[np.triu_indices(5, 1)].min()))
-            wall = min(wall, float(_segment_distances(poses[:, :2], segment).min()))
-    assert closest > 2 * radius and wall > radius
-    summary = controller.summary()
+            self.p[:, 0] += np.where(small, v * dt * np.cos(th), v / ws * (np.sin(th + w * dt) - np.sin(th)))
+            self.p[:, 1] += np.where(small, v * dt * np.sin(th), -v / ws * (np.cos(th + w * dt) - np.cos(th)))
+            self.p[:, 2] = th + w * dt
+            self.now += dt
+            d = np.hypot(self.p[:, None, 0] - self.p[None, :, 0], self.p[:, None, 1] - self.p[None, :, 1])
+            self.closest = min(self.closest, float(d[np.triu_indices(self.n, 1)].min()))
+            self.wall = min(self.wall, float(_segment_distances(self.p[:, :2], self.segment).min()))
+        return True
+
+
+def test_a_world_of_robots_behind_the_robotio_boundary_is_driven_as_the_simulator_is() -> None:
+    """Another plant (exact arcs, here) behind RobotIO and Clock, stepped as a World: the
+    paper's team forms the line and inverts it, and no body ever touches another or the segment
+    (the plant's own record), as the summary of the measured poses says too."""
+    mission = load_mission("paper")
+    rng = np.random.default_rng(4)
+    while True:
+        poses = np.column_stack([rng.uniform(0.2, 1.4, 5), rng.uniform(0.2, 0.7, 5), rng.uniform(-np.pi, np.pi, 5)])
+        if min(np.hypot(*(a - b)) for i, a in enumerate(poses[:, :2]) for b in poses[i + 1:, :2]) >= 0.2:
+            break
+    plant = _ArcPlant(poses, np.asarray(mission.obstacles[0].spec, dtype=np.float64))
+    world = World.of(mission, plant, plant)
+    controller = _drive(world)
+    radius = controller.model.body_radius
+    assert plant.closest > 2 * radius and plant.wall > radius
+    summary = world.summary(controller)
     assert summary.judge(mission)[0], summary.judge(mission)
     assert [p.reached_at is not None for p in summary.phases] == [True, True]
+    assert summary.contacts.count == 0 and world.truth() is None
+    # the controller alone, without the world: the same commands from the same poses
+    alone = Controller(mission)
+    log = controller.log
+    for j in range(5):
+        np.testing.assert_array_equal(np.column_stack([log.v[j], log.omega[j]]),
+                                      alone.commands(log.measured[j], t=alone.t))
 
 
 def _segment_distances(xy: np.ndarray, seg: np.ndarray) -> np.ndarray:

@@ -8,8 +8,6 @@ Robotarium (``get_poses`` / ``set_velocities`` / ``step``) or IR-SIM (``env.step
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -19,8 +17,8 @@ from ..control.own_loop import Controller
 from ..errors import ArgumentError
 from ..mission.build import build_model, initial_poses, resolve_layout, run_streams
 from ..mission.schema import Mission
-from ..robotio import PoseSample
-from ..robots import Command
+from ..robotio import Clock, PoseSample, RobotIO
+from ..robots import Command, RobotModel
 from ..run.metrics import SafetyMonitor
 from ..run.summary import RunSummary
 from .kinematic import SimulatedRobots
@@ -56,28 +54,58 @@ class World:
             mission = mission.model_copy(update={"seed": int(seed)})
         if rng is not None and not isinstance(rng, np.random.Generator):
             raise ArgumentError("rng", "a numpy.random.Generator or None", type(rng).__name__)
-        init_rng, noise_rng, self._network_rng, layout_rng = run_streams(mission, rng)
+        init_rng, noise_rng, network_rng, layout_rng = run_streams(mission, rng)
+        drawn = resolve_layout(mission, layout_rng)
+        model = build_model(drawn.robots)
+        start = initial_poses(drawn, init_rng)
+        robots = SimulatedRobots(drawn, model, start.copy(), noise_rng)
+        self._attach(drawn, model, robots, robots, network_rng)
+
+    @classmethod
+    def of(cls, mission: Mission, robots: RobotIO, clock: Clock, model: RobotModel | None = None) -> World:
+        """A world of the robots behind ``robots`` — another simulator, emulated or real robots
+        (:class:`~nsbcontrol.robotio.RobotIO`) — on ``clock`` (their time: a
+        :class:`~nsbcontrol.robotio.WallClock` for real robots), stepped as this simulator is."""
+        if not isinstance(mission, Mission):
+            raise ArgumentError("mission", "a Mission", type(mission).__name__)
+        if not isinstance(robots, RobotIO) or not isinstance(clock, Clock):
+            raise ArgumentError("robots, clock", "a RobotIO and a Clock (nsbcontrol.robotio)",
+                                f"{type(robots).__name__}, {type(clock).__name__}")
+        if getattr(robots, "n", mission.robots.count) != mission.robots.count:
+            raise ArgumentError("robots", f"{mission.robots.count} robots, as the mission has", f"{robots.n}")
+        world = cls.__new__(cls)
+        world._attach(mission, model if model is not None else build_model(mission.robots), robots, clock,
+                      run_streams(mission, None)[2])
+        return world
+
+    def _attach(self, mission: Mission, model: RobotModel, robots: RobotIO, clock: Clock,
+                network_rng: np.random.Generator) -> None:
         #: The mission as this world runs it (a layout drawn from the seed, its obstacles listed).
-        self.mission = resolve_layout(mission, layout_rng)
-        self.model = build_model(self.mission.robots)
-        self.n = self.mission.robots.count
-        #: The initial poses (n, 3).
-        self.start = initial_poses(self.mission, init_rng)
-        self._robots = SimulatedRobots(self.mission, self.model, self.start.copy(), noise_rng)
-        self._robots.start()
-        per_control = self._robots.per_control
+        self.mission = mission
+        self.model = model
+        self.n = mission.robots.count
+        self._robots, self._clock, self._network_rng = robots, clock, network_rng
+        tm = mission.timing
+        per_control = round(tm.control_period / tm.physics_step)
+        self._total = round(mission.duration / tm.physics_step)
         #: How many control periods the mission lasts.
-        self.steps = -(-self._robots.total // per_control)
+        self.steps = -(-self._total // per_control)
+        self._per_control, self._dt = per_control, tm.physics_step
         self._j = 0
-        self._monitor = SafetyMonitor(*monitor_args(MissionController(self.mission, self.model), self.model))
+        self._monitor = SafetyMonitor(*monitor_args(MissionController(mission, model), model))
         self._controllers: list[Controller] = []
-        self._wall = time.perf_counter()
+        self._stopped = False
+        clock.start()
+        truth = robots.truth()
+        #: The initial poses (n, 3): the true ones where the world knows them, else the first measurement.
+        self.start = np.array(truth if truth is not None else robots.poses().poses, dtype=np.float64)
 
     # -- what a loop reads --------------------------------------------------------------------------
     @property
     def t(self) -> float:
-        """Simulated time now, s."""
-        return float(self._robots.now)
+        """The world's time now, s from the start (a whole number of control periods, the last
+        one ending at the mission's end)."""
+        return float(min(self._j * self._per_control * self._dt, self.mission.duration))
 
     @property
     def period(self) -> float:
@@ -86,8 +114,13 @@ class World:
 
     @property
     def done(self) -> bool:
-        """Whether the mission's time is over."""
-        return self._j >= self.steps
+        """Whether the mission's time is over (or the clock was asked to stop)."""
+        return self._j >= self.steps or self._stopped
+
+    @property
+    def contacts(self) -> int:
+        """How many contacts (bodies overlapping: robot-robot or robot-obstacle episodes) so far."""
+        return int(self._monitor.robot_contacts.count + self._monitor.obstacle_contacts.count)
 
     def poses(self) -> FloatArray:
         """The newest measured poses (n, 3) [x, y, θ], with the mission's noise (a copy)."""
@@ -97,9 +130,10 @@ class World:
         """The newest measurement with its stamps and ages (n,), s."""
         return self._robots.poses()
 
-    def truth(self) -> FloatArray:
-        """The true poses (n, 3) now (a copy)."""
-        return np.array(self._robots.truth(), dtype=np.float64)
+    def truth(self) -> FloatArray | None:
+        """The true poses (n, 3) now (a copy), where the world knows them (a simulator)."""
+        truth = self._robots.truth()
+        return None if truth is None else np.array(truth, dtype=np.float64)
 
     # -- what a loop does ---------------------------------------------------------------------------
     def controller(self) -> Controller:
@@ -135,11 +169,12 @@ class World:
             cmd = self.model.take(u) if shape == (self.n, 2) else self.model.stop(self.n)
         if shape != (self.n, 2):
             raise ArgumentError("commands", f"an array ({self.n}, 2) of commands", f"shape {shape}")
+        if self._robots.truth() is None:    # no ground truth (real robots): the measured poses at t
+            self._monitor.observe(self.t - self.period, self.period, self._robots.poses().poses[None, :, :2])
         self._robots.send(cmd)
         self._j += 1
-        end = self._robots.total * self._robots.dt if self.done else self._j * self._robots.per_control * \
-            self._robots.dt
-        self._robots.wait_until(end)
+        if not self._clock.wait_until(self.t):
+            self._stopped = True
         traj = self._robots.trajectory()
         if traj is not None:
             self._monitor.observe(traj.t0, traj.dt, traj.xy)
