@@ -114,6 +114,44 @@ def test_discs_keep_their_gap_and_count_in_their_region_and_follow_the_seed() ->
     assert np.array_equal(layouts[0], layouts[1]) and not np.array_equal(layouts[0], layouts[2])
 
 
+def test_polygons_are_convex_keep_their_gap_and_sides_in_their_region_and_follow_the_seed() -> None:
+    from nsbcontrol.obstacles import ObstacleField
+
+    region = [[-0.2, 0.8], [1.8, 1.4]]
+    m = parse_mission(_paper(obstacles=[], layout=[{"polygons": {"region": region, "count": 5, "size": [0.05, 0.09],
+                                                                 "sides": [3, 6], "gap": 0.2}}]))
+    layouts, sides = [], set()
+    for seed in (0, 0, 1, 2, 3):
+        ms = m.model_copy(update={"seed": seed})
+        drawn = build_obstacles(resolve_layout(ms, run_streams(ms, None)[3]))
+        assert len(drawn) == 5
+        for ob in drawn:
+            v = np.asarray(ob.vertices)
+            sides.add(len(v))
+            assert 3 <= len(v) <= 6
+            assert (v >= np.array(region[0]) - 1e-12).all() and (v <= np.array(region[1]) + 1e-12).all()
+            e = np.roll(v, -1, axis=0) - v                     # convex: every turn the same way
+            turns = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+            assert (turns > 0).all() or (turns < 0).all()
+            # every vertex on one circle (the circumcentre of the first three) of the drawn size
+            (ax, ay), (bx, by), (cx, cy) = v[:3]
+            k = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+            centre = np.array([((ax**2 + ay**2) * (by - cy) + (bx**2 + by**2) * (cy - ay) + (cx**2 + cy**2) * (ay - by)) / k,
+                               ((ax**2 + ay**2) * (cx - bx) + (bx**2 + by**2) * (ax - cx) + (cx**2 + cy**2) * (bx - ax)) / k])
+            radii = np.hypot(*(v - centre).T)
+            assert np.allclose(radii, radii[0], rtol=1e-9) and 0.05 - 1e-9 <= radii[0] <= 0.09 + 1e-9
+        # no two polygons' boundaries closer than the gap (their circles are at least that apart)
+        field = ObstacleField(drawn)
+        for k, ob in enumerate(drawn):
+            others = [j for j in range(5) if j != k]
+            edge = np.asarray(ob.vertices)
+            pts = np.concatenate([edge + t * (np.roll(edge, -1, axis=0) - edge) for t in np.linspace(0, 1, 20)])
+            assert field.distances(pts)[:, others].min() >= 0.2 - 1e-9
+        layouts.append(np.asarray(drawn[0].vertices))
+    assert np.array_equal(layouts[0], layouts[1]) and not np.array_equal(layouts[0], layouts[2])
+    assert len(sides) >= 3                                    # the sides are drawn per polygon
+
+
 def test_a_wall_gap_spans_its_region_with_a_gap_of_the_drawn_width() -> None:
     m = parse_mission(_walled([0.35, 0.45]))       # a range: drawn per run
     for seed in range(5):
@@ -261,7 +299,7 @@ def test_guidance_takes_the_team_through_a_wall_gap_the_safe_law_alone_cannot_pa
     assert not alone.summary.judge(alone.mission)[0]      # today's law parks under the wall
 
 
-@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs", "mixed"])
+@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs", "polygons", "mixed"])
 def test_the_layout_missions_are_feasible_at_their_seed_and_succeed(name: str) -> None:
     m = load_example(name)
     drawn = resolve_layout(m, run_streams(m, None)[3])

@@ -6,9 +6,9 @@ many. The drawn obstacles join the mission's own (``resolve_layout``): the run's
 ``mission.yaml`` lists them as plain obstacles, so running that file repeats the run exactly.
 A numeric parameter written as ``[low, high]`` is drawn uniformly per run.
 
-Families: ``discs`` (discs scattered in a region, no two closer than a gap), ``wall_gap`` (a wall
-across a region with one gap), ``pocket`` (a cup, an L or a wedge opening towards a direction),
-``corridor`` (two parallel walls).
+Families: ``discs`` (discs scattered in a region, no two closer than a gap), ``polygons`` (convex
+polygons scattered so), ``wall_gap`` (a wall across a region with one gap), ``pocket`` (a cup, an
+L or a wedge opening towards a direction), ``corridor`` (two parallel walls).
 """
 
 from __future__ import annotations
@@ -99,28 +99,78 @@ class Discs(Family):
 
     @staticmethod
     def generate(spec: DiscsSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
-        (x0, y0), (x1, y1) = spec.region
-        # random sequential placement jams at high densities: start again (from the same stream,
-        # so a seed still gives one layout) rather than give up
-        best: list[tuple[float, float, float]] = []
-        for _ in range(RESTARTS):
-            placed: list[tuple[float, float, float]] = []
-            for _ in range(50 * spec.count + 50):
-                if len(placed) == spec.count:
-                    break
-                r = draw(spec.radius, rng)
-                lo = (min(x0 + r, (x0 + x1) / 2), min(y0 + r, (y0 + y1) / 2))
-                hi = (max(x1 - r, (x0 + x1) / 2), max(y1 - r, (y0 + y1) / 2))
-                c = rng.uniform(lo, hi)
-                if all(np.hypot(c[0] - q[0], c[1] - q[1]) - r - q[2] >= spec.gap for q in placed):
-                    placed.append((float(c[0]), float(c[1]), r))
-            if len(placed) > len(best):
-                best = placed
-            if len(best) == spec.count:
-                return [{"circle": {"center": [x, y], "radius": r}} for x, y, r in best]
-        raise MissionError(f"could place only {len(best)} of {spec.count} discs {spec.gap:g} m apart "
-                           f"in the region in {RESTARTS} tries; enlarge it, or lower count or gap",
-                           field="layout.discs")
+        return [{"circle": {"center": [x, y], "radius": r}}
+                for x, y, r in _scatter(spec.region, spec.count, spec.radius, spec.gap, rng, "discs")]
+
+
+def _scatter(region: tuple[XY, XY], count: int, radius: Ranged, gap: float, rng: np.random.Generator,
+             what: str) -> list[tuple[float, float, float]]:
+    """``count`` discs (x, y, r) uniformly in ``region``, each pair ``gap`` apart at least
+    (rejection sampling; r drawn from ``radius`` per disc); ``what`` names them in the refusal."""
+    (x0, y0), (x1, y1) = region
+    # random sequential placement jams at high densities: start again (from the same stream,
+    # so a seed still gives one layout) rather than give up
+    best: list[tuple[float, float, float]] = []
+    for _ in range(RESTARTS):
+        placed: list[tuple[float, float, float]] = []
+        for _ in range(50 * count + 50):
+            if len(placed) == count:
+                break
+            r = draw(radius, rng)
+            lo = (min(x0 + r, (x0 + x1) / 2), min(y0 + r, (y0 + y1) / 2))
+            hi = (max(x1 - r, (x0 + x1) / 2), max(y1 - r, (y0 + y1) / 2))
+            c = rng.uniform(lo, hi)
+            if all(np.hypot(c[0] - q[0], c[1] - q[1]) - r - q[2] >= gap for q in placed):
+                placed.append((float(c[0]), float(c[1]), r))
+        if len(placed) > len(best):
+            best = placed
+        if len(best) == count:
+            return best
+    raise MissionError(f"could place only {len(best)} of {count} {what} {gap:g} m apart "
+                       f"in the region in {RESTARTS} tries; enlarge it, or lower count or gap",
+                       field=f"layout.{what}")
+
+
+# -- polygons -----------------------------------------------------------------------------------
+class PolygonsSpec(Region):
+    ranged: ClassVar[tuple[str, ...]] = ("size", "sides")
+
+    count: Annotated[int, Field(strict=True, ge=1, le=10_000)] = Field(description="How many polygons.")
+    size: Ranged = Field(0.08, description="Each polygon's circumradius (or [low, high] per polygon), m.")
+    sides: Ranged = Field([3.0, 6.0], description="Each polygon's number of sides (or [low, high], whole "
+                          "numbers, per polygon), 3 to 12.")
+    gap: NonNegative = Field(0.32, description="The narrowest free gap between two polygons' "
+                             "circumscribed circles (their boundaries are at least this far apart), m.")
+
+    @model_validator(mode="after")
+    def _sides(self) -> PolygonsSpec:
+        for k in (self.sides if isinstance(self.sides, list) else [self.sides]):
+            if k != int(k) or not 3 <= k <= 12:
+                raise FieldIssue(("sides",), f"whole numbers from 3 to 12, got {self.sides}")
+        if min(self.size if isinstance(self.size, list) else [self.size]) <= 0:
+            raise FieldIssue(("size",), f"a circumradius > 0 m, got {self.size}")
+        return self
+
+
+@register_layout
+class Polygons(Family):
+    """``count`` convex polygons scattered in ``region`` as discs (their circumscribed circles,
+    ``gap`` apart at least); each has ``sides`` vertices on its circle, turned at random, each
+    vertex up to a third of its share of the circle off the regular place (so no two meet)."""
+
+    kind = "polygons"
+    Spec = PolygonsSpec
+
+    @staticmethod
+    def generate(spec: PolygonsSpec, rng: np.random.Generator) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        for x, y, r in _scatter(spec.region, spec.count, spec.size, spec.gap, rng, "polygons"):
+            lo, hi = (spec.sides if isinstance(spec.sides, list) else [spec.sides, spec.sides])
+            k = int(rng.integers(int(lo), int(hi) + 1))
+            share = 2 * np.pi / k
+            angles = rng.uniform() * share + share * (np.arange(k) + rng.uniform(-1 / 3, 1 / 3, k))
+            out.append({"polygon": [[float(x + r * np.cos(a)), float(y + r * np.sin(a))] for a in angles]})
+        return out
 
 
 # -- a wall with a gap --------------------------------------------------------------------------
@@ -222,7 +272,8 @@ class Corridor(Family):
 
 
 class LayoutSpec(OneOf):
-    """One layout family: exactly one key, a registered family (discs, wall_gap, pocket, corridor)."""
+    """One layout family: exactly one key, a registered family (discs, polygons, wall_gap, pocket,
+    corridor)."""
 
     registry = LAYOUTS
 

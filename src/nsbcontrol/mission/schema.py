@@ -401,7 +401,7 @@ class Mission(Strict):
     robots: Robots = Field(description="The team.")
     sensing: Sensing = Field(default_factory=Sensing, description="Pose measurements.")  # type: ignore[arg-type]
     obstacles: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
-    layout: list[LayoutSpec] = Field(default_factory=list, description="Obstacles drawn from each run's seed, by family (discs, wall_gap, pocket, corridor); a run's resolved mission lists them among the obstacles.")
+    layout: list[LayoutSpec] = Field(default_factory=list, description="Obstacles drawn from each run's seed, by family (discs, polygons, wall_gap, pocket, corridor); a run's resolved mission lists them among the obstacles.")
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] = Field(description="The task stack, highest priority first.")
     controller: ControllerSpec = Field(default_factory=ControllerSpec,  # type: ignore[arg-type]
                                        description="Controller scheme (NSB or a baseline), composition and numerics.")
