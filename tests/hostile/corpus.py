@@ -609,7 +609,7 @@ def _resume_other(folder: Path, change: tuple[str, ...]) -> Verdict:
 def _api() -> dict[str, tuple[Callable[[], object], str]]:
     import numpy as np
 
-    from nsbcontrol import compose, formations, load_mission, nsb_velocity, simulate, study
+    from nsbcontrol import Controller, World, compose, formations, load_mission, nsb_velocity, simulate, study
     from nsbcontrol.mission import load_example, loads_mission, parse_mission
     from nsbcontrol.obstacles import Circle, Point, Polygon, Polyline, Segment
     from nsbcontrol.run.folder import RunData
@@ -686,6 +686,21 @@ def _api() -> dict[str, tuple[Callable[[], object], str]]:
         "nsb_velocity(t=nan)": (lambda: nsb_velocity(stack, p, t=float("nan")), "t: expected a finite time"),
         "compose(stack=None)": (lambda: compose(None, p), "stack"),  # type: ignore[arg-type]
         "compose(stack of strings)": (lambda: compose(["barycenter"], p), r"stack\[0\]"),  # type: ignore[list-item]
+        "World('papr')": (lambda: World("papr"), "did you mean 'paper'"),
+        "World(3)": (lambda: World(3), "mission: expected a Mission"),  # type: ignore[arg-type]
+        "World(seed=1.5)": (lambda: World(m, seed=1.5), "seed: expected a whole number"),  # type: ignore[arg-type]
+        "World(rng=5)": (lambda: World(m, rng=5), "rng: expected a numpy.random.Generator"),  # type: ignore[arg-type]
+        "World.step(strings)": (lambda: World(m).step([["a", "b"]] * 5), "commands"),
+        "World.step(None)": (lambda: World(m).step(None), "commands"),  # type: ignore[arg-type]
+        "World.of(not a RobotIO)": (lambda: World.of(m, object(), object()), "RobotIO and a Clock"),  # type: ignore[arg-type]
+        "World.summary() undriven": (lambda: World(m).summary(), "a Controller"),
+        "Controller(None)": (lambda: Controller(None), "mission: expected a Mission"),  # type: ignore[arg-type]
+        "Controller.commands(strings)": (lambda: Controller(m).commands([["a"] * 3] * 5), "poses"),
+        "Controller.commands(age -1)": (lambda: Controller(m).commands(np.zeros((5, 3)), age=-np.ones(5)),
+                                        "age: expected 5 ages"),
+        "Controller.commands(t='now')": (lambda: Controller(m).commands(np.zeros((5, 3)), t="now"),  # type: ignore[arg-type]
+                                         "t: expected the next control time"),
+        "Controller.log before a call": (lambda: Controller(m).log, "a call of commands"),
         "RunData.load(missing)": (lambda: RunData.load("/nonexistent/run"), "not a run folder"),
         "RunData.load(a file)": (lambda: RunData.load("/etc/hostname"), "not a run folder"),
     }

@@ -32,7 +32,8 @@ FloatArray = NDArray[np.float64]
 class Controller:
     """The controller of ``mission`` for a loop of your own, one call per control period.
 
-    ``commands(poses)`` takes the measured poses (n, 3) [x, y, θ] (m, m, rad, REP 103) of the
+    ``mission`` is a Mission, a mission file or a shipped mission's name. ``commands(poses)``
+    takes the measured poses (n, 3) [x, y, θ] (m, m, rad, REP 103) of the
     mission's robots and returns each robot's command (n, 2): [v, ω] (m/s, rad/s) for a
     differential drive, the velocity [vx, vy] (m/s) for a point robot. Call it every
     :attr:`period` seconds, with the time ``t`` of the call if your loop keeps one (it must be the
@@ -44,8 +45,12 @@ class Controller:
     >>> u = controller.commands(poses)          # doctest: +SKIP
     """
 
-    def __init__(self, mission: Mission, rng: np.random.Generator | None = None,
+    def __init__(self, mission: Mission | str, rng: np.random.Generator | None = None,
                  model: RobotModel | None = None) -> None:
+        if isinstance(mission, str):
+            from ..mission import load_mission
+
+            mission = load_mission(mission)
         if not isinstance(mission, Mission):
             raise ArgumentError("mission", "a Mission (load_mission reads a file or a shipped "
                                 "mission's name)", type(mission).__name__)
