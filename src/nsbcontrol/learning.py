@@ -81,6 +81,8 @@ class MissionEnv(gymnasium.Env[FloatArray, FloatArray]):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[FloatArray, dict[str, Any]]:
+        """A new episode: the world of ``seed`` (one drawn from the environment's generator without
+        it); returns the first measured poses (n, 3) and ``info``. ``options`` are not used."""
         super().reset(seed=seed)
         world_seed = seed if seed is not None else int(self.np_random.integers(2**31))
         self._world = World(self.mission, seed=world_seed)
@@ -89,6 +91,9 @@ class MissionEnv(gymnasium.Env[FloatArray, FloatArray]):
         return self._world.poses(), self._info()
 
     def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
+        """One control period of ``action`` (n, 2), clipped to the robots' limits: the measured poses
+        after it, the reward, whether a contact ended the episode, whether the mission's time did,
+        and ``info``."""
         world = self.world
         if world.done:
             raise ArgumentError("MissionEnv.step", "a reset() after the episode's end", "a step past it")
