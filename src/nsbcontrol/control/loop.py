@@ -192,6 +192,13 @@ def summarize_loop(control: ControlLoop, monitor: SafetyMonitor, start: FloatArr
                      feasibility=feasibility_record(control.mission, start), **live)
 
 
+def observe_measured(monitor: SafetyMonitor, log: Log, steps: int, period: float) -> None:
+    """Give ``monitor`` the measured poses of a log's first ``steps`` steps, each for the control
+    ``period`` before it, as :func:`run_loop` does for a world without ground truth."""
+    for j in range(steps):
+        monitor.observe(float(log.t[j]) - period, period, log.measured[j][None, :, :2])
+
+
 def summarize_cut_log(mission: Mission, log: Log, model: RobotModel) -> RunSummary:
     """The summary of a live run that was killed before it wrote one (SIGKILL, a power cut), from
     the log it flushed as it went: the safety monitor replayed on the measured poses, as it saw
@@ -202,8 +209,7 @@ def summarize_cut_log(mission: Mission, log: Log, model: RobotModel) -> RunSumma
     cut = mission.model_copy(update={"duration": round(max(done, 1) * T, 9)})
     ctrl = MissionController(cut, model)
     monitor = SafetyMonitor(*monitor_args(ctrl, model))
-    for j in range(done):
-        monitor.observe(float(log.t[j]) - T, T, log.measured[j][None, :, :2])
+    observe_measured(monitor, log, done, T)
     phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
     for j in (np.flatnonzero(np.diff(log.phase) > 0) + 1).tolist():
         t = float(log.t[j])

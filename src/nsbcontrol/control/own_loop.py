@@ -19,7 +19,7 @@ from ..errors import ArgumentError
 from ..mission.build import build_model, run_streams
 from ..mission.schema import Mission
 from ..robots import Command, RobotModel
-from .loop import ControlLoop, summarize_loop
+from .loop import ControlLoop, observe_measured, summarize_loop
 
 if TYPE_CHECKING:
     from ..run.log import Log
@@ -67,6 +67,7 @@ class Controller:
         self._loop: ControlLoop | None = None
         self._truth = False
         self._start: FloatArray | None = None
+        self._done = 0
         self._wall = time.perf_counter()
         #: The last call's command as the robots' model gives it (wheel speeds, units, saturation).
         self.command: Command | None = None
@@ -82,7 +83,7 @@ class Controller:
     @property
     def step_index(self) -> int:
         """How many control periods have been commanded."""
-        return 0 if self._loop is None else self._done
+        return self._done
 
     @property
     def t(self) -> float:
@@ -128,7 +129,6 @@ class Controller:
             self._loop = ControlLoop(self.mission, self.model, self.steps, p, truth=self._truth,
                                      rng=self._rng)
             self._start = (truth if truth is not None else p).copy()
-            self._done = 0
         cmd = self._loop.step(j, self._time(j), p, truth if self._truth else None, ages)
         self._done = j + 1
         self.command = cmd
@@ -162,7 +162,5 @@ class Controller:
             raise ArgumentError("Controller.summary", "a call of commands() first", "no call yet")
         if monitor is None:
             monitor = self._loop.safety_monitor()
-            for j in range(self._done):
-                monitor.observe(float(self._loop.log.t[j]) - self.period, self.period,
-                                self._loop.log.measured[j][None, :, :2])
+            observe_measured(monitor, self._loop.log, self._done, self.period)
         return summarize_loop(self._loop, monitor, self._start, time.perf_counter() - self._wall)
