@@ -557,3 +557,17 @@ def test_a_robot_makes_way_only_to_a_place_it_reaches_without_crossing_a_wall() 
     assert aside is not None and aside[0] < 0.32 - 2 * 0.16 + 1e-9
     assert not guide._crosses(guide.space(around), p, np.asarray(aside))
     assert guide._crosses(guide.space(around), p, np.array([0.7, 0.45]))
+
+
+def test_a_points_cell_is_numpys_rounding_and_clipping_of_its_grid_coordinates() -> None:
+    """FreeSpace.cell on two Python floats against ``np.clip(np.rint((p − lo) / h), 0, top)``:
+    random points inside and far outside the grid, points half a cell apart (ties round to even)
+    and infinities."""
+    space = FreeSpace(np.array([-1.0, -0.5]), 0.02, np.zeros((160, 170)))
+    rng = np.random.default_rng(11)
+    points = np.vstack([rng.uniform(-6.0, 6.0, (5000, 2)), -1.0 + 0.02 * (np.arange(40)[:, None] + 0.5) * [1, 1],
+                        [[np.inf, -np.inf], [-np.inf, np.inf], [1e300, -1e300]]])
+    for p in points:
+        q = (p - space.lo) / space.h
+        want = (int(np.clip(np.rint(q[1]), 0, 159)), int(np.clip(np.rint(q[0]), 0, 169)))
+        assert space.cell(p) == want, p
