@@ -35,6 +35,18 @@ def monitor_args(ctrl: MissionController, model: RobotModel) -> tuple[Any, ...]:
             ctrl.mission.metrics.intrusion_tolerance, bool(clear and clear.robots))
 
 
+def control_steps(mission: Mission) -> int:
+    """How many control periods ``mission`` lasts (the last one may end early, at its end)."""
+    tm = mission.timing
+    return -(-round(mission.duration / tm.physics_step) // round(tm.control_period / tm.physics_step))
+
+
+def control_time(mission: Mission, j: int) -> float:
+    """Time of control step ``j`` of ``mission``, s: a whole number of physics steps, in every world."""
+    tm = mission.timing
+    return j * round(tm.control_period / tm.physics_step) * tm.physics_step
+
+
 class ControlLoop:
     """One mission's controller side: call :meth:`step` once per control period.
 
@@ -47,9 +59,6 @@ class ControlLoop:
         self.model = model
         self.ctrl = MissionController(mission, model, rng)
         self.n = mission.robots.count
-        tm = mission.timing
-        self._dt = tm.physics_step
-        self._per_control = round(tm.control_period / tm.physics_step)
         self.steps = steps
         self.log = Log.empty(steps, self.n, with_units=model.has_units, truth=truth,
                              levels=Log.levels_for(self.ctrl.stack(), steps, self.n),
@@ -64,7 +73,7 @@ class ControlLoop:
 
     def time(self, j: int) -> float:
         """Time of control step ``j``, s: a whole number of physics steps, in every world."""
-        return j * self._per_control * self._dt
+        return control_time(self.mission, j)
 
     def schedule(self, event: EventSpec) -> None:
         """Add an event found while running (a robot lost by the live runner)."""

@@ -19,7 +19,7 @@ from ..errors import ArgumentError
 from ..mission.build import build_model, run_streams
 from ..mission.schema import Mission
 from ..robots import Command, RobotModel
-from .loop import ControlLoop, observe_measured, summarize_loop
+from .loop import ControlLoop, control_steps, control_time, observe_measured, summarize_loop
 
 if TYPE_CHECKING:
     from ..run.log import Log
@@ -59,10 +59,8 @@ class Controller:
         self.mission = mission
         self.model = model if model is not None else build_model(mission.robots)
         self.n = mission.robots.count
-        tm = mission.timing
-        per_control = round(tm.control_period / tm.physics_step)
         #: How many control periods the mission lasts.
-        self.steps = -(-round(mission.duration / tm.physics_step) // per_control)
+        self.steps = control_steps(mission)
         self._rng = rng if rng is not None else run_streams(mission, None)[2]
         self._loop: ControlLoop | None = None
         self._truth = False
@@ -96,8 +94,7 @@ class Controller:
         return self.step_index >= self.steps
 
     def _time(self, j: int) -> float:
-        tm = self.mission.timing
-        return j * round(tm.control_period / tm.physics_step) * tm.physics_step
+        return control_time(self.mission, j)
 
     def commands(self, poses: ArrayLike, t: float | None = None, age: ArrayLike | None = None,
                  true_poses: ArrayLike | None = None) -> FloatArray:

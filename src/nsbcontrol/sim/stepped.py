@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..control.loop import ControlLoop, run_loop, summarize_loop
+from ..control.loop import ControlLoop, control_steps, run_loop, summarize_loop
 from ..mission.build import build_model, initial_poses, resolve_layout
 from ..mission.schema import Mission
 from ..robots import RobotModel
@@ -27,7 +27,7 @@ def simulate_streams(mission: Mission, streams: list[np.random.Generator],
     model: RobotModel = build_model(mission.robots)
     start = initial_poses(mission, init_rng)
     world = SimulatedRobots(mission, model, start.copy(), noise_rng)
-    steps = -(-world.total // world.per_control)
+    steps = control_steps(mission)
     loop = ControlLoop(mission, model, steps, world.measured, rng=network_rng)
     monitor = loop.safety_monitor()
 

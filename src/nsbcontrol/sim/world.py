@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..control.controller import MissionController
-from ..control.loop import monitor_args
+from ..control.loop import control_steps, control_time, monitor_args
 from ..control.own_loop import Controller
 from ..errors import ArgumentError
 from ..mission.build import build_model, initial_poses, resolve_layout, run_streams
@@ -85,12 +85,8 @@ class World:
         self.model = model
         self.n = mission.robots.count
         self._robots, self._clock, self._network_rng = robots, clock, network_rng
-        tm = mission.timing
-        per_control = round(tm.control_period / tm.physics_step)
-        self._total = round(mission.duration / tm.physics_step)
         #: How many control periods the mission lasts.
-        self.steps = -(-self._total // per_control)
-        self._per_control, self._dt = per_control, tm.physics_step
+        self.steps = control_steps(mission)
         self._j = 0
         self._monitor = SafetyMonitor(*monitor_args(MissionController(mission, model), model))
         self._controllers: list[Controller] = []
@@ -105,7 +101,7 @@ class World:
     def t(self) -> float:
         """The world's time now, s from the start (a whole number of control periods, the last
         one ending at the mission's end)."""
-        return float(min(self._j * self._per_control * self._dt, self.mission.duration))
+        return float(min(control_time(self.mission, self._j), self.mission.duration))
 
     @property
     def period(self) -> float:
