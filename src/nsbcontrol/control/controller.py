@@ -191,6 +191,15 @@ class MissionController:
             self.slots = new
             self._stack = None
 
+    def slots_fixed(self) -> bool:
+        """Whether :meth:`slot_points` stays the same while the stack does (the barycenter's
+        target is fixed)."""
+        bary = self._offering(lambda spec: spec.places_barycenter)
+        if bary is None:
+            return True
+        task = next(k for k in self.stack() if k.name == bary.name)
+        return bool(getattr(task, "target_is_constant", False))
+
     def slot_points(self, t: float) -> FloatArray:
         """Each robot's slot (n, 2) at time ``t``: the barycenter target plus its formation offset
         (nan for a failed robot, or without a formation or a barycenter target)."""

@@ -99,6 +99,11 @@ class Barycenter(Task):
         self._target = Target(target, target_rate, "Barycenter.target", shape=(2,))
         self._fixed_op: FoldOp | None = None
 
+    @property
+    def target_is_constant(self) -> bool:
+        """Whether the target σ_b,d is the same at every time."""
+        return self._target is not None and self._target.is_constant
+
     def sigma(self, p: FloatArray) -> FloatArray:
         return mean_rows(p)
 

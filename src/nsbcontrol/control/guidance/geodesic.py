@@ -121,15 +121,16 @@ def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
     a step (``points(j)``, (n, 2)), each step's slots (steps, n, 2) and phases; None when it never
     would (from ``since`` on the run is then the run without guidance). While nobody is guided
     (nor makes way) the guide's decisions depend on these alone."""
-    hits = stall_steps(errors, positions, phase, guide.rule)
+    lo = max(0, since - guide.rule.window)     # a step's stall looks at the window before it
+    hits = stall_steps(errors[lo:], positions[lo:], phase[lo:], guide.rule)
     firsts = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]]) if len(phase) else np.zeros(0, np.intp)
-    for j in sorted(set((np.flatnonzero(hits[since:].any(axis=1)) + since).tolist())
+    for j in sorted(set((np.flatnonzero(hits[since - lo:].any(axis=1)) + since).tolist())
                     | set(firsts[firsts >= since].tolist())):
         at = points(j)
         if j in firsts:
             if guide.starts_any(at, slots[j]):
                 return j
-        elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j]).tolist()):
+        elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j - lo]).tolist()):
             return j
     return None
 

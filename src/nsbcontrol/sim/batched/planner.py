@@ -54,6 +54,8 @@ ACTIVE_ROOM, ACTIVE_SLACK = 4, 1024
 MEMORY = 256 * 2**20
 #: A large team's trajectory buffer: the kernel stops this often for the monitor to read it.
 TRAJECTORY_BYTES = 64 * 2**20
+#: A guided run that nobody is guided in runs ahead this many control steps at a time.
+AHEAD = 25
 #: The largest team the batch runs (its pairs come from cell grids; the log of a larger one would
 #: hold gigabytes).
 MAX_ROBOTS = 20_000
@@ -131,6 +133,7 @@ def _plan(mission: Mission) -> _Plan:
     packed: list[tuple[int, list[int], tuple[Any, ...]]] = []
     phase = np.zeros(steps, dtype=np.int64)
     slots = np.full((steps if ctrl.guide is not None else 0, n, 2), np.nan)
+    fixed = False       # whether the slots stay put while the stack does
     phase_starts: list[tuple[float, str | None]] = [(0.0, None)]
     first = ctrl.stack()
     monitor = monitor_args(ctrl, model)
@@ -150,7 +153,9 @@ def _plan(mission: Mission) -> _Plan:
         phase[j] = len(phase_starts) - 1
         stack = ctrl.stack()
         if ctrl.guide is not None:
-            slots[j] = ctrl.slot_points(t)
+            if not stacks or stack is not stacks[-1]:
+                fixed = ctrl.slots_fixed()
+            slots[j] = slots[j - 1] if fixed and stacks and stack is stacks[-1] else ctrl.slot_points(t)
         top, args = fold_args(stack, p0, t, ctrl.damping)
         if not stacks or stack is not stacks[-1]:
             over = _above_the_fold(stack[:top], ctrl)
@@ -413,6 +418,7 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         for j0 in range(0, J, segment):
             _call(plan, b, threads, j0, min(j0 + segment, J))
     share = (time.perf_counter() - wall) / max(len(seeds), 1)
+    level = _watched(plan)
     results = []
     for r, m in enumerate(runs):
         if at_start[r]:
@@ -421,16 +427,24 @@ def _run_group(plan: _Plan, seeds: list[int], threads: bool,
         if b.overflow[r]:
             results.append(simulate_streams(m, b.kept[r]))
             continue
-        res = _result(plan, m, r, b.start[r], b.out, b.monitors[r], b.active[r], time.perf_counter() - share)
         # until the guide takes a robot guidance does nothing, so a run in which it never would is
         # the guided run; one in which it would runs again, guided from that step on
-        first = None if plan.guide is None or plan.guided is None else first_guided(
-            plan.guide, res.log.levels[plan.guided].robot_error, res.log.measured[:, :, :2],
-            _points_at(plan.model, res.log.measured), plan.slots, res.log.phase)
+        first = None if plan.guide is None or level is None else first_guided(
+            plan.guide, b.out.rerr[r, np.arange(J), level], b.out.measured[r, :, :, :2],
+            _points_at(plan.model, b.out.measured[r]), plan.slots, plan.phase)
         if first is not None:
-            res = _guided_run(plan, m, b.kept[r], first)
-        results.append(res)
+            results.append(_guided_run(plan, m, b.kept[r], first))
+            continue
+        results.append(_result(plan, m, r, b.start[r], b.out, b.monitors[r], b.active[r],
+                               time.perf_counter() - share))
     return results
+
+
+def _watched(plan: _Plan) -> NDArray[np.intp] | None:
+    """Each step's level of the formation whose errors the guide watches (None without a guide)."""
+    if plan.guide is None or plan.guided is None:
+        return None
+    return np.array([names.index(plan.guided) for names in plan.names], dtype=np.intp)[plan.seg]
 
 
 def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator],
@@ -446,8 +460,8 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
     wall = time.perf_counter()
     n, J, G = mission.robots.count, plan.steps, len(plan.tops)
     ctrl = MissionController(mission, plan.model)
-    guide = ctrl.guide
-    if guide is None or plan.guide is None or plan.guided is None or len(plan.offsets) > G:
+    guide, level = ctrl.guide, _watched(plan)
+    if guide is None or plan.guide is None or level is None or len(plan.offsets) > G:
         return simulate_streams(mission, copy.deepcopy(streams))
     # the mission's grid and ways, made already
     guide._space, guide._ways, guide._graph = plan.guide._space, plan.guide._ways, plan.guide._graph
@@ -457,7 +471,6 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
     b.inputs = b.inputs._replace(scal=scal, offsets=offsets, off_rows=off_rows)
     values = {name: {k: v.copy() for k, v in vals.items()} for name, vals in plan.values.items()}
     dt, per_control = _timing(mission)[:2]
-    level = np.array([names.index(plan.guided) for names in plan.names])[plan.seg]
     exempt = b.state.exempt[0]
     p0 = np.zeros((n, 2))
     phase_step = 0
@@ -510,28 +523,35 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
 
 
 def _run_ahead(plan: _Plan, b: _Batch, guide: Guide, level: NDArray[np.intp], j: int) -> int | None:
-    """Run the one run of ``b`` from step ``j``, where nobody is guided or makes way, to its end
-    (``level``: each step's level of the formation whose errors the guide watches):
-    the guide acts next at the step :func:`first_guided` finds from ``j`` on, the run's own until
-    then. None when it never does (the run is done); else the run is back at ``j`` and run up to
-    that step, which is returned."""
-    _read(plan, b)
-    saved = [a.copy() for a in b.state]
+    """Run the one run of ``b`` from step ``j``, where nobody is guided or makes way, towards its
+    end (``level``: each step's level of the formation whose errors the guide watches), a stretch
+    of :data:`AHEAD` steps at a time: the guide acts next at the step :func:`first_guided` finds
+    from ``j`` on, the run's own until then. None when it never does (the run is done); else the
+    run is back at the start of that step's stretch and run up to the step, which is returned."""
     J = plan.steps
-    _call(plan, b, False, j, J, read=False)
-    k = first_guided(guide, b.out.rerr[0, np.arange(J), level], b.out.measured[0, :, :, :2],
-                     _points_at(plan.model, b.out.measured[0]), plan.slots, plan.phase, since=j)
-    if k is None:
+    s = j
+    while s < J:
+        e = min(s + AHEAD, J)
         _read(plan, b)
-        return None
-    for now, then in zip(b.state, saved, strict=True):
-        now[...] = then
-    b.out.act_count[0] = 0
-    for errors in (b.out.err, b.out.rerr, b.out.terr, b.out.trerr):
-        errors[0, j:] = np.nan      # the kernel keeps a step's largest obstacle error: start afresh
-    if k > j:
-        _call(plan, b, False, j, k, read=False)
-    return k
+        saved = [a.copy() for a in b.state]
+        _call(plan, b, False, s, e, read=False)
+        # a step's stall looks at the steps before it, its start at its own measurement: the
+        # stretch's rows decide every step in it
+        k = first_guided(guide, b.out.rerr[0, np.arange(e), level[:e]], b.out.measured[0, :e, :, :2],
+                         _points_at(plan.model, b.out.measured[0]), plan.slots[:e], plan.phase[:e],
+                         since=s)
+        if k is not None:
+            for now, then in zip(b.state, saved, strict=True):
+                now[...] = then
+            b.out.act_count[0] = 0
+            for errors in (b.out.err, b.out.rerr, b.out.terr, b.out.trerr):
+                errors[0, s:] = np.nan      # the kernel keeps a step's largest obstacle error: afresh
+            if k > s:
+                _call(plan, b, False, s, k, read=False)
+            return k
+        s = e
+    _read(plan, b)
+    return None
 
 
 def _apply_due(ctrl: MissionController, t: float) -> bool:
