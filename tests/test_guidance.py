@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -541,6 +542,85 @@ def test_a_robot_in_the_way_of_a_stalled_guided_robot_makes_way_until_it_has_pas
     later = np.vstack([stuck] * (1 + guide.yield_steps // window + 1))
     guide.update(later, np.zeros((len(later), 2, 2)), slots, np.array([[0.8, 0.55], aside]), around)
     assert guide.yielding.get(1) is None or guide.yielding[1].until > len(stuck) + guide.yield_steps
+
+
+def _gap_observer() -> Any:
+    """A decentralized pair behind _gap_guide's wall, its messages never lost, and its observer."""
+    from nsbcontrol.control.controller import MissionController
+    from nsbcontrol.control.decentralized import DistributedObserver
+    from nsbcontrol.mission.build import build_model
+
+    m = load_example("decentralized_paper").with_changes({
+        "robots.count": 2, "controller.decentralized.communication.loss": 0.0,
+        "obstacles": [{"segment": [[-1.0, 1.0], [0.6, 1.0]]}, {"segment": [[1.0, 1.0], [2.0, 1.0]]}]})
+    ctrl = MissionController(m, build_model(m.robots))
+    points = np.array([[0.8, 0.55], [0.8, 1.02]])         # robot 1 stands in the gap
+    obs = DistributedObserver(m.controller.decentralized, ctrl, points, np.random.default_rng(0))
+    obs._phase_slots(0.0)
+    return obs, points
+
+
+def test_a_decentralized_robot_makes_way_when_its_message_asks_and_until_the_asker_has_passed() -> None:
+    obs, points = _gap_observer()
+    slots = np.array([[0.2, 1.6], [1.4, 1.6]])
+    around = np.vstack([points, slots])
+    window = obs._guides[0].rule.window
+    obs._guides[0].guided[0] = (0.2, 1.6)                   # robot 0 guided through the gap, stalled
+    obs._history[0] = [(0.3, points[0].copy()) for _ in range(window)]
+    obs._guided_stack(0, points[0], slots, points)
+    ask = obs._asks[0][1]
+    assert set(obs._asks[0]) == {1} and ask.to == 0         # robot 0 asks robot 1, by its own view
+    # robot 1 knows nothing of it until the message comes, a delay later
+    assert obs._make_way(1, window, slots, points, around) is None
+    obs._send(0, np.array([1]), points)
+    obs._step += obs.delay
+    obs._deliver()
+    assert obs._words[1] == {0: ask}
+    aside = obs._make_way(1, window, slots, points, around)
+    assert aside is not None and np.array_equal(aside, ask.point)
+    way = obs._guides[0]._ahead(0, points[0], around)
+    assert np.hypot(*(way - aside).T).min() >= 2 * 0.16      # off robot 0's way
+    # it holds while robot 0 is short of where it stood; once robot 0 is through, it lets go and
+    # does not take the same ask again
+    assert np.array_equal(obs._make_way(1, window + 1, slots, np.array([[0.8, 0.8], aside]), around), aside)
+    assert obs._make_way(1, window + 2, slots, np.array([[0.75, 1.3], aside]), around) is None
+    assert obs._make_way(1, window + 3, slots, points, around) is None
+    # a new ask, taken, then a message without it: robot 0 has let it go
+    again = replace(ask, until=ask.until + 1)
+    obs._words[1][0] = again
+    assert obs._make_way(1, window + 4, slots, points, around) is not None
+    obs._words[1][0] = None
+    assert obs._make_way(1, window + 5, slots, points, around) is None
+    # nor past the phase's step ``until``
+    later = replace(ask, until=window + 10)
+    obs._words[1][0] = later
+    assert obs._make_way(1, window + 9, slots, points, around) is not None
+    assert obs._make_way(1, window + 10, slots, points, around) is None
+
+
+def test_a_decentralized_robot_declines_an_ask_when_it_is_nearer_its_own_slot_and_ignores_old_phases() -> None:
+    obs, points = _gap_observer()
+    slots = np.array([[0.2, 1.6], [0.8, 1.3]])
+    around = np.vstack([points, slots])
+    window = obs._guides[0].rule.window
+    obs._guides[0].guided[0] = (0.2, 1.6)
+    obs._history[0] = [(0.3, points[0].copy()) for _ in range(window)]
+    obs._guided_stack(0, points[0], slots, points)
+    ask = obs._asks[0][1]
+    # robot 1, guided itself, is 0.3 m from its slot and robot 0 farther from its: robot 1 goes first
+    obs._guides[1].guided[1] = (0.8, 1.3)
+    obs._words[1][0] = ask
+    assert obs._make_way(1, window, slots, points, around) is None
+    del obs._guides[1].guided[1]
+    assert obs._make_way(1, window, slots, points, around) is not None
+    # an ask sent in a phase that has ended when it arrives asks nothing
+    obs2, _ = _gap_observer()
+    obs2._asks[0] = {1: ask}
+    obs2._send(0, np.array([1]), points)
+    obs2._phase = 50.0                      # a new phase began while the message was on its way
+    obs2._step += obs2.delay
+    obs2._deliver()
+    assert obs2._words[1] == {0: None}
 
 
 def test_a_robot_makes_way_only_to_a_place_it_reaches_without_crossing_a_wall() -> None:

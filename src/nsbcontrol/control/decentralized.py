@@ -29,6 +29,15 @@ map, its own measured point, its slot (the mission's target and offsets) and the
 its own composition gives it. A robot that guides itself composes a stack whose barycenter target
 and offsets carry its own reference (as the centralized controller's do for all guided robots);
 the others learn where it went from their measurements and messages, as of any motion.
+
+Making way goes by message. A guided robot that stalls with another in its way (by its view)
+asks that one to step aside: every message it sends carries the asks it stands by
+(:class:`~nsbcontrol.control.guidance.geodesic.Yield`: where to, for whom, until when), so a lost
+one is made good by the next, and one that no longer carries an ask lets its robot go. A robot
+that gets an ask takes it unless it is guided itself and nearer its own slot than the asker is to
+its (by its own view and the slots every robot knows from the mission), heads for the place aside
+while the asker has not passed (by its view), the asker stands by it and the phase's step
+``until`` has not come, and does not take the same ask again.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ from numpy.typing import NDArray
 from ..compose import compose
 from ..mission.schema import DecentralizedSpec
 from ..tasks import Task
-from .guidance.geodesic import guided_offsets
+from .guidance.geodesic import Yield, guided_offsets
 from .safe.escape import Escape
 
 if TYPE_CHECKING:
@@ -69,9 +78,16 @@ class DistributedObserver:
         self.delay = max(1, round(spec.communication.delay / T))
         # a robot knows only itself at the start: it assumes everyone is where it is
         self.estimates = np.repeat(np.asarray(start, dtype=np.float64)[:, None, :], n, axis=1)
-        # messages in flight: (arrival step, sender, receivers, estimate)
-        self._flight: deque[tuple[int, int, NDArray[np.intp], FloatArray]] = deque()
+        # messages in flight: (arrival step, sender, receivers, estimate, the sender's asks and the
+        # start of the phase they are of)
+        self._flight: deque[tuple[int, int, NDArray[np.intp], FloatArray, dict[int, Yield], float]] = deque()
         self.inbox: list[dict[int, FloatArray]] = [{} for _ in range(n)]    # newest from each sender
+        # making way: each robot's newest word from each sender (its ask of the robot, or None),
+        # the asks it stands by, the one it has taken (with the asker) and those it is done with
+        self._words: list[dict[int, Yield | None]] = [{} for _ in range(n)]
+        self._asks: list[dict[int, Yield]] = [{} for _ in range(n)]
+        self._taken: list[tuple[int, Yield] | None] = [None] * n
+        self._done: list[set[Yield]] = [set() for _ in range(n)]
         self._step = 0
         self._escapes = [Escape() if ctrl.escape is not None else None for _ in range(n)]
         self._stacks: list[list[Task] | None] = [None] * n
@@ -106,9 +122,11 @@ class DistributedObserver:
 
     def _deliver(self) -> None:
         while self._flight and self._flight[0][0] <= self._step:
-            _, sender, receivers, est = self._flight.popleft()
+            _, sender, receivers, est, asks, phase = self._flight.popleft()
             for r in receivers:
                 self.inbox[int(r)][sender] = est
+                # an ask of a phase gone by asks nothing (NaN before the first phase: none either)
+                self._words[int(r)][sender] = asks.get(int(r)) if phase == self._phase else None
             self.messages["delivered"] += len(receivers)
 
     def _send(self, i: int, to: NDArray[np.intp], estimate: FloatArray) -> None:
@@ -118,7 +136,8 @@ class DistributedObserver:
         self.messages["sent"] += len(to)
         self.messages["lost"] += len(to) - len(kept)
         if len(kept):
-            self._flight.append((self._step + self.delay, i, kept, estimate))
+            asks = dict(self._asks[i])
+            self._flight.append((self._step + self.delay, i, kept, estimate, asks, self._phase))
 
     # -- one control step ----------------------------------------------------------------------------
     def _stack(self, i: int) -> list[Task]:
@@ -140,10 +159,13 @@ class DistributedObserver:
         if self._guides is None:
             return None
         if self.ctrl.phase_start != self._phase:
+            n = self.ctrl.n
             self._phase = self.ctrl.phase_start
-            self._history = [[] for _ in range(self.ctrl.n)]
+            self._history = [[] for _ in range(n)]
             for g in self._guides:
                 g.new_phase()
+            self._words, self._asks = [{} for _ in range(n)], [{} for _ in range(n)]
+            self._taken, self._done = [None] * n, [set() for _ in range(n)]
         return self.ctrl.slot_points(t)
 
     def _guided_stack(self, i: int, p: FloatArray, slots: FloatArray, view: FloatArray) -> list[Task] | None:
@@ -165,7 +187,10 @@ class DistributedObserver:
         known = slots[np.isfinite(slots).all(axis=1)]
         around = np.vstack([at, known])
         guide.update(errors, positions, own, at, around)
-        ref = guide.reference(i, p, around) if i in guide.guided else None
+        # the robots robot i asks to make way (its guide's record of them), and the way it makes
+        self._asks[i] = {k: y for k, y in guide.yielding.items() if k != i}
+        aside = self._make_way(i, len(hist), slots, at, around)
+        ref = aside if aside is not None else (guide.reference(i, p, around) if i in guide.guided else None)
         escape = self._escapes[i]
         if escape is not None:
             escape.exempt = frozenset() if ref is None else frozenset({i})
@@ -177,6 +202,36 @@ class DistributedObserver:
         offsets, shift = guided_offsets(offsets, ctrl.active, {i: ref - slots[i]})
         return ctrl.build_stack(replace(ctrl.context(), formation_offsets=offsets, barycenter_shift=shift,
                                         escape=escape))
+
+    def _make_way(self, i: int, step: int, slots: FloatArray, at: FloatArray,
+                  around: FloatArray) -> FloatArray | None:
+        """Where robot i (at ``at[i]``, its view of the team ``at``) makes way to at this step of
+        the phase, or None: the ask it has taken while it holds (the module docstring), else the
+        first new ask it takes from the words it has."""
+        assert self._guides is not None        # the caller's branch
+        guide, words, done = self._guides[i], self._words[i], self._done[i]
+        taken = self._taken[i]
+        if taken is not None:
+            asker, y = taken
+            slot = slots[asker]
+            if (words.get(asker, y) != y or step >= y.until or not np.isfinite(slot).all()
+                    or guide.passed(y, at[asker], (float(slot[0]), float(slot[1])), around)):
+                done.add(y)
+                self._taken[i] = taken = None
+        if taken is None:
+            for asker, ask in sorted(words.items()):
+                slot = slots[asker]
+                if ask is None or ask in done or not np.isfinite(slot).all():
+                    continue
+                mine = guide.guided.get(i)
+                if mine is not None and guide.way_left(at[i], mine, around) < \
+                        guide.way_left(at[asker], (float(slot[0]), float(slot[1])), around):
+                    continue        # nearer its own slot: it goes first, as centralized robots do
+                self._taken[i] = taken = (asker, ask)
+                break
+        if taken is None or not np.isfinite(slots[i]).all():
+            return None
+        return np.asarray(taken[1].point, dtype=np.float64)
 
     def step(self, t: float, points: FloatArray) -> FloatArray:
         """Every working robot's own velocity (n, 2) at time ``t`` from the measured controlled

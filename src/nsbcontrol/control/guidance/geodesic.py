@@ -217,7 +217,8 @@ class Guide:
         :attr:`yield_steps` have gone. Of two guided robots in each other's way, the one farther
         from its slot makes way. ``step``: the phase's steps so far; ``stuck``: who stalls now."""
         for k, y in list(self.yielding.items()):
-            if y.to not in self.guided or step >= y.until or self._passed(y, points[y.to], around):
+            if y.to not in self.guided or step >= y.until \
+                    or self.passed(y, points[y.to], self.guided[y.to], around):
                 del self.yielding[k]
         if not step:
             return
@@ -232,24 +233,26 @@ class Guide:
                 j = int(np.argmin(gap))
                 if gap[j] >= 2 * self.d:
                     continue
-                if k in self.guided and self._left(k, points[k], around) < self._left(g, points[g], around):
+                if k in self.guided and self.way_left(points[k], self.guided[k], around) < \
+                        self.way_left(points[g], self.guided[g], around):
                     continue        # k is nearer its slot: it goes first, g makes way when k stalls
                 aside = self._aside(ahead, j, points[k], around)
                 if aside is not None:
                     self.yielding[k] = Yield(aside, g, (float(points[k, 0]), float(points[k, 1])),
                                              step + self.yield_steps)
 
-    def _left(self, i: int, p: FloatArray, around: FloatArray) -> float:
-        """The length of robot i's way to its slot from ``p``, m (of the guided robots)."""
+    def way_left(self, p: FloatArray, slot: tuple[float, float], around: FloatArray) -> float:
+        """The length of the shortest free way from ``p`` to ``slot``, m (inf where none leads)."""
         space = self.space(around)
-        _, dist = self._way(space, space.cell(self.guided[i]))
+        _, dist = self._way(space, space.cell(slot))
         here = self._here(space, p)
         return float(np.inf) if here is None else float(dist[here[0] * space.clearance.shape[1] + here[1]])
 
-    def _passed(self, y: Yield, p: FloatArray, around: FloatArray) -> bool:
-        """Whether the robot ``y`` makes way for, at ``p``, has passed where the yielding one stood."""
+    def passed(self, y: Yield, p: FloatArray, slot: tuple[float, float], around: FloatArray) -> bool:
+        """Whether the robot ``y`` makes way for, at ``p`` on its way to ``slot``, has passed where
+        the yielding one stood (its way there shorter by d)."""
         space = self.space(around)
-        _, dist = self._way(space, space.cell(self.guided[y.to]))
+        _, dist = self._way(space, space.cell(slot))
         nx = space.clearance.shape[1]
         here, there = self._here(space, p), self._here(space, np.asarray(y.at))
         if here is None or there is None:
