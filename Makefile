@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 # the tests also drive the ROS 2 transport over a real middleware (loopback only), the orca
 # baseline through RVO2, and build the documentation site, its tutorials and the wheel
 $(VENV)/.installed-extras: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[dev,ros2,orca,docs,irsim,gym]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ros2,orca,docs,irsim,gym,foxglove]'
 	touch $@
 
 demo: $(VENV)/.installed

@@ -137,7 +137,9 @@ def test_mcap_round_trip_with_an_independent_reader(run_dir: Path) -> None:
     store = get_typestore(Stores.ROS2_HUMBLE)
     poses: dict[int, list[tuple[float, float, float, float]]] = {i: [] for i in range(run.n)}
     cmds: dict[int, list[tuple[float, float]]] = {i: [] for i in range(run.n)}
-    scenes = 0
+    scenes = targets = errors = 0
+    lines: list[tuple[int, str]] = []
+    steps = {round(float(t) * 1e9): j for j, t in enumerate(run.t)}
     with path.open("rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "ros2"
@@ -157,15 +159,35 @@ def test_mcap_round_trip_with_an_independent_reader(run_dir: Path) -> None:
                 cmds[i].append((msg.linear.x, msg.angular.z))
             elif topic.startswith("/scene"):
                 assert schema.name == "visualization_msgs/msg/MarkerArray"
+                j = steps[message.log_time]
                 if topic == "/scene/robots":        # each robot's body and its ring of diameter d
-                    j = scenes - 1
                     rings = [m for m in msg.markers if m.ns == "safety_rings"]
                     assert [m.id for m in rings] == list(range(run.n))
                     for m in rings:
                         assert m.scale.x == m.scale.y == run.safety_distance and m.color.a < 1
                         assert (m.pose.position.x, m.pose.position.y) == tuple(run.pose[j, m.id, :2])
-                scenes += 1
-    assert scenes == len(run.t) + 1
+                    scenes += 1
+                elif topic == "/scene/targets":     # the barycenter target and the slots about it
+                    target = next(m for m in msg.markers if m.ns == "target")
+                    assert (target.pose.position.x, target.pose.position.y) == tuple(run.barycenter_target[j])
+                    slots = next(m for m in msg.markers if m.ns == "slots")
+                    got = np.array([(q.x, q.y) for q in slots.points])
+                    assert got.shape == (run.n, 2)
+                    np.testing.assert_allclose(got.mean(axis=0), run.barycenter_target[j], atol=1e-12)
+                    targets += 1
+            elif topic.startswith("/task_errors/"):
+                lv = run.log.levels[topic.removeprefix("/task_errors/")]
+                assert schema.name == "std_msgs/msg/Float64"        # on the true poses, where they apply
+                np.testing.assert_equal(msg.data, (lv.error if lv.set_based else lv.true_error)[steps[message.log_time]])
+                errors += 1
+            elif topic == "/rosout":
+                assert schema.name == "rcl_interfaces/msg/Log"
+                lines.append((message.log_time, msg.msg))
+    assert scenes == targets == len(run.t) and errors == len(run.t) * len(run.log.levels)
+    # each phase's start at its time, the verdict last
+    assert lines[0] == (round(run.summary.phases[1].start * 1e9), lines[0][1])
+    assert lines[0][1].startswith(f"phase 1 starts at {run.summary.phases[1].start:g} s")
+    assert lines[-1][1] == f"verdict: {run.summary.verdict()[1]}"
     for i in range(run.n):
         got = np.array(poses[i])
         np.testing.assert_allclose(got[:, 0], run.t, atol=1e-9)
@@ -332,14 +354,14 @@ def test_mcap_messages_are_the_bytes_mcap_ros2_encodes_for_each(run_dir: Path, t
         ref.write_message("/scene/robots", schemas[rm.MARKER_ARRAY[0]], {"markers": scene}, ns, ns)
     ref.finish()
 
-    def messages(f: object) -> dict[tuple[str, int], bytes]:
+    def messages(f: object, topics: set[str] | None = None) -> dict[tuple[str, int], bytes]:
         return {(c.topic, m.log_time): bytes(m.data) for _, c, m in make_reader(f).iter_messages()  # type: ignore[arg-type]
-                if c.topic != "/scene/obstacles"}
+                if c.topic != "/scene/obstacles" and (topics is None or c.topic in topics)}
 
     buf.seek(0)
     expected = messages(buf)
     with write_mcap(run, tmp_path / "log.mcap").open("rb") as f:
-        got = messages(f)
+        got = messages(f, {topic for topic, _ in expected})
     assert len(got) == len(expected) == len(run.t) * (3 * run.n + 1)
     assert got == expected
 
@@ -371,7 +393,8 @@ def test_a_large_team_is_drawn_and_logged_as_a_whole(tmp_path: Path) -> None:
     with write_mcap(run).open("rb") as f:
         reader = make_reader(f)
         topics = {c.topic for c in reader.get_summary().channels.values()}  # type: ignore[union-attr]
-        assert topics == {"/scene/obstacles", "/scene/robots"}
+        errors = {f"/task_errors/{name}" for name in run.log.levels}
+        assert topics == {"/scene/obstacles", "/scene/robots", "/scene/targets", "/rosout"} | errors
         for schema, _, message in reader.iter_messages(topics=["/scene/robots"]):
             msg = store.deserialize_cdr(message.data, schema.name)
             bodies = next(m for m in msg.markers if m.ns == "robots")

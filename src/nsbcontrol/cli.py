@@ -231,7 +231,10 @@ def run(
     csv: Annotated[bool, typer.Option(help="Also write log.csv.")] = False,
     mcap: Annotated[bool, typer.Option(help="Write log.mcap (ROS 2, for Foxglove, ros2 bag).")] = True,
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
-    speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
+    speed: Annotated[float | None, typer.Option(
+        min=0.01, help="Simulated seconds per second of animation (default 4) and of the --foxglove "
+                       "stream (default 1: real time).")] = None,
+    foxglove: FoxgloveOption = None,
     engine: Annotated[str, typer.Option(
         help="Simulator: auto (the batched engine where it runs the mission, else the loop), loop "
              "(the Python control loop, the reference the live runner shares) or batch.")] = "auto",
@@ -254,10 +257,11 @@ def run(
     m = _with_sets(_mission(mission, plugin), set_)
     if seed is not None:
         m = m.model_copy(update={"seed": seed})
+    served = _address(foxglove)         # a bad address is refused before the run
     if animate:
         from .viz.animate import check_frames
 
-        check_frames(m.duration, fps, speed)      # before the run, not after it
+        check_frames(m.duration, fps, speed or 4.0)      # before the run, not after it
     if engine == "batch":       # refused before any kernel is loaded or compiled for it
         from .errors import NotBatchable
         from .sim.batched.planner import batch_reason
@@ -279,12 +283,52 @@ def run(
                      f"`nsb report {target}` makes them"
                      + (f" ({folder} is as it was)" if target != folder else ""))
         render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
-               speed=speed)
+               speed=speed or 4.0)
         replace_run_dir(target, folder)
     _report(result.summary, m)
+    if served is not None:
+        _stream(folder, served, speed or 1.0)
     console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
     if fail_on_contact and result.summary.contacts.count:
         raise typer.Exit(1)
+
+
+#: Where a Foxglove user finds the layout for these topics.
+LAYOUT_HINT = "foxglove_layout.json in the run folder, docs/foxglove_layout.json for the paper's"
+
+FoxgloveOption = Annotated[str | None, typer.Option(
+    metavar="[HOST:]PORT",
+    help="Stream to Foxglove over its WebSocket protocol on [HOST:]PORT (host 127.0.0.1 unless "
+         "given; port 0: any free one); needs the foxglove extra. `nsb run` streams the run once a "
+         "viewer subscribes, paced by --speed; `nsb live`, each step as it is taken.")]
+
+
+def _address(text: str | None) -> tuple[str, int] | None:
+    if text is None:
+        return None
+    from .export.foxglove import address
+
+    return address(text)
+
+
+def _stream(folder: Path, at: tuple[str, int], speed: float) -> None:
+    """Stream a run folder to the Foxglove viewers that connect to ``at``, once one subscribes."""
+    from .export.foxglove import Stream, replay
+    from .export.scene import Scene
+    from .run.folder import RunData
+
+    run = RunData.load(folder)
+    with Stream(Scene.of(run), *at) as stream:
+        console.print(f"foxglove: open {stream.url} in Foxglove (Open connection, Foxglove WebSocket; "
+                      f"layout: {LAYOUT_HINT}); the run streams once a viewer subscribes (Ctrl+C stops)",
+                      highlight=False, soft_wrap=True)
+        sys.stdout.flush()
+        try:
+            if stream.wait_for_viewer():
+                sent = replay(run, stream, speed)
+                console.print(f"foxglove: streamed {sent} steps at {speed:g}x real time")
+        except KeyboardInterrupt:
+            console.print("foxglove: stopped")
 
 
 def _report(s: RunSummary, m: Mission) -> None:
@@ -598,6 +642,7 @@ def live(
     out: Annotated[str | None, typer.Option(help="Run folder (default runs/<name>-live-<time>/).")] = None,
     duration: Annotated[float | None, typer.Option(
         min=0.0, max=1e9, help="Stop after this many seconds (default: the mission's duration).")] = None,
+    foxglove: FoxgloveOption = None,
 ) -> None:
     """Run a mission on real robots (or emulators): poses over UDP, wheel speeds over serial."""
     from .io.khepera2 import Khepera2
@@ -615,6 +660,7 @@ def live(
         raise NSBError(f"unexpected arguments {ros_args}: only ROS 2 runs take extra arguments, "
                        "after `-- --ros-args`")
     folder = _folder(out) or default_run_dir(f"{m.name}-live")
+    served = _address(foxglove)
     claim_run_dir(folder)       # a folder holding another run is refused before any robot is touched
     _compiled(m, interpret=False, preload=True)      # before any robot is connected: nothing compiled
                                                     # or loaded inside the loop
@@ -642,10 +688,20 @@ def live(
         io = SerialRobots(links, source)
         host, port = source.address
         console.print(f"live: {m.name}, {m.robots.count} robots, poses on {host}:{port}")
+    stream = None
     try:
-        summary = LiveRunner(m, io, cfg, folder).run(duration)
+        if served is not None:
+            from .export.foxglove import Stream
+            from .export.scene import Scene
+
+            stream = Stream(Scene.of_mission(m), *served)
+            console.print(f"foxglove: live on {stream.url} (layout: {LAYOUT_HINT})", highlight=False)
+            sys.stdout.flush()
+        summary = LiveRunner(m, io, cfg, folder, stream=stream).run(duration)
     finally:
         io.close()
+        if stream is not None:
+            stream.close()
     if summary.duration > 0:    # a run halted before its first step has no log to report on
         try:
             from .viz.render import render

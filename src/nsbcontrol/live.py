@@ -24,7 +24,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from .robots_file import RobotsFile
 from .run.folder import make_run_dir, write_mission
 from .run.summary import RunSummary
 from .version import __version__
+
+if TYPE_CHECKING:
+    from .export.foxglove import Stream
 
 #: Every signal that asks the process to end and can be caught: each stops the robots first.
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
@@ -90,8 +93,11 @@ def stop_on_signals() -> Iterator[StopEvent]:
 class LiveRunner:
     """Runs ``mission`` on ``io`` (robots + poses) in real time, logging into ``out``."""
 
-    def __init__(self, mission: Mission, io: RobotIO, config: RobotsFile, out: Path) -> None:
+    def __init__(self, mission: Mission, io: RobotIO, config: RobotsFile, out: Path,
+                 stream: Stream | None = None) -> None:
         self.mission, self.io, self.config, self.out = mission, io, config, Path(out)
+        #: A Foxglove stream each control step goes to as it is taken (never waited for).
+        self.stream = stream
         self.model = build_model(mission.robots)
         self.T = mission.timing.control_period
         self.stale_after = config.stale_periods * mission.timing.measurement_period
@@ -138,9 +144,20 @@ class LiveRunner:
         done = 0
         last_flush = time.monotonic()
 
+        phase = 0
+        if self.stream is not None:
+            from .export.foxglove import loop_step
+            from .export.scene import INFO, WARN
+
         def after_step(count: int, t: float) -> None:
-            nonlocal done, last_flush
+            nonlocal done, last_flush, phase
             done = count
+            if self.stream is not None:
+                self.stream.publish_step(loop_step(loop, count - 1))
+                now = int(loop.log.phase[count - 1])
+                if now != phase:
+                    phase = now
+                    self.stream.line(t, f"phase {now} starts at {t:g} s", INFO)
             if isinstance(clock, WallClock) and clock.missed > self.config.max_missed:
                 raise RobotIOError(f"the control loop missed {clock.missed} deadlines (more than "
                                    f"max_missed = {self.config.max_missed}): the machine is too slow "
@@ -195,6 +212,11 @@ class LiveRunner:
             stopped=[i for i in range(self.io.n) if i not in moving], may_be_moving=moving,
             io={**self.io.report(), "late_replies": self._late.tolist()})
         summary.save(self.out / "summary.json")
+        if self.stream is not None:
+            from .export.scene import INFO, WARN
+
+            ok, verdict = summary.verdict()
+            self.stream.line(done * self.T, f"verdict: {verdict}", INFO if ok else WARN)
         return summary
 
     @staticmethod

@@ -478,6 +478,18 @@ def _extent(mission: Mission) -> FloatArray:
 def phase_slots(mission: Mission) -> list[FloatArray]:
     """The slots (n, 2) of every phase, robot by robot: the barycenter target plus the formation's
     offsets after the phase's events (nan rows for a robot without a slot)."""
+    return _each_phase(mission, True)
+
+
+def phase_offsets(mission: Mission) -> list[FloatArray]:
+    """The formation offsets (n, 2) of every phase from the barycenter target, robot by robot, as
+    :func:`phase_slots` takes them (nan rows for a robot without a slot)."""
+    return _each_phase(mission, False)
+
+
+def _each_phase(mission: Mission, placed: bool) -> list[FloatArray]:
+    """Per phase (the timed events', then each supervised one's), the slots (``placed``) or
+    their offsets from the barycenter target."""
     ctrl = MissionController(mission)
     times = sorted({0.0, *(e.at for e in mission.events if e.at is not None)})
     supervised = [e for e in mission.events if e.when is not None and e.failure is None]
@@ -491,7 +503,7 @@ def phase_slots(mission: Mission) -> list[FloatArray]:
         if target is None:
             return rows
         act = ctrl.active
-        rows[act] = target + (offsets if offsets is not None else 0.0)
+        rows[act] = (target if placed else 0.0) + (offsets if offsets is not None else 0.0)
         return rows
 
     end = mission.duration

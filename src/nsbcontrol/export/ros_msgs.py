@@ -74,8 +74,14 @@ MARKER_ARRAY = ("visualization_msgs/msg/MarkerArray", _msgdef(
      ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v"),
      ("visualization_msgs/MeshFile", "string filename\nuint8[] data")]))
 
+FLOAT64 = ("std_msgs/msg/Float64", "float64 data")
+
+LOG = ("rcl_interfaces/msg/Log", _msgdef(
+    "builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\nstring function\n"
+    "uint32 line", [("builtin_interfaces/Time", TIME)]))
+
 #: visualization_msgs/Marker types and actions used here
-LINE_STRIP, CYLINDER, SPHERE_LIST = 4, 3, 7
+SPHERE, CYLINDER, LINE_STRIP, SPHERE_LIST = 2, 3, 4, 7
 ADD = 0
 
 

@@ -13,8 +13,9 @@ from ..run.folder import RunData
 
 def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
            animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
-    """Draw a run folder's figures and report.html (``report``), write log.mcap (``mcap``) and
-    log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files written."""
+    """Draw a run folder's figures and report.html (``report``), write log.mcap and its Foxglove
+    layout (``mcap``) and log.csv (``csv``), and an animation (``animation``: "gif" or "mp4");
+    returns the files written."""
     if not (report or mcap or csv) and animation is None:
         return []           # reading a large run back for nothing took `nsb run` seconds
     run = RunData.load(folder)
@@ -26,9 +27,10 @@ def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: b
         written += write_figures(run)
         written.append(write_report(run))
     if mcap:
+        from ..export.layout import write_layout
         from ..export.mcap import write_mcap
 
-        written.append(write_mcap(run))
+        written += [write_mcap(run), write_layout(run)]
     if csv:
         from ..export.csv import write_csv
 
