@@ -153,7 +153,8 @@ class LiveRunner:
             nonlocal done, last_flush, phase
             done = count
             if self.stream is not None:
-                self.stream.publish_step(loop_step(loop, count - 1))
+                if self.stream.watched():       # nobody subscribes: nothing is even gathered
+                    self.stream.publish_step(loop_step(loop, count - 1))
                 now = int(loop.log.phase[count - 1])
                 if now != phase:
                     phase = now

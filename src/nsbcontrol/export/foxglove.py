@@ -129,9 +129,8 @@ class Stream:
             self.publish(topic, encoded[j], t_ns)
 
     def publish_step(self, step: Step) -> None:
-        """One control step (a :class:`Step` of one row), when anyone watches."""
-        if not self.watched():
-            return                  # nobody subscribes: nothing is encoded
+        """One control step (a :class:`Step` of one row); the caller asks :meth:`watched` first,
+        so that nothing is gathered or encoded while nobody subscribes."""
         self.publish_steps(self.scene.steps(step), 0, nanoseconds(step.t[0]))
 
     def line(self, t: float, text: str, level: int) -> None:
