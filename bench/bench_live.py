@@ -6,7 +6,10 @@ delay (0 ms, and 45 ms per reply as over Bluetooth) is run twice in the same ses
 transport (every link at once, replies awaited half a period) and the baseline that sends to the
 robots one after another, waiting for each reply (``RobotIO.deliver``'s default). With ``--ros``,
 the same loop over ROS 2 (Fast DDS on loopback) against the tests' fake robots in another process.
-Usage: python bench/bench_live.py [--seconds 8] [--delays 0,0.045] [--ros]
+With ``--foxglove``, the shipped transport with no Foxglove stream (the baseline), a stream nobody
+watches, a viewer that reads every message and one subscribed to every topic that reads none
+(the foxglove extra; the viewers are websockets clients).
+Usage: python bench/bench_live.py [--seconds 8] [--delays 0,0.045] [--ros] [--foxglove]
 """
 
 from __future__ import annotations
@@ -41,8 +44,18 @@ class OneAfterAnother(SerialRobots):
         return RobotIO.deliver(self, command, robots, deadline)
 
 
-def run(delay: float, seconds: float, parallel: bool) -> dict[str, object]:
+def run(delay: float, seconds: float, parallel: bool, viewer: str | None = None) -> dict[str, object]:
+    """``viewer``: None (no stream), "none" (a stream nobody watches), "reading" or "stalled"."""
     mission = load_example("paper")
+    stream, client = None, None
+    if viewer is not None:
+        from nsbcontrol.export.foxglove import Stream
+        from nsbcontrol.export.scene import Scene
+
+        stream = Stream(Scene.of_mission(mission), port=0)
+        if viewer != "none":       # a viewer is another process, as Foxglove is
+            client = subprocess.Popen([sys.executable, "-c", VIEWER, stream.url, viewer])
+            stream.wait_for_viewer()
     emus = [KheperaEmulator(tuple(p), link_delay=delay) for p in start_poses(mission)]
     source = UdpPoseSource(5)
     streamer = PoseStreamer(lambda: {i: tuple(e.pose) for i, e in enumerate(emus)}, source.address, 0.06,
@@ -52,13 +65,38 @@ def run(delay: float, seconds: float, parallel: bool) -> dict[str, object]:
     config = RobotsFile.model_validate({"robots": {i: {"port": e.port} for i, e in enumerate(emus)},
                                         "max_missed": 10_000, "max_late": 10_000})
     try:
-        s = LiveRunner(mission, io, config, Path(tempfile.mkdtemp()) / "run").run(duration=seconds)
+        runner = LiveRunner(mission, io, config, Path(tempfile.mkdtemp()) / "run", stream=stream)
+        s = runner.run(duration=seconds)
     finally:
         streamer.close()
         io.close()
         for e in emus:
             e.close()
+        if client is not None:
+            client.kill()
+            client.wait(timeout=20)
+        if stream is not None:
+            stream.close()
     return {**summary_row(s), "late replies": int(sum(s.io["late_replies"]))}
+
+
+#: A viewer process: subscribes to every topic, then reads every message or (``stalled``) none.
+VIEWER = """
+import json, sys, threading
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"], open_timeout=30) as ws:
+    channels = []
+    while not any(c["topic"] == "/rosout" for c in channels):
+        msg = ws.recv(timeout=30)
+        if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+            channels += json.loads(msg)["channels"]
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": k, "channelId": c["id"]}
+                                                             for k, c in enumerate(channels)]}))
+    if sys.argv[2] == "reading":
+        while True:
+            ws.recv()
+    threading.Event().wait()
+"""
 
 
 def summary_row(s: Any) -> dict[str, object]:
@@ -100,7 +138,20 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--delays", default="0,0.045")
     ap.add_argument("--ros", action="store_true", help="Also run over ROS 2 (needs the ros2 extra).")
+    ap.add_argument("--foxglove", action="store_true", help="Also run with Foxglove streams and viewers.")
     args = ap.parse_args()
+    if args.foxglove:
+        rows = {label: run(0.0, args.seconds, True, viewer) for label, viewer in (
+            ("no stream", None), ("nobody watching", "none"), ("a reading viewer", "reading"),
+            ("a stalled viewer", "stalled"))}
+        print(f"Foxglove, {args.seconds:g} s (target period 200 ms):")
+        for mode, r in rows.items():
+            print(f"  {mode:18s} " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
+                                               for k, v in r.items()))
+        base = rows["no stream"]["jitter (ms)"]
+        print("  jitter / no stream: " + ", ".join(
+            f"{mode} {float(r['jitter (ms)']) / float(base):.2f}" for mode, r in rows.items()))  # type: ignore[arg-type]
+        return
     for delay in (float(d) for d in args.delays.split(",")):
         rows = {mode: run(delay, args.seconds, mode == "parallel")
                 for mode in ("parallel", "one after another")}
