@@ -165,7 +165,8 @@ def test_a_viewer_that_stops_reading_never_holds_the_publisher_up() -> None:
 
 def test_a_live_run_streams_each_step_to_a_viewer_as_it_is_taken(tmp_path: Path) -> None:
     """`nsb live --foxglove`'s runner: a viewer of a live run against the emulators gets each
-    control step's measured poses, as the run's log has them, and the verdict at the end."""
+    control step's measured poses, as the run's log has them, and the verdict at the end; another
+    viewer, subscribed to every topic, reads nothing, and the loop keeps every deadline."""
     from nsbcontrol.live import LiveRunner
 
     from .test_live import Rig
@@ -173,6 +174,8 @@ def test_a_live_run_streams_each_step_to_a_viewer_as_it_is_taken(tmp_path: Path)
     rig = Rig()
     try:
         with Stream(Scene.of_mission(rig.mission), port=0) as stream:
+            stalled = Viewer(stream.url)
+            stalled.subscribe(list(stalled.channels))
             viewer = Viewer(stream.url)
             viewer.subscribe(["/robot1/pose_measured", "/rosout"])
             assert stream.wait_for_viewer()
@@ -183,10 +186,12 @@ def test_a_live_run_streams_each_step_to_a_viewer_as_it_is_taken(tmp_path: Path)
             got = viewer.messages(until="verdict")
             thread.join(timeout=60)
             viewer.close()
+            stalled.close()
     finally:
         rig.close()
     s = summary["s"]
     assert s.halted is None and s.loop is not None and s.loop.steps == 15
+    assert s.loop.missed_deadlines == 0
     run = RunData.load(tmp_path / "live")
     poses = [(t_ns, m.pose.position.x, m.pose.position.y) for topic, t_ns, m in got if topic != "/rosout"]
     assert len(poses) == 15
