@@ -230,3 +230,44 @@ def test_the_layout_is_what_foxglove_s_own_layout_builder_writes_and_the_shipped
     assert layout(scene) == json.loads(built.to_json())
     shipped = Path(__file__).resolve().parents[1] / "docs" / "foxglove_layout.json"
     assert shipped.read_text() == layout_json(scene)
+
+
+def test_nsb_live_foxglove_says_where_it_serves_and_streams_the_run(tmp_path: Path) -> None:
+    """`nsb live paper --foxglove 127.0.0.1:0` against the emulators prints the stream's address;
+    a viewer there gets the robots' measured poses and the verdict, and the run ends cleanly."""
+    import yaml
+
+    from .test_live import Rig, _free_udp_port
+
+    rig = Rig(port=_free_udp_port())
+    robots = tmp_path / "robots.yaml"
+    robots.write_text(yaml.safe_dump(rig.config().model_dump()))
+    try:
+        with subprocess.Popen([sys.executable, "-m", "nsbcontrol", "live", "paper", "--robots", str(robots),
+                               "--out", str(tmp_path / "run"), "--duration", "3", "--foxglove", "127.0.0.1:0"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env={**os.environ, "MPLBACKEND": "Agg", "COLUMNS": "200"}) as proc:
+            try:
+                assert proc.stdout is not None
+                url = next((line.split()[3] for line in proc.stdout if line.startswith("foxglove: live on ")),
+                           None)
+                assert url is not None and url.startswith("ws://127.0.0.1:")
+                viewer = Viewer(url)
+                viewer.subscribe(["/robot3/pose", "/rosout"])
+                got = viewer.messages(until="verdict")
+                viewer.close()
+                _, err = proc.communicate(timeout=120)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+    finally:
+        rig.close()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    run = RunData.load(tmp_path / "run")
+    poses = [(t_ns, m.pose.position.x, m.pose.position.y) for topic, t_ns, m in got if topic == "/robot3/pose"]
+    assert poses
+    for t_ns, x, y in poses:      # a live run's pose is the measured one
+        j = int(np.argmin(np.abs(run.t * 1e9 - t_ns)))
+        assert (x, y) == tuple(run.measured[j, 2, :2])
+    assert got[-1][2].msg == f"verdict: {run.summary.verdict()[1]}"
