@@ -7,7 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -19,6 +19,9 @@ from .errors import NSBError
 from .mission import Mission, example_names, example_text, load_example, load_mission
 from .run.summary import RunSummary, summary_sections
 from .version import __version__
+
+if TYPE_CHECKING:
+    from .export.foxglove import Stream
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Null-Space-based Behavioral control of multi-robot teams.")
@@ -269,28 +272,32 @@ def run(
         reason = batch_reason(m)
         if reason is not None:
             raise NotBatchable(reason)
-    folder = _folder(out) or default_run_dir(m.name)
-    target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
-    with _Interrupt(f"nothing was written to {folder}") as stop, _compiled(m, batched=engine != "loop"):
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
-                      TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
-            task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
-            result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
-                                                                      t=f"{t:6.1f} / {total:g} s"),
-                              engine=engine)  # type: ignore[arg-type]
-        write_run(result, target)
-        stop.note = (f"{target} holds the run's mission, log and summary but not all its figures: "
-                     f"`nsb report {target}` makes them"
-                     + (f" ({folder} is as it was)" if target != folder else ""))
-        render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
-               speed=speed or 4.0)
-        replace_run_dir(target, folder)
-    _report(result.summary, m)
-    if served is not None:
-        _stream(folder, served, speed or 1.0)
-    console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
-    if fail_on_contact and result.summary.contacts.count:
-        raise typer.Exit(1)
+    with contextlib.ExitStack() as serving:
+        # the stream's server first: a port in use is refused before the run, and a viewer may
+        # connect while it is simulated
+        stream = serving.enter_context(_open_stream(m, served)) if served is not None else None
+        folder = _folder(out) or default_run_dir(m.name)
+        target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
+        with _Interrupt(f"nothing was written to {folder}") as stop, _compiled(m, batched=engine != "loop"):
+            with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[t]}"),
+                          TimeElapsedColumn(), console=err_console, disable=quiet, transient=True) as bar:
+                task = bar.add_task(f"{m.name} (seed {m.seed})", total=m.duration, t="")
+                result = simulate(m, progress=lambda t, total: bar.update(task, completed=t,
+                                                                          t=f"{t:6.1f} / {total:g} s"),
+                                  engine=engine)  # type: ignore[arg-type]
+            write_run(result, target)
+            stop.note = (f"{target} holds the run's mission, log and summary but not all its figures: "
+                         f"`nsb report {target}` makes them"
+                         + (f" ({folder} is as it was)" if target != folder else ""))
+            render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
+                   speed=speed or 4.0)
+            replace_run_dir(target, folder)
+        _report(result.summary, m)
+        if stream is not None:
+            _stream(folder, stream, speed or 1.0)
+        console.print(f"run folder: [bold]{folder}[/bold]" + ("  (open report.html)" if report else ""))
+        if fail_on_contact and result.summary.contacts.count:
+            raise typer.Exit(1)
 
 
 #: Where a Foxglove user finds the layout for these topics.
@@ -311,24 +318,32 @@ def _address(text: str | None) -> tuple[str, int] | None:
     return address(text)
 
 
-def _stream(folder: Path, at: tuple[str, int], speed: float) -> None:
-    """Stream a run folder to the Foxglove viewers that connect to ``at``, once one subscribes."""
-    from .export.foxglove import Stream, replay
+def _open_stream(m: Mission, at: tuple[str, int]) -> Stream:
+    """The Foxglove server of a run of ``m`` (its layout drawn as the run draws it) on ``at``."""
+    from .export.foxglove import Stream
     from .export.scene import Scene
+    from .mission.build import resolve_layout, run_streams
+
+    stream = Stream(Scene.of_mission(resolve_layout(m, run_streams(m, None)[0])), *at)
+    console.print(f"foxglove: open {stream.url} in Foxglove (Open connection, Foxglove WebSocket; "
+                  f"layout: {LAYOUT_HINT}); the run streams once it is simulated and a viewer subscribes "
+                  "(Ctrl+C stops)", highlight=False, soft_wrap=True)
+    sys.stdout.flush()
+    return stream
+
+
+def _stream(folder: Path, stream: Stream, speed: float) -> None:
+    """Stream a run folder to the viewers of ``stream``, once one subscribes."""
+    from .export.foxglove import replay
     from .run.folder import RunData
 
     run = RunData.load(folder)
-    with Stream(Scene.of(run), *at) as stream:
-        console.print(f"foxglove: open {stream.url} in Foxglove (Open connection, Foxglove WebSocket; "
-                      f"layout: {LAYOUT_HINT}); the run streams once a viewer subscribes (Ctrl+C stops)",
-                      highlight=False, soft_wrap=True)
-        sys.stdout.flush()
-        try:
-            if stream.wait_for_viewer():
-                sent = replay(run, stream, speed)
-                console.print(f"foxglove: streamed {sent} steps at {speed:g}x real time")
-        except KeyboardInterrupt:
-            console.print("foxglove: stopped")
+    try:
+        if stream.wait_for_viewer():
+            sent = replay(run, stream, speed)
+            console.print(f"foxglove: streamed {sent} steps at {speed:g}x real time")
+    except KeyboardInterrupt:
+        console.print("foxglove: stopped")
 
 
 def _report(s: RunSummary, m: Mission) -> None:
