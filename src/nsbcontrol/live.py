@@ -144,21 +144,21 @@ class LiveRunner:
         done = 0
         last_flush = time.monotonic()
 
-        phase = 0
+        phases = 1
         if self.stream is not None:
             from .export.foxglove import loop_step
-            from .export.scene import INFO, WARN
+            from .export.scene import INFO, phase_line, verdict_line
 
         def after_step(count: int, t: float) -> None:
-            nonlocal done, last_flush, phase
+            nonlocal done, last_flush, phases
             done = count
             if self.stream is not None:
                 if self.stream.watched():       # nobody subscribes: nothing is even gathered
                     self.stream.publish_step(loop_step(loop, count - 1))
-                now = int(loop.log.phase[count - 1])
-                if now != phase:
-                    phase = now
-                    self.stream.line(t, f"phase {now} starts at {t:g} s", INFO)
+                if len(loop.phase_starts) > phases:
+                    phases = len(loop.phase_starts)
+                    start, event = loop.phase_starts[-1]
+                    self.stream.line(start, phase_line(phases - 1, start, event), INFO)
             if isinstance(clock, WallClock) and clock.missed > self.config.max_missed:
                 raise RobotIOError(f"the control loop missed {clock.missed} deadlines (more than "
                                    f"max_missed = {self.config.max_missed}): the machine is too slow "
@@ -214,10 +214,7 @@ class LiveRunner:
             io={**self.io.report(), "late_replies": self._late.tolist()})
         summary.save(self.out / "summary.json")
         if self.stream is not None:
-            from .export.scene import INFO, WARN
-
-            ok, verdict = summary.verdict()
-            self.stream.line(done * self.T, f"verdict: {verdict}", INFO if ok else WARN)
+            self.stream.line(done * self.T, *verdict_line(summary))
         return summary
 
     @staticmethod

@@ -87,7 +87,7 @@ class MissionController:
         # the check of the commands below it.
         self.barrier: BodyBarrier | None = None
         self.command_check: SafetyLayer | None = None
-        clearance = next((k for t in mission.tasks if (k := t.spec.clearance()) is not None), None)
+        clearance = mission.clearance()
         if model is not None and clearance is not None and safe:
             avoid_robots = clearance.robots
             if c.safety.barrier:

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..mission.schema import Mission
 from ..obstacles import Obstacle
 from ..run.folder import LARGE_TEAM, RunData
+from ..run.summary import RunSummary
 from . import ros_msgs as rm
 
 FloatArray = NDArray[np.float64]
@@ -236,7 +237,7 @@ class Scene:
         from ..run.log import Log
 
         model = build_model(mission.robots)
-        clearance = next((c for t in mission.tasks if (c := t.spec.clearance()) is not None), None)
+        clearance = mission.clearance()
         levels = list(Log.levels_for(MissionController(mission, model).stack(), 1, mission.robots.count))
         return cls(mission.robots.count, model.body_radius,
                    None if clearance is None else float(clearance.distance), build_obstacles(mission), levels)
@@ -321,14 +322,23 @@ def run_step(run: RunData) -> Step:
     return Step(run.t, run.pose, run.measured, run.v, run.omega, errors, target, slots)
 
 
+def phase_line(k: int, start: float, event: str | None) -> str:
+    """The ``/rosout`` line of phase k's start (s) and the event that started it."""
+    return f"phase {k} starts at {start:g} s: {event or 'event'}"
+
+
 def run_lines(run: RunData) -> list[tuple[float, str, int]]:
     """The ``/rosout`` lines of a run: each phase's start and the verdict (time, text, level)."""
     lines = []
     for k, ph in enumerate(run.summary.phases):
         if k:
-            what = ph.event or "event"
-            lines.append((float(ph.start), f"phase {k} starts at {ph.start:g} s: {what}", INFO))
-    ok, verdict = run.summary.verdict()
+            lines.append((float(ph.start), phase_line(k, ph.start, ph.event), INFO))
     end = float(run.t[-1]) if len(run.t) else 0.0
-    lines.append((end, f"verdict: {verdict}", INFO if ok else WARN))
+    lines.append((end, *verdict_line(run.summary)))
     return lines
+
+
+def verdict_line(summary: RunSummary) -> tuple[str, int]:
+    """The ``/rosout`` line of a run's verdict and its level (a warning when it failed)."""
+    ok, verdict = summary.verdict()
+    return f"verdict: {verdict}", INFO if ok else WARN

@@ -15,6 +15,7 @@ from ..errors import MissionError
 from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
 from ..spec import (
     XY,
+    Clearance,
     Coordinate,
     FieldIssue,
     Finite,
@@ -515,6 +516,11 @@ class Mission(Strict):
                        for a, b in self.describe())
         return (f"<div><p><b>{html.escape(self.name)}</b> — {html.escape(self.description)}</p>"
                 f"<table>{rows}</table></div>")
+
+    def clearance(self) -> Clearance | None:
+        """The clearance of the first task that keeps one (its safety distance d), or None: what
+        the safe law, the guide, the feasibility check and the figures measure against."""
+        return next((c for t in self.tasks if (c := t.spec.clearance()) is not None), None)
 
     def with_changes(self, changes: dict[str, Any]) -> Mission:
         """This mission with fields changed as ``nsb run --set PATH=VALUE`` changes them: each key

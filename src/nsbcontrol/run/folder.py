@@ -210,10 +210,8 @@ class RunData:
 
     @property
     def safety_distance(self) -> float | None:
-        for t in self.mission.tasks:
-            if (clear := t.spec.clearance()) is not None:
-                return float(clear.distance)
-        return None
+        clear = self.mission.clearance()
+        return None if clear is None else float(clear.distance)
 
     @property
     def regions(self) -> list[FloatArray]:

@@ -114,7 +114,8 @@ def fig_failures(result: StudyResult, mission: Mission) -> Figure:
     fig, ax = new_figure(figsize=(7, 6))
     t = result.table
     obstacles = build_obstacles(mission)
-    d = next((float(c.distance) for x in mission.tasks if (c := x.spec.clearance()) is not None), None)
+    clear = mission.clearance()
+    d = None if clear is None else float(clear.distance)
     pts = [ob.vertices for ob in obstacles]
     for kind, color in (("contact", "tab:red"), ("not in time", "tab:orange")):
         rows = t[~t["success"] & t["reason"].str.contains(kind if kind == "contact" else "not reached|late",

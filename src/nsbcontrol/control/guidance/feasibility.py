@@ -79,7 +79,7 @@ class Feasibility:
 def check(mission: Mission, starts: FloatArray, resolution: float | None = None) -> Feasibility:
     """Whether robots starting at ``starts`` (n, 2 or 3) can reach every slot of ``mission``
     with its clearance d (the safety distance of its first task that keeps one)."""
-    clear = next((c for t in mission.tasks if (c := t.spec.clearance()) is not None), None)
+    clear = mission.clearance()
     if clear is None:
         return Feasibility(True, None)
     d = float(clear.distance)
@@ -125,8 +125,8 @@ def check(mission: Mission, starts: FloatArray, resolution: float | None = None)
     owners = [(k, i) for k, rows in enumerate(phases) for i, s in enumerate(rows) if np.isfinite(s).all()]
     ways = space.widest_ways(root, starts_ok + cells)
     narrowest = min(ways, key=lambda w: w.clearance)
-    for i, c in enumerate(entry):
-        if c is None:
+    for i, cell in enumerate(entry):
+        if cell is None:
             unreachable.append(Unreachable(i, 0, "start", (float(starts[i, 0]), float(starts[i, 1])),
                                            "has no free place to reach"))
     for w, (k, i), s in zip(ways[len(starts_ok):], owners, (s for rows in phases for s in rows
