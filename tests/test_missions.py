@@ -107,7 +107,7 @@ def test_run_writes_the_folder_and_the_resolved_mission_repeats_it(tmp_path: Pat
     mission = tmp_path / "short.yaml"
     mission.write_text(example_text("paper").replace("duration: 100.0", "duration: 6.0")
                        .replace("at: 50.0", "at: 3.0"))
-    out = nsb("run", str(mission), "--seed", "11", "--out", str(tmp_path / "run"), "--quiet")
+    out = nsb("run", str(mission), "--seed", "11", "--out", str(tmp_path / "run"), "--quiet", "--svg")
     assert out.returncode == 0, out.stderr
     run = tmp_path / "run"
     names = {p.name for p in run.iterdir()}

@@ -42,7 +42,12 @@ def test_every_figure_from_the_log(run_dir: Path) -> None:
             assert ax.get_xlabel() or ax.get_ylabel(), f"{stem}: every panel is labelled"
         units = [ax.get_xlabel() for ax in fig.axes] + [ax.get_ylabel() for ax in fig.axes]
         assert any(u.endswith(("(s)", "(m)")) for u in units), f"{stem}: axes in m and s"
+    for f in run_dir.glob("*.svg"):
+        f.unlink()
     written = render(run_dir)
+    assert not any(p.suffix == ".svg" for p in written) and not list(run_dir.glob("*.svg")), \
+        "vector copies only when asked for"
+    written = render(run_dir, svg=True)
     for stem in FIGURES:
         png, svg = run_dir / f"{stem}.png", run_dir / f"{stem}.svg"
         assert png in written and svg in written
@@ -85,16 +90,61 @@ def test_report_page(run_dir: Path) -> None:
 
 
 def test_nsb_report_reproduces_the_same_files(run_dir: Path, tmp_path: Path) -> None:
-    render(run_dir)
+    render(run_dir, svg=True)
     copy = tmp_path / "copy"
     shutil.copytree(run_dir, copy)
-    for f in copy.glob("*.png"):
+    for f in [*copy.glob("*.png"), *copy.glob("*.svg")]:
         f.unlink()
-    render(copy)
+    render(copy, svg=True)
     for stem in FIGURES:
         for ext in ("png", "svg"):
             assert (copy / f"{stem}.{ext}").read_bytes() == (run_dir / f"{stem}.{ext}").read_bytes(), stem
     assert build_report(RunData.load(copy)) == (run_dir / "report.html").read_text()
+
+
+def _drawing_here(run: RunData, out: Path, here: list[str]):  # type: ignore[no-untyped-def]
+    from nsbcontrol.viz.figures import save_figure
+
+    def draw(stem: str) -> list[Path]:
+        here.append(stem)
+        return save_figure(FIGURES[stem](run), out, stem, ("png",))
+
+    return draw
+
+
+def test_a_helper_process_draws_figures_byte_for_byte_as_this_one(run_dir: Path, tmp_path: Path) -> None:
+    from nsbcontrol.viz.helper import FigureHelper
+
+    render(run_dir)
+    run = RunData.load(run_dir)
+    here: list[str] = []
+    with FigureHelper() as helper:
+        done = helper.share(list(FIGURES), _drawing_here(run, tmp_path, here), run_dir, tmp_path, ("png",))
+    # the helper claims a figure from the end of the list the moment the sharing starts, so it
+    # draws at least one whatever its start-up takes; this process draws the others from the start
+    assert set(done) == set(FIGURES) and 0 < len(here) < len(FIGURES)
+    assert here == list(FIGURES)[:len(here)]
+    for stem in FIGURES:
+        assert done[stem] == [tmp_path / f"{stem}.png"]
+        assert (tmp_path / f"{stem}.png").read_bytes() == (run_dir / f"{stem}.png").read_bytes(), stem
+
+
+def test_figures_a_helper_cannot_draw_are_drawn_here(run_dir: Path, tmp_path: Path) -> None:
+    from nsbcontrol.viz.helper import FigureHelper
+
+    render(run_dir)
+    run = RunData.load(run_dir)
+    here: list[str] = []
+    nothing = tmp_path / "not-a-run"
+    nothing.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    with FigureHelper() as helper:      # it reads the run from a folder that holds none
+        done = helper.share(list(FIGURES), _drawing_here(run, out, here), nothing, out, ("png",))
+    assert sorted(here) == sorted(FIGURES), "every figure drawn here, the helper's one too"
+    for stem in FIGURES:
+        assert (out / f"{stem}.png").read_bytes() == (run_dir / f"{stem}.png").read_bytes(), stem
+    assert not list(nothing.iterdir()) and set(done) == set(FIGURES)
 
 
 def test_csv_has_the_parquet_columns(run_dir: Path) -> None:

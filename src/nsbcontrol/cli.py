@@ -22,6 +22,7 @@ from .version import __version__
 
 if TYPE_CHECKING:
     from .export.foxglove import Stream
+    from .viz.helper import FigureHelper
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Null-Space-based Behavioral control of multi-robot teams.")
@@ -50,6 +51,11 @@ PluginOption = Annotated[list[str] | None, typer.Option(
 SetOption = Annotated[list[str] | None, typer.Option(
     "--set", help="Change the mission: PATH=VALUE, a dotted path into the file "
                   "(tasks.0.obstacle_avoidance.activation=distance); repeatable.")]
+
+
+SvgOption = Annotated[bool, typer.Option(
+    "--svg", help="Also write every figure as SVG (vector, for a paper; the PNGs are what report.html "
+                  "shows).")]
 
 
 class _Interrupt:
@@ -228,7 +234,8 @@ def run(
     out: Annotated[str | None, typer.Option(help="Run folder (default runs/<name>-<time>/).")] = None,
     fail_on_contact: Annotated[bool, typer.Option(help="Exit 1 if any contact occurred.")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
-    report: Annotated[bool, typer.Option(help="Write the figures and report.html.")] = True,
+    report: Annotated[bool, typer.Option(help="Write the figures (PNG) and report.html.")] = True,
+    svg: SvgOption = False,
     animate: Annotated[bool, typer.Option(help="Also write an animation.")] = False,
     video: Annotated[str, typer.Option(help="Animation format: gif, or mp4 (needs ffmpeg).")] = "gif",
     csv: Annotated[bool, typer.Option(help="Also write log.csv.")] = False,
@@ -257,24 +264,26 @@ def run(
         raise NSBError(f"--video: expected gif or mp4, got {video!r}")
     if engine not in ENGINES:
         raise NSBError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    m = _with_sets(_mission(mission, plugin), set_)
-    if seed is not None:
-        m = m.model_copy(update={"seed": seed})
-    served = _address(foxglove)         # a bad address is refused before the run
-    if animate:
-        from .viz.animate import check_frames
-
-        check_frames(m.duration, fps, speed or 4.0)      # before the run, not after it
-    if engine == "batch":       # refused before any kernel is loaded or compiled for it
-        from .errors import NotBatchable
-        from .sim.batched.planner import batch_reason
-
-        reason = batch_reason(m)
-        if reason is not None:
-            raise NotBatchable(reason)
     with contextlib.ExitStack() as serving:
-        # the stream's server first: a port in use is refused before the run, and a viewer may
-        # connect while it is simulated
+        # the figures' helper first: its start-up overlaps the mission's checks and its run
+        helper = _helper(serving) if report else None
+        m = _with_sets(_mission(mission, plugin), set_)
+        if seed is not None:
+            m = m.model_copy(update={"seed": seed})
+        served = _address(foxglove)         # a bad address is refused before the run
+        if animate:
+            from .viz.animate import check_frames
+
+            check_frames(m.duration, fps, speed or 4.0)      # before the run, not after it
+        if engine == "batch":       # refused before any kernel is loaded or compiled for it
+            from .errors import NotBatchable
+            from .sim.batched.planner import batch_reason
+
+            reason = batch_reason(m)
+            if reason is not None:
+                raise NotBatchable(reason)
+        # the stream's server before the run: a port in use is refused at once, and a viewer may
+        # connect while the mission is simulated
         stream = serving.enter_context(_open_stream(m, served)) if served is not None else None
         folder = _folder(out) or default_run_dir(m.name)
         target = claim_run_dir(folder, replace)     # before the run: a folder in use is refused at once
@@ -290,7 +299,7 @@ def run(
                          f"`nsb report {target}` makes them"
                          + (f" ({folder} is as it was)" if target != folder else ""))
             render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
-                   speed=speed or 4.0)
+                   speed=speed or 4.0, svg=svg, helper=helper)
             replace_run_dir(target, folder)
         _report(result.summary, m)
         if stream is not None:
@@ -375,6 +384,7 @@ def report_cmd(
     video: Annotated[str, typer.Option(help="Animation format: gif, or mp4 (needs ffmpeg).")] = "gif",
     fps: Annotated[int, typer.Option(min=1, help="Animation frames per second.")] = 10,
     speed: Annotated[float, typer.Option(min=0.01, help="Simulated seconds per second of animation.")] = 4.0,
+    svg: SvgOption = False,
     plugin: PluginOption = None,
 ) -> None:
     """Rebuild every figure, report.html and log.mcap of a run folder from its saved log."""
@@ -382,21 +392,31 @@ def report_cmd(
     from .run.folder import RunData
     from .viz.render import render
 
-    for p in plugin or ():
-        load_plugin(p)
-    _recover_cut_run(run_dir)
-    written = render(run_dir, animation=video if animate else None, fps=fps, speed=speed)
+    with contextlib.ExitStack() as stack:
+        helper = _helper(stack)     # started while the log is read
+        for p in plugin or ():
+            load_plugin(p)
+        _recover_cut_run(run_dir)
+        written = render(run_dir, animation=video if animate else None, fps=fps, speed=speed, svg=svg,
+                         helper=helper)
     data = RunData.load(run_dir)
     _report(data.summary, data.mission)
     console.print(f"wrote {len(written)} files into [bold]{run_dir}[/bold]")
+
+
+def _helper(stack: contextlib.ExitStack) -> FigureHelper | None:
+    """A process that draws half the figures (:class:`~nsbcontrol.viz.helper.FigureHelper`),
+    stopped when ``stack`` closes; None on a single core."""
+    from .viz.helper import FigureHelper
+
+    helper = FigureHelper.start()
+    return None if helper is None else stack.enter_context(helper)
 
 
 def _recover_cut_run(folder: Path) -> None:
     """A live run killed before it wrote summary.json: its summary rebuilt from the log it flushed
     as it went, written beside it, with a warning."""
     import warnings
-
-    import pyarrow.parquet as pq
 
     from .errors import RecoveryWarning
     from .mission import load_mission
@@ -409,7 +429,7 @@ def _recover_cut_run(folder: Path) -> None:
     mission = load_mission(folder / "mission.yaml")
     path = folder / "log.parquet"
     try:
-        table = pq.read_table(path)
+        table = Log.read_table(path)
     except (OSError, ValueError):
         return              # RunData.load names the damage
     log = Log.from_table(table, mission.robots.count, str(path))

@@ -139,8 +139,6 @@ class RunData:
 
     @classmethod
     def load(cls, folder: str | Path) -> RunData:
-        import pyarrow.parquet as pq
-
         folder = Path(folder)
         for name in ("mission.yaml", "log.parquet", "summary.json"):
             if not (folder / name).is_file():
@@ -149,7 +147,7 @@ class RunData:
         summary = RunSummary.load(folder / "summary.json")
         path = folder / "log.parquet"
         try:
-            table = pq.read_table(path)
+            table = Log.read_table(path)
         except (OSError, ValueError):        # pyarrow's ArrowInvalid is a ValueError
             how = "empty" if path.stat().st_size == 0 else "cut short or overwritten"
             raise NSBError(f"{path}: damaged, not a Parquet log ({how}); run the mission again to "

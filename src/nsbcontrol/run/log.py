@@ -56,6 +56,27 @@ def arrow_array(values: NDArray[Any], nulls: NDArray[np.bool_] | None = None) ->
     return pa.Array.from_buffers(kind, len(v), buffers, null_count=missing)
 
 
+def numpy_column(column: Any) -> NDArray[Any]:
+    """A numeric or boolean (as 0 and 1) Arrow column or array as numpy, nulls as NaN; read-only,
+    a view of Arrow's buffer where it can be. Read from the buffer itself: pyarrow's ``to_numpy``
+    (and ``fill_null`` with a Python value) go through its pandas shim, which imports pandas, a
+    third of a second, wherever it is installed."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    if pa.types.is_boolean(arr.type):
+        arr = pc.cast(arr, pa.uint8())          # Arrow packs booleans in bits
+    dtype = np.dtype(arr.type.to_pandas_dtype())     # a numpy type: pandas is not imported for it
+    if not len(arr):
+        return np.zeros(0, dtype=dtype)
+    data: Any = arr.buffers()[1]
+    out: NDArray[Any] = np.frombuffer(data, dtype=dtype, count=len(arr), offset=arr.offset * dtype.itemsize)
+    if arr.null_count:
+        out = np.where(numpy_column(arr.is_valid()).astype(bool), out, np.nan)
+    return out
+
+
 def _bits(flags: NDArray[np.bool_]) -> Any:
     """An Arrow bitmap of ``flags``: bit k of byte k // 8 is flag k."""
     import pyarrow as pa
@@ -272,13 +293,15 @@ class ActiveRecords:
         offsets = np.asarray(arr.offsets.to_numpy(), dtype=np.int64)
         flat = arr.flatten()
         cell = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-        source = np.asarray(flat.field("source").to_numpy(zero_copy_only=False))
+        words = flat.field("source").dictionary_encode()        # two words over many rows
+        known = words.dictionary.to_pylist()
+        robot = known.index(_SOURCES[1]) if _SOURCES[1] in known else -1
         return cls(steps, n, {
             "step": cell // max(n, 1), "robot": cell % max(n, 1),
-            "source": (source == _SOURCES[1]).astype(np.int8),
-            "index": np.asarray(flat.field("index").to_numpy(), dtype=np.int64),
-            "distance": np.asarray(flat.field("distance").to_numpy(), dtype=np.float64),
-            "order": np.asarray(flat.field("order").to_numpy(), dtype=np.int64)})
+            "source": (numpy_column(words.indices) == robot).astype(np.int8),
+            "index": np.asarray(numpy_column(flat.field("index")), dtype=np.int64),
+            "distance": np.asarray(numpy_column(flat.field("distance")), dtype=np.float64),
+            "order": np.asarray(numpy_column(flat.field("order")), dtype=np.int64)})
 
 
 @dataclass
@@ -491,8 +514,7 @@ class Log:
         names = set(table.column_names)
 
         def col(name: str, dtype: Any = np.float64) -> NDArray[Any]:
-            arr = table.column(name).to_numpy(zero_copy_only=False)   # nulls become NaN
-            return np.asarray(arr, dtype=dtype).reshape(J, n)
+            return np.asarray(numpy_column(table.column(name)), dtype=dtype).reshape(J, n)
 
         def steps(name: str) -> FloatArray:
             return col(name)[:, 0] if J else np.zeros(0)
@@ -519,6 +541,16 @@ class Log:
                    col("phase", np.int64)[:, 0] if J else np.zeros(0, np.int64), active, levels, truth,
                    col("pose_age") if "pose_age" in names else None,
                    col("estimate_error") if "estimate_error" in names else None)
+
+    @classmethod
+    def read_table(cls, path: str | Path) -> pa.Table:
+        """log.parquet's table (pyarrow's errors as they are: OSError, or ValueError for a file
+        that is not Parquet). One file read as one (``pq.read_table`` imports pyarrow's dataset
+        layer first, a third of a second, for a folder of files)."""
+        import pyarrow.parquet as pq
+
+        with pq.ParquetFile(path) as f:
+            return f.read()
 
     def save(self, path: str | Path, stop: int | None = None) -> None:
         """Write steps ``:stop`` as log.parquet (zstd), atomically: a valid file at every moment."""

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
@@ -14,21 +15,31 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patheffects import Normal, Stroke
+from numpy.typing import NDArray
 
 from ..errors import ArgumentError
 from ..obstacles import Obstacle
 from ..run.folder import LARGE_TEAM, RunData
 
+if TYPE_CHECKING:
+    from .helper import FigureHelper
+
+FloatArray = NDArray[np.float64]
 DPI = 150
+#: What a run's figures are written as by default; ``svg`` adds vector copies (for a paper).
+FORMATS: tuple[str, ...] = ("png",)
 OBSTACLE_COLOR = "tab:blue"
 #: The most paths a large team's Fig. 5 draws (robots evenly spread over the team).
 MAX_PATHS = 400
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
-    """A figure with its own Agg canvas: no pyplot, no global backend, no display needed."""
+    """A figure with its own Agg canvas: no pyplot, no global backend, no display needed. Made at
+    the resolution it is saved at (:data:`DPI`), so that the layout's text measures serve the
+    drawing too (at another resolution matplotlib measures every label twice)."""
     squeeze = kwargs.pop("squeeze", True)
     sharex = kwargs.pop("sharex", False)
+    kwargs.setdefault("dpi", DPI)
     fig = Figure(**kwargs)
     FigureCanvasAgg(fig)
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze, sharex=sharex)
@@ -68,11 +79,34 @@ def draw_obstacle_list(ax: Axes, obstacles: list[Obstacle], d: float | None,
             ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="round")
     if d is None or not obstacles:
         return
+    ax.contour(*_clearance_grid(tuple(obstacles), bounds), levels=[d], colors=OBSTACLE_COLOR, linewidths=0.7)
+
+
+def _clearance_grid(obstacles: tuple[Obstacle, ...],
+                    bounds: tuple[float, float, float, float]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The clearance to ``obstacles`` on a 300 × 300 grid over ``bounds``: x, y and clearance
+    (300, 300), m; the same grid for every panel of a run (Fig. 4 draws five)."""
+    try:
+        return _grid_once(obstacles, bounds)
+    except TypeError:           # an obstacle that defines __eq__ and no __hash__
+        return _grid(obstacles, bounds)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid_once(obstacles: tuple[Obstacle, ...],
+               bounds: tuple[float, float, float, float]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    return _grid(obstacles, bounds)
+
+
+def _grid(obstacles: tuple[Obstacle, ...],
+          bounds: tuple[float, float, float, float]) -> tuple[FloatArray, FloatArray, FloatArray]:
     x0, x1, y0, y1 = bounds
     gx, gy = np.meshgrid(np.linspace(x0, x1, 300), np.linspace(y0, y1, 300))
     q = np.column_stack([gx.ravel(), gy.ravel()])
     dist = np.min([ob.distance(q).distance for ob in obstacles], axis=0).reshape(gx.shape)
-    ax.contour(gx, gy, dist, levels=[d], colors=OBSTACLE_COLOR, linewidths=0.7)
+    for a in (gx, gy, dist):
+        a.setflags(write=False)         # shared between panels and runs
+    return gx, gy, dist
 
 
 def arena(ax: Axes, run: RunData, bounds: tuple[float, float, float, float]) -> None:
@@ -456,11 +490,12 @@ def figure_stem(name: str) -> str:
     return found[0]
 
 
-def save_figure(fig: Figure, folder: Path, stem: str) -> list[Path]:
-    """``stem.png`` (150 dpi) and ``stem.svg`` in ``folder``, each written atomically; no date in
-    the metadata and fixed SVG ids, so the same figure gives the same bytes."""
+def save_figure(fig: Figure, folder: Path, stem: str, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
+    """``stem.png`` (150 dpi) and ``stem.svg`` (``formats``: those of them) in ``folder``, each
+    written atomically; no date in the metadata and fixed SVG ids, so the same figure gives the
+    same bytes."""
     written = []
-    for ext in ("png", "svg"):
+    for ext in formats:
         path = folder / f"{stem}.{ext}"
         tmp = path.with_name(f".{path.name}.tmp")
         try:
@@ -475,10 +510,17 @@ def save_figure(fig: Figure, folder: Path, stem: str) -> list[Path]:
     return written
 
 
-def write_figures(run: RunData, folder: Path | None = None) -> list[Path]:
-    """Every figure as PNG (150 dpi) and SVG into ``folder`` (default: the run folder)."""
+def write_figures(run: RunData, folder: Path | None = None, svg: bool = False,
+                  helper: FigureHelper | None = None) -> list[Path]:
+    """Every figure as PNG (150 dpi), and with ``svg`` as SVG too, into ``folder`` (default: the
+    run folder); with a ``helper``, shared with its process."""
     out = Path(folder or run.folder)
-    written = []
-    for stem, make in FIGURES.items():
-        written += save_figure(make(run), out, stem)
-    return written
+    formats = FORMATS + (("svg",) if svg else ())
+
+    def draw(stem: str) -> list[Path]:
+        return save_figure(FIGURES[stem](run), out, stem, formats)
+
+    stems = list(FIGURES)
+    done = (helper.share(stems, draw, run.folder, out, formats) if helper is not None
+            else {stem: draw(stem) for stem in stems})
+    return [p for stem in stems for p in done[stem]]

@@ -6,16 +6,22 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import NSBError
 from ..run.folder import RunData
 
+if TYPE_CHECKING:
+    from .helper import FigureHelper
+
 
 def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
-           animation: str | None = None, fps: int = 10, speed: float = 4.0) -> list[Path]:
-    """Draw a run folder's figures and report.html (``report``), write log.mcap and its Foxglove
-    layout (``mcap``) and log.csv (``csv``), and an animation (``animation``: "gif" or "mp4");
-    returns the files written."""
+           animation: str | None = None, fps: int = 10, speed: float = 4.0, svg: bool = False,
+           helper: FigureHelper | None = None) -> list[Path]:
+    """Draw a run folder's figures (PNG; ``svg``: SVG too; with a ``helper``, shared with its
+    process) and report.html (``report``), write log.mcap and its Foxglove layout (``mcap``) and
+    log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files
+    written."""
     if not (report or mcap or csv) and animation is None:
         return []           # reading a large run back for nothing took `nsb run` seconds
     run = RunData.load(folder)
@@ -24,7 +30,9 @@ def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: b
         from .figures import write_figures
         from .report import write_report
 
-        written += write_figures(run)
+        written += write_figures(run, svg=svg, helper=helper)
+        if helper is not None:
+            helper.stop()           # it exits while the rest is written
         written.append(write_report(run))
     if mcap:
         from ..export.layout import write_layout
