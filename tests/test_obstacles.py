@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -132,4 +134,35 @@ def test_compiled_distances_equal_the_numpy_definition() -> None:
         assert packed is not None
         got = _kernels.distances(q, packed.shapes, packed.params, packed.edges)
         expected = np.stack([ob.distance(q).distance for ob in obs], axis=1)
-        np.testing.assert_allclose(got, expected, atol=1e-12)
+        # to the bit: ObstacleField answers a small query on numpy until the kernel is loaded
+        np.testing.assert_array_equal(got, expected)
+
+
+def test_a_small_query_before_any_kernel_imports_no_numba() -> None:
+    """`nsb validate` asks a few distances: numpy answers them, and numba is not even imported;
+    the kernel, loaded later in the same process, gives the same bits."""
+    script = """
+import sys
+import numpy as np
+from nsbcontrol.mission import load_example
+from nsbcontrol.mission.build import build_obstacles, resolve_layout, run_streams
+from nsbcontrol.obstacles import ObstacleField
+from nsbcontrol.sim.result import start_poses
+from nsbcontrol.control.guidance.feasibility import check
+
+m = load_example("mixed")       # as `nsb validate` does it: the layout drawn, the starts, the check
+drawn = resolve_layout(m, run_streams(m, None)[3])
+found = check(drawn, start_poses(m))
+assert "numba" not in sys.modules, "validating imported numba"
+field = ObstacleField(build_obstacles(drawn))
+q = np.random.default_rng(3).uniform(-1.0, 3.0, (2000, 2))
+before = field.distances(q)
+from nsbcontrol import _kernels
+_kernels.distances(q[:2], field.packed.shapes, field.packed.params, field.packed.edges)
+assert _kernels.distances_loaded()
+assert np.array_equal(field.distances(q), before)
+print(found.feasible, "numba" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "True"]

@@ -13,9 +13,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-from numba import njit, prange, typeof
 from numpy.typing import NDArray
 
+from . import _jit
+from ._jit import njit, prange
 from ._validate import POSITION_LIMIT, kernel_array
 
 Array = NDArray[Any]
@@ -780,6 +781,22 @@ def _distances_threads(points, shapes, params, edges, normals):
     return _distances(points, shapes, params, edges, normals)
 
 
+def load_distances() -> None:
+    """Load the distance kernels, serial and threaded (numba's thread pool with them), now: a live
+    loop must not load one while the robots move."""
+    p = np.zeros((PARALLEL_MIN, 2))
+    shapes = np.array([[CIRCLE, 0, 0]], dtype=np.intp)
+    params = np.array([[0.1, 0.0, 0.02, 0.08, -0.02, 0.12, 0.02]])
+    distances(p[:1], shapes, params, np.zeros((1, 6)))
+    distances(p, shapes, params, np.zeros((1, 6)))
+
+
+def distances_loaded() -> bool:
+    """Whether this process has the distance kernel loaded (compiled or read from the cache)."""
+    return _jit.loaded() and bool(getattr(_distances_serial, "signatures", None)
+                                  or getattr(_distances_threads, "signatures", None))
+
+
 def distances(points: Array, shapes: Array, params: Array, edges: Array) -> Array:
     """Signed distance of every point (P, 2) to every packed obstacle: (P, m)."""
     kernel = _distances_threads if points.shape[0] >= PARALLEL_MIN else _distances_serial
@@ -1248,6 +1265,8 @@ def entry(kernel: Any, *args: Any) -> Any:
     The entry skips the dispatcher's typing of every argument on every call, but checks
     nothing: call it only with arguments of exactly those types (dtype,
     dimensions, layout, flags), as :func:`~nsbcontrol._validate.kernel_array` makes them."""
+    from numba import typeof
+
     try:
         return kernel.overloads[tuple(typeof(a) for a in args)].entry_point
     except (AttributeError, KeyError, TypeError, ValueError):  # NUMBA_DISABLE_JIT, another numba

@@ -125,6 +125,9 @@ class LiveRunner:
     def _warm_up(self, m: Mission, start: np.ndarray) -> None:
         """One step of a throwaway loop and one log write, so that the real loop never compiles a
         kernel or imports a module while the robots move."""
+        from ._kernels import load_distances
+
+        load_distances()        # what the safety monitor and checks call, threaded ones too
         warm = ControlLoop(m, self.model, 2, start, truth=False)
         warm.step(0, 0.0, start, None, np.zeros(len(start)))
         scratch = self.out / ".warm-up.parquet"

@@ -77,6 +77,14 @@ def _pack(obstacles: tuple[Obstacle, ...]) -> Packed | None:
                   np.ascontiguousarray(np.concatenate(edges) if edges else np.zeros((1, 6))))
 
 
+#: Until the distance kernel is loaded in this process, a query of at most this many
+#: point–obstacle pairs runs on numpy: importing numba and loading the kernel take most of a
+#: second, numpy a tenth of a microsecond to a microsecond a pair (``nsb validate`` asks for a
+#: grid of the map). Both give the same bits (the tests hold them to it): the choice changes no
+#: result.
+COLD_MAX = 1_000_000
+
+
 class ObstacleField:
     """A fixed set of obstacles queried together, on the compiled kernel when every one is a
     built-in shape (else on each obstacle's numpy :meth:`~Obstacle.distance`, with a
@@ -95,7 +103,7 @@ class ObstacleField:
         if not self.obstacles:
             return np.zeros((len(q), 0))
         pk = self.packed
-        if pk is not None:
+        if pk is not None and (len(q) * len(self.obstacles) > COLD_MAX or _kernels.distances_loaded()):
             out: FloatArray = _kernels.distances(q, pk.shapes, pk.params, pk.edges)
             return out
         return np.stack([ob.distance(q).distance for ob in self.obstacles], axis=1)

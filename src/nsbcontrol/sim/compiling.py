@@ -100,8 +100,11 @@ def interpreted() -> Iterator[None]:
     results are the compiled ones bit for bit (the tests hold them to it), at Python's speed."""
     import importlib
 
+    from .._jit import load
+
     compose: Any = importlib.import_module("nsbcontrol.compose")    # the package exports a function so named
     modules = [importlib.import_module(name) for name in KERNEL_MODULES]
+    load()          # the modules hold numba's dispatchers, whose Python is swapped in below
     saved = [(module, _dispatchers(module)) for module in modules]
     hot, was = compose._HOT, _INTERPRETING[0]
     try:

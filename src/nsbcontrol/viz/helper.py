@@ -25,6 +25,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+#: ``NSBCONTROL_FIGURE_HELPER=0`` draws every figure in the process that asks for it.
+ENV = "NSBCONTROL_FIGURE_HELPER"
 #: How long this process waits for the helper's last figure once its own are drawn, s.
 STALL = 300.0
 
@@ -46,9 +48,9 @@ class FigureHelper:
 
     @classmethod
     def start(cls) -> FigureHelper | None:
-        """A helper, or None on a single core (it would only take turns with this process) or
-        where no process can be started."""
-        if _cores() < 2:
+        """A helper, or None on a single core (it would only take turns with this process), where
+        no process can be started, or with ``NSBCONTROL_FIGURE_HELPER=0`` in the environment."""
+        if _cores() < 2 or os.environ.get(ENV, "") == "0":
             return None
         try:
             return cls()

@@ -16,8 +16,8 @@ runs go on threads with ``run_threads``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
+from ..._jit import njit, prange
 from ..._kernels import (
     FOLD_AVOID,
     FOLD_BARYCENTER,
