@@ -14,9 +14,9 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # the tests also drive the ROS 2 transport over a real middleware (loopback only), the orca
-# baseline through RVO2, and build the documentation site, its tutorials and the wheel
+# baseline through RVO2, the MuJoCo world, and build the documentation site, its tutorials and the wheel
 $(VENV)/.installed-extras: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[dev,ros2,orca,docs,irsim,gym,foxglove]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ros2,orca,docs,irsim,gym,foxglove,mujoco]'
 	touch $@
 
 demo: $(VENV)/.installed

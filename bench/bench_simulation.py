@@ -4,12 +4,13 @@ Side by side in one run: the default simulation of the paper's 100 s mission (th
 one compiled loop), the same on the Python control loop (``engine="loop"``, the baseline the
 batched engine is measured against) and on the loop with the obstacle task on the numpy reference
 path (`controller: {compiled: false}`), which shows what the compiled kernels buy inside the loop;
-then `circle_100` and (``--large``)
+with ``--mujoco`` the paper's mission in MuJoCo (``world: mujoco``, on the loop); then
+`circle_100` and (``--large``)
 `grid_10000`; then guided runs of the layout missions `cup` and `mixed` over seeds (the batched
 engine with the guide between its kernel calls, beside the same seeds with `guidance: none` and
 guided on the loop); then the start-up of the command line: `nsb run paper` as a user types it (no
 report, no MCAP), beside the simulate() call inside it.
-Usage: python bench/bench_simulation.py [--repeats 5] [--large]
+Usage: python bench/bench_simulation.py [--repeats 5] [--large] [--mujoco]
 """
 
 from __future__ import annotations
@@ -38,6 +39,18 @@ def wall(repeats: int, compiled: bool, engine: Engine = "auto") -> float:
     for _ in range(repeats):
         t0 = time.perf_counter()
         simulate(mission, engine=engine)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def wall_world(repeats: int, world: str) -> float:
+    """Median wall time of the paper's mission on the loop in ``world``."""
+    mission = load_example("paper").with_changes({"world": world})
+    simulate(mission.with_changes({"duration": 1.0, "events": []}))       # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(mission)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -89,6 +102,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--large", action="store_true", help="also grid_10000 (about a minute a run)")
+    ap.add_argument("--mujoco", action="store_true", help="also the paper in MuJoCo (the mujoco extra)")
     heap_option.add(ap)
     args = ap.parse_args()
     heap_option.apply(args)
@@ -100,6 +114,10 @@ def main() -> None:
     print(f"{'engine':>22} {'wall (s)':>9} {'real time / wall':>17} {'ratio to default':>17}")
     for label, w in (("default (batch)", fast), ("loop", loop), ("loop, numpy obstacles", numpy)):
         print(f"{label:>22} {w:9.4f} {duration / w:16.0f}× {w / fast:16.1f}×")
+    if args.mujoco:     # the same mission in MuJoCo, beside the kinematic world on the same loop
+        mj = wall_world(args.repeats, "mujoco")
+        print(f"{'loop, world: mujoco':>22} {mj:9.4f} {duration / mj:16.0f}× {mj / fast:16.1f}× "
+              f"({mj / loop:.1f}× the kinematic loop)")
     for name in ["circle_100"] + (["grid_10000"] if args.large else []):
         repeats = args.repeats if name == "circle_100" else 1
         w, duration = mission_wall(name, repeats)

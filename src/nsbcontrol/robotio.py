@@ -101,6 +101,12 @@ class RobotIO(ABC):
         """True positions since the last call (a simulator, at its physics rate); None for real robots."""
         return None
 
+    def contacts(self) -> list[tuple[float, FloatArray, FloatArray]] | None:
+        """The physical contacts since the last call, where the world detects them (MuJoCo:
+        :meth:`~nsbcontrol.sim.physics.MujocoRobots.contacts`); None: the safety monitor finds
+        contacts from the distances of the trajectory."""
+        return None
+
     def report(self) -> dict[str, Any]:
         """What the links and the pose source went through, for the summary (JSON-ready). Default: {}."""
         return {}

@@ -158,12 +158,10 @@ def run_loop(loop: ControlLoop, world: RobotIO, clock: Clock, monitor: SafetyMon
     T = loop.mission.timing.control_period
     clock.start()
     done = 0
+    monitor.physical = world.contacts() is not None     # a world that detects contacts counts them
 
     def observe(t: float, sample: PoseSample | None) -> None:
-        traj = world.trajectory()
-        if traj is not None:
-            monitor.observe(traj.t0, traj.dt, traj.xy)
-        elif sample is not None:    # no ground truth (real robots): the measured poses at t
+        if not monitor.watch(world) and sample is not None:     # real robots: the measured poses at t
             monitor.observe(t - T, T, sample.poses[None, :, :2])
 
     for j in range(loop.steps):

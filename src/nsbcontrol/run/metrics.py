@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,6 +10,9 @@ from numpy.typing import NDArray
 from .. import _kernels
 from .._validate import kernel_array
 from ..obstacles import Obstacle, ObstacleField
+
+if TYPE_CHECKING:
+    from ..robotio import RobotIO
 
 FloatArray = NDArray[np.float64]
 
@@ -92,6 +95,34 @@ class SafetyMonitor:
         self.all_obstacle_pairs = n <= DENSE_PAIRS_MAX
         self._field = ObstacleField(obstacles)
         self._robots = np.arange(n)
+        #: Contacts come from the world (:meth:`observe_contacts`: MuJoCo's), not from distances.
+        self.physical = False
+
+    def observe_contacts(self, t0: float, dt: float, pairs: FloatArray, walls: FloatArray) -> None:
+        """A world's physical contacts at t0 + (s+1)·dt: how deep each robot pair's contact is
+        (S, n, n; the upper triangle) and each robot's with each obstacle (S, n, m), m, NaN where
+        they are not in contact."""
+        n, m = pairs.shape[1], walls.shape[2]
+        i, j = np.triu_indices(n, 1)
+        # as the distance test's values: minus the depth in contact (zero or below), one outside
+        self.robot_contacts.block(t0, dt, np.column_stack([i, j]).astype(np.intp),
+                                  np.where(np.isnan(pairs[:, i, j]), 1.0, -pairs[:, i, j]), 0.5, 0.0)
+        if m:
+            rob, ob = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(m), indexing="ij"))
+            flat = walls.reshape(walls.shape[0], -1)
+            self.obstacle_contacts.block(t0, dt, np.column_stack([rob, ob]).astype(np.intp),
+                                         np.where(np.isnan(flat), 1.0, -flat), 0.5, 0.0)
+
+    def watch(self, world: RobotIO) -> bool:
+        """Observe what ``world`` did since the last call: its true trajectory and, where it
+        detects them, its contacts; False when it has no ground truth (real robots)."""
+        traj = world.trajectory()
+        if traj is None:
+            return False
+        self.observe(traj.t0, traj.dt, traj.xy)
+        for t0, pairs, walls in world.contacts() or ():
+            self.observe_contacts(t0, traj.dt, pairs, walls)
+        return True
 
     def observe(self, t0: float, dt: float, xy: FloatArray) -> None:
         """Positions ``xy`` (S, n, 2) at times t0 + (s+1)·dt."""
@@ -108,7 +139,8 @@ class SafetyMonitor:
             if closest - self.r < self.min_clear[0]:
                 rob, ob = pair
                 self.min_clear = (float(closest - self.r), int(rob), int(ob), t0 + (s + 1) * dt)
-            self.obstacle_contacts.block(t0, dt, keys, dist - self.r, 0.0, 0.0)
+            if not self.physical:
+                self.obstacle_contacts.block(t0, dt, keys, dist - self.r, 0.0, 0.0)
             if self.d is not None:
                 d = self.d
                 self.obstacle_intrusions.block(t0, dt, keys, dist, d - self.tol, d)
@@ -180,7 +212,8 @@ class SafetyMonitor:
     def _robot_blocks(self, t0: float, dt: float, pairs: NDArray[np.intp], dist: FloatArray) -> None:
         """The robot pairs' contacts and intrusions of a block, from their distances (S, P)."""
         contact = 2 * self.r
-        self.robot_contacts.block(t0, dt, pairs, dist, contact, contact)
+        if not self.physical:
+            self.robot_contacts.block(t0, dt, pairs, dist, contact, contact)
         if self.avoid_robots and self.d is not None:
             d = self.d
             self.robot_intrusions.block(t0, dt, pairs, dist, d - self.tol, d)

@@ -103,6 +103,12 @@ class SimulatedRobots(RobotIO, Clock):
             self._trajectory = Trajectory(t0, self.dt, np.concatenate(parts))
         return True
 
+    def _integrate(self, block: FloatArray) -> FloatArray:
+        """The true poses (S, n, 3) at the end of each physics step of ``block`` (S, n, 2), the
+        actuators commanded at each: the robot model's kinematics."""
+        traj, _, _, self.state = self.model.integrate(self.true, block, self.state, self.dt)
+        return traj
+
     def advance(self) -> FloatArray:
         """Integrate one control period (or what is left of the mission); returns the true poses
         at every physics step (S, n, 3)."""
@@ -112,7 +118,7 @@ class SimulatedRobots(RobotIO, Clock):
         block[: min(self.latency, S)] = self.actuators
         block[min(self.latency, S):] = self.pending
         self.actuators = self.pending
-        traj, _, _, self.state = self.model.integrate(self.true, block, self.state, self.dt)
+        traj = self._integrate(block)
         last = (k0 + S) // self.per_measure * self.per_measure   # the newest measurement this period
         if last > k0:
             self.measured = _measure(traj[last - k0 - 1], self.mission, self.rng)

@@ -11,7 +11,7 @@ from ..control.loop import ControlLoop, control_steps, run_loop, summarize_loop
 from ..mission.build import build_model, initial_poses, resolve_layout
 from ..mission.schema import Mission
 from ..robots import RobotModel
-from .kinematic import SimulatedRobots
+from .physics import world_for
 from .result import SimulationResult
 
 Progress = Callable[[float, float], None]
@@ -26,7 +26,7 @@ def simulate_streams(mission: Mission, streams: list[np.random.Generator],
     mission = resolve_layout(mission, layout_rng)
     model: RobotModel = build_model(mission.robots)
     start = initial_poses(mission, init_rng)
-    world = SimulatedRobots(mission, model, start.copy(), noise_rng)
+    world = world_for(mission, model, start.copy(), noise_rng)
     steps = control_steps(mission)
     loop = ControlLoop(mission, model, steps, world.measured, rng=network_rng)
     monitor = loop.safety_monitor()

@@ -21,7 +21,7 @@ from ..robotio import Clock, PoseSample, RobotIO
 from ..robots import Command, RobotModel
 from ..run.metrics import SafetyMonitor
 from ..run.summary import RunSummary
-from .kinematic import SimulatedRobots
+from .physics import world_for
 
 FloatArray = NDArray[np.float64]
 
@@ -58,7 +58,7 @@ class World:
         drawn = resolve_layout(mission, layout_rng)
         model = build_model(drawn.robots)
         start = initial_poses(drawn, init_rng)
-        robots = SimulatedRobots(drawn, model, start.copy(), noise_rng)
+        robots = world_for(drawn, model, start.copy(), noise_rng)
         self._attach(drawn, model, robots, robots, network_rng)
 
     @classmethod
@@ -89,6 +89,7 @@ class World:
         self.steps = control_steps(mission)
         self._j = 0
         self._monitor = SafetyMonitor(*monitor_args(MissionController(mission, model), model))
+        self._monitor.physical = robots.contacts() is not None      # MuJoCo's contacts, where it runs
         self._controllers: list[Controller] = []
         self._stopped = False
         clock.start()
@@ -171,9 +172,7 @@ class World:
         self._j += 1
         if not self._clock.wait_until(self.t):
             self._stopped = True
-        traj = self._robots.trajectory()
-        if traj is not None:
-            self._monitor.observe(traj.t0, traj.dt, traj.xy)
+        self._monitor.watch(self._robots)
 
     def summary(self, controller: Controller | None = None) -> RunSummary:
         """The run judged as ``nsb run`` judges it, with the contacts this world saw: by

@@ -111,6 +111,8 @@ def _plan(mission: Mission) -> _Plan:
                            "robots and differential drives without a wheel lag)")
     if n > MAX_ROBOTS:
         raise NotBatchable(f"the batch runs teams of up to {MAX_ROBOTS} robots")
+    if mission.world != "kinematic":
+        raise NotBatchable(f"the batch runs the kinematic world (world: {mission.world} steps on the loop)")
     if mission.sensing.feedback != "measured":
         raise NotBatchable("the batch runs measured feedback only")
     if c.decentralized is not None:

@@ -1,0 +1,102 @@
+"""The MuJoCo world against what its model says: wheel-speed responses, physical contacts, a run's seed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nsbcontrol.errors import NotBatchable
+from nsbcontrol.mission import load_example
+from nsbcontrol.mission.build import build_model
+from nsbcontrol.obstacles import Segment
+from nsbcontrol.run.metrics import SafetyMonitor
+from nsbcontrol.sim import simulate
+
+pytest.importorskip("mujoco")
+
+from nsbcontrol.sim.physics import KHEPERA2, MujocoRobots
+
+FAR = [[3.0 + 0.5 * i, 5.0, 0.0] for i in range(4)]     # the other robots, out of the way
+
+
+def _world(first: list[list[float]], obstacles: list[Segment] | None = None) -> MujocoRobots:
+    m = load_example("paper").with_changes({"world": "mujoco", "obstacles": [], "sensing.noise.kind": "none"})
+    poses = np.array(first + FAR[:5 - len(first)], dtype=np.float64)
+    return MujocoRobots(m, build_model(m.robots), poses, np.random.default_rng(0), list(obstacles or []))
+
+
+def _drive(world: MujocoRobots, wheels: list[float], periods: int) -> np.ndarray:
+    """Hold wheel speeds [left, right] (m/s) on robot 0 for ``periods`` control periods; the true
+    poses at every physics step (S, n, 3)."""
+    world.pending = np.zeros((world.n, 2))
+    world.pending[0] = wheels
+    return np.concatenate([world.advance() for _ in range(periods)])
+
+
+def test_a_straight_line_reaches_the_commanded_speed_as_fast_as_the_motors_allow() -> None:
+    w = _world([[0.0, 0.0, 0.0]])
+    v = 0.12
+    traj = _drive(w, [v, v], 5)
+    dt = w.dt
+    speed = np.hypot(*np.diff(traj[:, 0, :2], axis=0).T) / dt
+    steady = speed[-40:].mean()
+    assert steady == pytest.approx(v, rel=0.02)
+    assert np.abs(traj[:, 0, 1]).max() < 1e-4 and np.abs(traj[:, 0, 2]).max() < 1e-3   # straight
+    # no faster than two motors at their torque limit can push the robot's mass (no slip: their
+    # force 2τ/r is below the wheels' friction μ·m·g), and there within the servo's settling
+    b = KHEPERA2
+    a_max = 2 * b.wheel_torque / (b.wheel_radius * b.mass)
+    assert 2 * b.wheel_torque / b.wheel_radius < b.friction * b.mass * 9.81
+    rise = (np.argmax(speed >= 0.9 * v) + 1) * dt
+    assert 0.9 * v / a_max <= rise + dt
+    assert rise <= 0.9 * v / a_max + 0.05
+
+
+def test_a_spin_in_place_turns_at_the_wheels_rate_and_stays_put() -> None:
+    w = _world([[0.5, 0.5, 0.3]])
+    s = 0.05
+    traj = _drive(w, [-s, s], 10)
+    rate = np.diff(np.unwrap(traj[:, 0, 2])) / w.dt
+    expected = 2 * s / 0.053                      # the kinematic model's ω of those wheel speeds
+    assert rate[-100:].mean() == pytest.approx(expected, rel=0.1)
+    assert np.hypot(*(traj[-1, 0, :2] - [0.5, 0.5])) < 2e-3
+
+
+def test_driving_into_a_wall_is_a_physical_contact_and_the_wall_holds() -> None:
+    wall_x = 0.15
+    w = _world([[0.0, 0.0, 0.0]], [Segment((wall_x, -0.3), (wall_x, 0.3))])
+    monitor = SafetyMonitor([Segment((wall_x, -0.3), (wall_x, 0.3))], 5, 0.04, None, 0.0, True)
+    monitor.physical = True
+    traj = _drive(w, [0.1, 0.1], 15)            # 3 s at 0.1 m/s: it gets there after about 1.1 s
+    for t0, pairs, walls in w.contacts():
+        monitor.observe_contacts(t0, w.dt, pairs, walls)
+    report = monitor.report()["contacts"]
+    assert report["robot_obstacle"]["count"] >= 1 and report["robot_robot"]["count"] == 0
+    first = report["robot_obstacle"]["first"][0]
+    assert first["robot_obstacle"] == [0, 0]
+    assert first["t"] == pytest.approx((wall_x - KHEPERA2.wall_thickness - 0.04) / 0.1, abs=0.1)
+    # the body stops at the wall: its rim within a millimetre of the wall's face, never through
+    assert traj[:, 0, 0].max() < wall_x - KHEPERA2.wall_thickness - 0.04 + 1e-3
+
+
+def test_two_robots_driven_together_touch_and_the_distance_test_is_not_what_counts() -> None:
+    w = _world([[0.0, 0.0, 0.0], [0.2, 0.0, np.pi]])
+    w.pending = np.zeros((5, 2))
+    w.pending[:2] = 0.08
+    traj = np.concatenate([w.advance() for _ in range(10)])
+    blocks = w.contacts()
+    touching = np.concatenate([pairs[:, 0, 1] for _, pairs, _ in blocks])
+    assert np.isfinite(touching).any() and (touching[np.isfinite(touching)] >= 0.0).all()   # depths
+    gap = np.hypot(*(traj[:, 0, :2] - traj[:, 1, :2]).T)
+    assert gap.min() > 2 * 0.04 - 2e-3         # they push, they do not pass through each other
+
+
+def test_a_mujoco_run_is_its_seed_and_the_batch_leaves_it_to_the_loop() -> None:
+    m = load_example("paper").with_changes({"world": "mujoco", "duration": 6.0, "seed": 4, "events.0.at": 3.0})
+    a, b = simulate(m), simulate(m)
+    assert np.array_equal(a.log.pose, b.log.pose) and np.array_equal(a.log.measured, b.log.measured)
+    kinematic = simulate(m.with_changes({"world": "kinematic"}))
+    assert np.array_equal(a.log.pose[0], kinematic.log.pose[0])      # the same start, then its own physics
+    assert not np.array_equal(a.log.pose[-1], kinematic.log.pose[-1])
+    with pytest.raises(NotBatchable, match="kinematic world"):
+        simulate(m, engine="batch")
