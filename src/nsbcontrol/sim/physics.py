@@ -205,7 +205,8 @@ class MujocoRobots(SimulatedRobots):
 
     def _pose(self) -> FloatArray:
         """The true poses (n, 3) now."""
-        return _poses(self.mjd.xpos[None, self._chassis], self.mjd.xquat[None, self._chassis])[0]
+        out: FloatArray = _poses(self.mjd.xpos[None, self._chassis], self.mjd.xquat[None, self._chassis])[0]
+        return out
 
     def _integrate(self, block: FloatArray) -> FloatArray:
         """The true poses (S, n, 3) at the end of each physics step of ``block`` (S, n, 2), the
