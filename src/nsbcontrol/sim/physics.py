@@ -203,11 +203,6 @@ class MujocoRobots(SimulatedRobots):
         self._held_pairs = np.full((self.n, self.n), -1, dtype=np.intp)
         self._held_walls = np.full((self.n, self.n_obstacles), -1, dtype=np.intp)
 
-    def _pose(self) -> FloatArray:
-        """The true poses (n, 3) now."""
-        out: FloatArray = _poses(self.mjd.xpos[None, self._chassis], self.mjd.xquat[None, self._chassis])[0]
-        return out
-
     def _integrate(self, block: FloatArray) -> FloatArray:
         """The true poses (S, n, 3) at the end of each physics step of ``block`` (S, n, 2), the
         wheel speeds commanded at each (m/s); the contacts of each kept for :meth:`contacts`."""
