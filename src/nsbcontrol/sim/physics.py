@@ -180,7 +180,11 @@ class MujocoRobots(SimulatedRobots):
         self.n_obstacles = len(obstacles)
         xml = scene_xml(obstacles, poses, float(model.body_radius), float(wheel_base),
                         self.dt / body.substeps, body)
-        self.mjm = mujoco.MjModel.from_xml_string(xml)
+        try:
+            self.mjm = mujoco.MjModel.from_xml_string(xml)
+        except ValueError as exc:       # a degenerate outline (a polygon of no area, …)
+            raise NSBError(f"world: mujoco: MuJoCo cannot build the scene ({exc}); check the obstacles' "
+                           "outlines, or pick world: kinematic") from None
         self.mjd = mujoco.MjData(self.mjm)
         mujoco.mj_forward(self.mjm, self.mjd)
         geom = mujoco.mjtObj.mjOBJ_GEOM
@@ -222,7 +226,7 @@ class MujocoRobots(SimulatedRobots):
             xpos[s], xquat[s] = mjd.xpos[chassis], mjd.xquat[chassis]
             if (held_p < 0).all() and (held_w < 0).all() and self._on_floor_only():
                 continue
-            # how deep each pair touches now (inf: it does not)
+            # how near each pair is now, the deepest of its contacts (negative: touching; inf: apart)
             deep_p, deep_w = np.full((n, n), np.inf), np.full((n, max(m, 1)), np.inf)
             con = mjd.contact
             ra, rb, dist = robot_of[con.geom1], robot_of[con.geom2], con.dist
