@@ -100,3 +100,62 @@ def test_a_mujoco_run_is_its_seed_and_the_batch_leaves_it_to_the_loop() -> None:
     assert not np.array_equal(a.log.pose[-1], kinematic.log.pose[-1])
     with pytest.raises(NotBatchable, match="kinematic world"):
         simulate(m, engine="batch")
+
+
+def _point_world(poses: list[list[float]]) -> MujocoRobots:
+    m = load_example("circle_100").with_changes({"world": "mujoco", "robots.count": len(poses),
+                                                 "robots.initial": {"poses": poses},
+                                                 "sensing.noise.kind": "none"})
+    return MujocoRobots(m, build_model(m.robots), np.array(poses, dtype=np.float64),
+                        np.random.default_rng(0), [])
+
+
+def test_a_point_robot_is_a_holonomic_base_as_strong_as_the_two_motors() -> None:
+    heading = 0.7
+    w = _point_world([[0.0, 0.0, heading], [2.0, 2.0, 0.0]])
+    v = np.array([0.09, -0.12])                       # any direction, whatever the heading
+    w.pending = np.zeros((2, 2))
+    w.pending[0] = v
+    traj = np.concatenate([w.advance() for _ in range(5)])
+    dt = w.dt
+    vel = np.diff(traj[:, 0, :2], axis=0) / dt
+    assert vel[-40:].mean(axis=0) == pytest.approx(v, rel=0.01)
+    assert np.allclose(traj[:, 0, 2], heading, atol=1e-9)               # it never turns
+    assert np.allclose(traj[:, 1], [2.0, 2.0, 0.0], atol=1e-9)          # nor moves unbidden
+    # each axis's drive is the two motors' force at the floor, 2τ/r: the top acceleration of the
+    # differential drive; its fastest axis reaches 90 % no sooner than that allows
+    b = KHEPERA2
+    a_max = 2 * b.wheel_torque / (b.wheel_radius * b.mass)
+    axis = int(np.argmax(np.abs(v)))
+    rise = (np.argmax(np.abs(vel[:, axis]) >= 0.9 * abs(v[axis])) + 1) * dt
+    assert 0.9 * abs(v[axis]) / a_max <= rise + dt <= 0.9 * abs(v[axis]) / a_max + 0.05
+
+
+def test_point_robots_pushed_together_touch_and_do_not_pass() -> None:
+    w = _point_world([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    w.pending = np.array([[0.1, 0.0], [-0.1, 0.0]])
+    traj = np.concatenate([w.advance() for _ in range(10)])
+    touching = np.concatenate([pairs[:, 0, 1] for _, pairs, _ in w.contacts()])
+    assert np.isfinite(touching).any()
+    assert np.hypot(*(traj[:, 0, :2] - traj[:, 1, :2]).T).min() > 2 * 0.04 - 2e-3
+
+
+def test_a_model_mujoco_cannot_build_is_refused_with_the_mission() -> None:
+    from nsbcontrol.errors import MissionError
+    from nsbcontrol.registry import ROBOTS
+    from nsbcontrol.robots import PointRobot, RobotModel
+    from nsbcontrol.robots.point import PointOverrides
+
+    class Hovercraft(RobotModel):          # a plug-in's model: no wheels, not the point model
+        kind, body_radius = "hovercraft_test", 0.04
+        control_points = PointRobot.control_points
+        command = PointRobot.command
+        integrate = PointRobot.integrate
+
+    ROBOTS.add("hovercraft_test", PointOverrides, lambda spec: Hovercraft(), Hovercraft)
+    try:
+        m = load_example("circle_100").with_changes({"robots.model": "hovercraft_test"})
+        with pytest.raises(MissionError, match=r"world.*'hovercraft_test'.*pick world: kinematic"):
+            m.with_changes({"world": "mujoco"})
+    finally:
+        ROBOTS.remove("hovercraft_test")

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
-from ..errors import MissionError
+from ..errors import MissionError, NSBError
 from ..registry import COMPOSERS, OBSTACLES, ROBOTS, SCHEMES, TASKS
 from ..spec import (
     XY,
@@ -431,6 +431,18 @@ class Mission(Strict):
             raise FieldIssue(("duration",), f"the log of {steps} control steps of {n} robots needs about "
                              f"{limits.gib(need)}, more than half of this machine's {limits.gib(have)}: "
                              "shorten it, lengthen timing.control_period or run fewer robots")
+        return self
+
+    @model_validator(mode="after")
+    def _buildable(self) -> Mission:
+        """A world that can build the team (MuJoCo: differential drives and the point model)."""
+        if self.world == "mujoco":
+            from ..robots import drive
+
+            try:
+                drive(self.robots.build_model())
+            except NSBError as exc:
+                raise FieldIssue(("world",), str(exc)) from None
         return self
 
     @model_validator(mode="after")

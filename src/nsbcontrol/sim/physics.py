@@ -6,6 +6,8 @@ wheels with hinge joints, held level by two frictionless casters; a velocity ser
 wheel towards the commanded wheel speed (already quantized to the firmware's units by the model)
 with a torque limit, and the wheels roll on the floor with friction, so a robot accelerates and
 turns as its motors and the floor let it, slips when they do not, and stops against what it hits.
+A point robot is a holonomic base of the same body, driven in x and y as strongly as those two
+motors drive it forward.
 Obstacles are static geoms of the same outlines: a segment or a polyline's edges as thin walls, a
 disc as a cylinder, a convex polygon as a prism, another polygon as walls along its edges.
 
@@ -31,7 +33,7 @@ from numpy.typing import NDArray
 from ..errors import NSBError
 from ..mission.schema import Mission
 from ..obstacles import Circle, Obstacle, Point, Polygon, Polyline, Segment
-from ..robots import RobotModel, wrap_angle
+from ..robots import RobotModel, drive, wrap_angle
 from .kinematic import SimulatedRobots
 
 FloatArray = NDArray[np.float64]
@@ -102,9 +104,12 @@ def obstacle_geoms(k: int, ob: Obstacle, body: Body) -> tuple[list[str], list[st
                    "(segments, polylines, polygons, discs and points have)")
 
 
-def robot_body(i: int, pose: FloatArray, radius: float, wheel_base: float, body: Body) -> tuple[str, str]:
+def robot_body(i: int, pose: FloatArray, radius: float, wheel_base: float | None,
+               body: Body) -> tuple[str, str]:
     """Robot ``i``'s MJCF body at ``pose`` [x, y, θ], of the model's ``radius`` and ``wheel_base``
-    (m), and its two wheel motors."""
+    (m), and its two wheel motors; with no wheel base, a holonomic base (:func:`holonomic_body`)."""
+    if wheel_base is None:
+        return holonomic_body(i, pose, radius, body)
     r, wb = body.wheel_radius, wheel_base
     chassis = body.mass - 2 * body.wheel_mass
     z0 = 0.002 + body.height / 2                      # the chassis clears the floor by 2 mm
@@ -132,7 +137,29 @@ def robot_body(i: int, pose: FloatArray, radius: float, wheel_base: float, body:
     return xml, motors
 
 
-def scene_xml(obstacles: list[Obstacle], poses: FloatArray, radius: float, wheel_base: float,
+def holonomic_body(i: int, pose: FloatArray, radius: float, body: Body) -> tuple[str, str]:
+    """Robot ``i`` as a holonomic base (the point model): a cylinder of the body's mass sliding in
+    x and y at a fixed heading, each axis driven by a velocity servo as strong as the differential
+    drive's two motors together (gain 2·k/r², force 2·τ/r: the same top acceleration and the same
+    stiffness at the floor); the floor carries it without friction (the drive is its only force)."""
+    x, y, th = (float(c) for c in pose)
+    z0 = 0.002 + body.height / 2
+    c, s = np.cos(th), np.sin(th)
+    # a joint's axis is in its body's frame, turned by θ: these are the world's x and y
+    xml = (f'<body name="robot{i}" pos="{x} {y} {z0}" euler="0 0 {np.degrees(th)}">'
+           f'<joint name="robot{i}_x" type="slide" axis="{c} {-s} 0"/>'
+           f'<joint name="robot{i}_y" type="slide" axis="{s} {c} 0"/>'
+           f'<geom name="robot{i}" type="cylinder" size="{radius} {body.height / 2}" mass="{body.mass}" '
+           f'{_BODIES} rgba="0.85 0.33 0.1 1"/></body>')
+    gain, force = 2 * body.wheel_gain / body.wheel_radius ** 2, 2 * body.wheel_torque / body.wheel_radius
+    motors = "".join(
+        f'<velocity name="motor{i}_{axis}" joint="robot{i}_{axis}" kv="{gain}" '
+        f'forcelimited="true" forcerange="{-force} {force}"/>'
+        for axis in ("x", "y"))
+    return xml, motors
+
+
+def scene_xml(obstacles: list[Obstacle], poses: FloatArray, radius: float, wheel_base: float | None,
               timestep: float, body: Body) -> str:
     """The MJCF of a team at ``poses`` (n, 3) among ``obstacles``."""
     geoms, meshes = [], []
@@ -170,15 +197,15 @@ class MujocoRobots(SimulatedRobots):
         except ImportError:
             raise NSBError("world: mujoco needs MuJoCo: pip install 'nsbcontrol[mujoco]' "
                            "(or pick world: kinematic)") from None
-        wheel_base = getattr(model, "wheel_base", None)
-        if wheel_base is None:
-            raise NSBError(f"world: mujoco simulates differential drives; the {model.kind!r} robot "
-                           "model is not one (pick world: kinematic)")
+        wheel_base = drive(model)
         super().__init__(mission, model, poses, noise_rng)
         self._mj = mujoco
         self.body = body
         self.n_obstacles = len(obstacles)
-        xml = scene_xml(obstacles, poses, float(model.body_radius), float(wheel_base),
+        #: What each actuator value is multiplied by for MuJoCo's control: a wheel speed (m/s) by
+        #: 1/r for its wheel's rad/s; a holonomic base's velocity (m/s) is the servo's own.
+        self._ctrl_scale = 1.0 / body.wheel_radius if wheel_base is not None else 1.0
+        xml = scene_xml(obstacles, poses, float(model.body_radius), wheel_base,
                         self.dt / body.substeps, body)
         try:
             self.mjm = mujoco.MjModel.from_xml_string(xml)
@@ -213,7 +240,7 @@ class MujocoRobots(SimulatedRobots):
         S, n, m = block.shape[0], self.n, self.n_obstacles
         pairs = np.full((S, n, n), np.nan)
         walls = np.full((S, n, m), np.nan)
-        r, sub = self.body.wheel_radius, self.body.substeps
+        scale, sub = self._ctrl_scale, self.body.substeps
         mjd, step = self.mjd, self._mj.mj_step
         robot_of, obstacle_of = self.geom_robot, self.geom_obstacle
         held_p, held_w = self._held_pairs, self._held_walls        # steps apart while held (−1: not)
@@ -221,7 +248,7 @@ class MujocoRobots(SimulatedRobots):
         xpos, xquat = np.empty((S, n, 3)), np.empty((S, n, 4))
         chassis = self._chassis
         for s in range(S):
-            mjd.ctrl[:] = (block[s] / r).reshape(-1)     # [left, right] per robot, rad/s
+            mjd.ctrl[:] = (block[s] * scale).reshape(-1)     # per robot [left, right] rad/s or [vx, vy] m/s
             step(self.mjm, mjd, sub)
             xpos[s], xquat[s] = mjd.xpos[chassis], mjd.xquat[chassis]
             if (held_p < 0).all() and (held_w < 0).all() and self._on_floor_only():
