@@ -55,9 +55,11 @@ def wall_world(repeats: int, world: str) -> float:
     return statistics.median(times)
 
 
-def mission_wall(name: str, repeats: int, engine: Engine = "auto") -> tuple[float, float]:
-    """Median wall time of simulate() on a shipped mission, and its simulated duration."""
-    mission = load_example(name)
+def mission_wall(name: str, repeats: int, engine: Engine = "auto",
+                 changes: dict[str, object] | None = None) -> tuple[float, float]:
+    """Median wall time of simulate() on a shipped mission (with ``changes``, as --set makes
+    them), and its simulated duration."""
+    mission = load_example(name).with_changes(changes or {})
     simulate(mission.model_copy(update={"duration": 1.0, "events": []}), engine=engine)    # warm-up
     times = []
     for _ in range(repeats):
@@ -118,11 +120,18 @@ def main() -> None:
         mj = wall_world(args.repeats, "mujoco")
         print(f"{'loop, world: mujoco':>22} {mj:9.4f} {duration / mj:16.0f}× {mj / fast:16.1f}× "
               f"({mj / loop:.1f}× the kinematic loop)")
+    # circle_100 assigns its slots by distance, on the loop; with robot i on slot i (fixed) it is
+    # the batch's large team, beside the same on the loop
+    fixed: dict[str, object] = {"tasks.2.rigid_formation.assign": "fixed"}
+    w, duration = mission_wall("circle_100", args.repeats)
+    print(f"circle_100: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time (loop)")
     for name in ["circle_100"] + (["grid_10000"] if args.large else []):
         repeats = args.repeats if name == "circle_100" else 1
-        w, duration = mission_wall(name, repeats)
-        w_loop, _ = mission_wall(name, repeats, engine="loop")
-        print(f"{name}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time "
+        changes = fixed if name == "circle_100" else None
+        w, duration = mission_wall(name, repeats, changes=changes)
+        w_loop, _ = mission_wall(name, repeats, engine="loop", changes=changes)
+        label = f"{name}, fixed slots" if changes else name
+        print(f"{label}: {duration:g} s simulated in {w:.2f} s: {duration / w:.1f}× real time "
               f"(loop: {w_loop:.2f} s, {duration / w_loop:.1f}×; loop / default {w_loop / w:.1f}×)")
     for name in ("cup", "mixed"):
         walls = guided_wall(name, 4 * args.repeats)

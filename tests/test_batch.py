@@ -119,11 +119,16 @@ tasks:
     assert np.all((stuck.log.pose[:, 0, 0] > 0.2) & (stuck.log.pose[:, 0, 0] < 0.9))
 
 
+def _fixed_circle() -> Mission:
+    """circle_100 with robot i on slot i (the batch runs fixed slots; the shipped one assigns them)."""
+    return load_example("circle_100").with_changes({"tasks.2.rigid_formation.assign": "fixed"})
+
+
 def test_a_large_team_of_point_robots_equals_its_single_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     """circle_100: point robots, robot neighbours from the cell grid (100 ≥ 32), the barrier's and
     the command check's pairs from it too (100 ≥ 64) and the monitor's large-team path, under the
     safe law; the kernel stopped every 7 periods for the monitor, as a 10 000-robot team is."""
-    mission = load_example("circle_100").model_copy(update={"duration": 12.0})
+    mission = _fixed_circle().model_copy(update={"duration": 12.0})
     monkeypatch.setattr(batch, "TRAJECTORY_BYTES", 16 * 100 * 40 * 7)
     assert batch._segment(batch._plan(mission)) == 7
     results = _compare(mission, [0, 1], top_speed=0.15)
@@ -131,7 +136,7 @@ def test_a_large_team_of_point_robots_equals_its_single_runs(monkeypatch: pytest
 
 
 def test_a_run_with_more_active_records_than_room_is_run_on_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
-    mission = load_example("circle_100").model_copy(update={"duration": 6.0})
+    mission = _fixed_circle().model_copy(update={"duration": 6.0})
     batched = simulate_batch(mission, [2])[0]
     monkeypatch.setattr(batch, "ACTIVE_ROOM", 0)
     monkeypatch.setattr(batch, "ACTIVE_SLACK", 0)       # no room at all: the run goes on the loop

@@ -165,6 +165,8 @@ def test_the_escape_looks_only_where_it_can_act(name: str, monkeypatch: pytest.M
     from nsbcontrol.control.safe.escape import Escape
 
     m = load_example(name)
+    if name == "circle_100":        # robot i on slot i: the ways cross and the robots press together
+        m = m.with_changes({"tasks.2.rigid_formation.assign": "fixed"})
     screened = simulate(m)
     monkeypatch.setattr(Escape, "_worth_a_look", lambda self, w, vehicle, *rest: np.arange(len(vehicle)))
     np.testing.assert_array_equal(simulate(m).log.pose, screened.log.pose)
