@@ -237,13 +237,16 @@ class MissionController:
         if self.escape is not None:
             self.escape.exempt = frozenset(refs)
         if refs or before:
-            self._slots = slots
             act = self.active
-            self.shift = (guided_offsets(np.zeros((len(act), 2)), act,
-                                         {i: ref - slots[i] for i, ref in refs.items()})[1]
-                          if refs and len(act) else np.zeros(2))
-            self.references = refs
-            self._stack = None          # the formation follows this step's references
+            shift = (guided_offsets(np.zeros((len(act), 2)), act,
+                                    {i: ref - slots[i] for i, ref in refs.items()})[1]
+                     if refs and len(act) else np.zeros(2))
+            same = (refs.keys() == self.references.keys() and np.array_equal(shift, self.shift)
+                    and np.array_equal(slots, self._slots, equal_nan=True)
+                    and all(np.array_equal(ref, self.references[i]) for i, ref in refs.items()))
+            self._slots, self.shift, self.references = slots, shift, refs
+            if not same:
+                self._stack = None      # the formation follows this step's references
 
     # -- events --------------------------------------------------------------------------------
     def due_events(self, t: float) -> list[EventSpec]:

@@ -43,6 +43,8 @@ class FreeSpace:
     h: float
     clearance: FloatArray
     _tree: tuple[IntArray, int] | None = field(default=None, repr=False)
+    #: Per clearance d asked of :meth:`nearest_free`: each cell's nearest cell of that clearance.
+    _nearest: dict[float, tuple[IntArray, IntArray]] = field(default_factory=dict, repr=False)
 
     @classmethod
     def build(cls, obstacles: Sequence[Obstacle], lo: ArrayLike, hi: ArrayLike, h: float,
@@ -104,9 +106,12 @@ class FreeSpace:
         here = self.cell(p)
         if free[here]:
             return here
-        from scipy import ndimage  # 0.3 s to import: only when a point lies outside free space
+        idx = self._nearest.get(d)
+        if idx is None:     # one transform for every point asked (each robot's start, say)
+            from scipy import ndimage  # 0.3 s to import: only when a point lies outside free space
 
-        _, idx = ndimage.distance_transform_edt(~free, return_indices=True)
+            _, both = ndimage.distance_transform_edt(~free, return_indices=True)
+            idx = self._nearest[d] = (both[0], both[1])
         return (int(idx[0][here]), int(idx[1][here]))
 
     # -- the widest ways --------------------------------------------------------------------------
