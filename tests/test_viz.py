@@ -102,6 +102,22 @@ def test_nsb_report_reproduces_the_same_files(run_dir: Path, tmp_path: Path) -> 
     assert build_report(RunData.load(copy)) == (run_dir / "report.html").read_text()
 
 
+def test_a_run_drawn_from_memory_is_the_run_read_back_from_its_folder(tmp_path: Path) -> None:
+    """`nsb run` draws the result it holds; `nsb report` reads the folder: the same files, byte
+    for byte (figures, report.html, log.mcap and its layout)."""
+    text = example_text("paper").replace("duration: 100.0", "duration: 10.0").replace("at: 50.0", "at: 5.0")
+    result = simulate(loads_mission(text))
+    memory, disk = tmp_path / "memory", tmp_path / "disk"
+    for folder in (memory, disk):
+        write_run(result, folder)
+    render(memory, run=RunData.from_result(result, memory))
+    render(disk)
+    names = sorted(p.name for p in disk.iterdir())
+    assert names == sorted(p.name for p in memory.iterdir()) and "log.mcap" in names and "report.html" in names
+    for name in names:
+        assert (memory / name).read_bytes() == (disk / name).read_bytes(), name
+
+
 def _drawing_here(run: RunData, out: Path, here: list[str]):  # type: ignore[no-untyped-def]
     from nsbcontrol.viz.figures import save_figure
 

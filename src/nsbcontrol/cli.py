@@ -255,7 +255,7 @@ def run(
              "renamed in its place).")] = False,
 ) -> None:
     """Simulate a mission; write mission.yaml, log.parquet, summary.json, figures and report.html."""
-    from .run.folder import claim_run_dir, default_run_dir, replace_run_dir, write_run
+    from .run.folder import RunData, claim_run_dir, default_run_dir, replace_run_dir, write_run
     from .sim import simulate
     from .sim.engine import ENGINES
     from .viz.render import render
@@ -299,7 +299,7 @@ def run(
                          f"`nsb report {target}` makes them"
                          + (f" ({folder} is as it was)" if target != folder else ""))
             render(target, report=report, mcap=mcap, csv=csv, animation=video if animate else None, fps=fps,
-                   speed=speed or 4.0, svg=svg, helper=helper)
+                   speed=speed or 4.0, svg=svg, helper=helper, run=RunData.from_result(result, target))
             replace_run_dir(target, folder)
         _report(result.summary, m)
         if stream is not None:
@@ -388,8 +388,9 @@ def report_cmd(
     plugin: PluginOption = None,
 ) -> None:
     """Rebuild every figure, report.html and log.mcap of a run folder from its saved log."""
+    from .mission import load_mission
     from .registry import load_plugin
-    from .run.folder import RunData
+    from .run.summary import RunSummary
     from .viz.render import render
 
     with contextlib.ExitStack() as stack:
@@ -399,8 +400,8 @@ def report_cmd(
         _recover_cut_run(run_dir)
         written = render(run_dir, animation=video if animate else None, fps=fps, speed=speed, svg=svg,
                          helper=helper)
-    data = RunData.load(run_dir)
-    _report(data.summary, data.mission)
+    # the summary and mission alone: the log was read by render already (a third of a second)
+    _report(RunSummary.load(run_dir / "summary.json"), load_mission(run_dir / "mission.yaml"))
     console.print(f"wrote {len(written)} files into [bold]{run_dir}[/bold]")
 
 

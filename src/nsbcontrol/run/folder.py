@@ -132,8 +132,11 @@ class RunData:
 
     @classmethod
     def from_result(cls, result: SimulationResult, folder: str | Path | None = None) -> RunData:
-        """A run in memory (drawn without files; ``folder`` is where figures would be written)."""
-        m = result.mission
+        """A run in memory (drawn without files; ``folder`` is where figures would be written), its
+        mission as :func:`write_run` writes it (with the package version)."""
+        from ..version import __version__
+
+        m = result.mission.model_copy(update={"nsbcontrol": __version__})
         return cls(Path(folder) if folder is not None else Path("."), m, result.summary, result.log,
                    build_model(m.robots), build_obstacles(m))
 

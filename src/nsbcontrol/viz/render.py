@@ -17,14 +17,16 @@ if TYPE_CHECKING:
 
 def render(folder: str | Path, *, report: bool = True, mcap: bool = True, csv: bool = False,
            animation: str | None = None, fps: int = 10, speed: float = 4.0, svg: bool = False,
-           helper: FigureHelper | None = None) -> list[Path]:
+           helper: FigureHelper | None = None, run: RunData | None = None) -> list[Path]:
     """Draw a run folder's figures (PNG; ``svg``: SVG too; with a ``helper``, shared with its
     process) and report.html (``report``), write log.mcap and its Foxglove layout (``mcap``) and
     log.csv (``csv``), and an animation (``animation``: "gif" or "mp4"); returns the files
-    written."""
+    written. ``run``: the folder's run already in memory (``RunData.from_result``), not read
+    back from it."""
     if not (report or mcap or csv) and animation is None:
         return []           # reading a large run back for nothing took `nsb run` seconds
-    run = RunData.load(folder)
+    if run is None:
+        run = RunData.load(folder)
     written: list[Path] = []
     if report:
         from .figures import write_figures
