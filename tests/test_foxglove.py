@@ -163,6 +163,28 @@ def test_a_viewer_that_stops_reading_never_holds_the_publisher_up() -> None:
         viewer.close()
 
 
+def test_a_closing_server_serves_its_viewers_to_the_last_message_then_stops_when_they_leave() -> None:
+    """What was published before close() reaches a viewer still reading (the SDK sends in the
+    background), and close() returns once the viewer has gone."""
+    from nsbcontrol.export.foxglove import LINGER
+    from nsbcontrol.mission import load_example
+
+    scene = Scene.of_mission(load_example("paper"))
+    stream = Stream(scene, port=0)
+    viewer = Viewer(stream.url)
+    viewer.subscribe(["/rosout"])
+    assert stream.wait_for_viewer()
+    count = BACKLOG // 2                 # within the backlog: none may be dropped
+    for k in range(count):
+        stream.line(0.2 * k, f"line {k}", 2)
+    closed = threading.Event()
+    threading.Thread(target=lambda: (stream.close(), closed.set()), daemon=True).start()
+    got = viewer.messages(until=f"line {count - 1}")
+    assert [m.msg for _, _, m in got] == [f"line {k}" for k in range(count)]
+    viewer.close()
+    assert closed.wait(timeout=LINGER + 30)     # and it stopped once the viewer had gone
+
+
 def test_a_live_run_streams_each_step_to_a_viewer_as_it_is_taken(tmp_path: Path) -> None:
     """`nsb live --foxglove`'s runner: a viewer of a live run against the emulators gets each
     control step's measured poses, as the run's log has them, and the verdict at the end; another

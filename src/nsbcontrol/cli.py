@@ -343,14 +343,15 @@ def _open_stream(m: Mission, at: tuple[str, int]) -> Stream:
 
 def _stream(folder: Path, stream: Stream, speed: float) -> None:
     """Stream a run folder to the viewers of ``stream``, once one subscribes."""
-    from .export.foxglove import replay
+    from .export.foxglove import LINGER, replay
     from .run.folder import RunData
 
     run = RunData.load(folder)
     try:
         if stream.wait_for_viewer():
             sent = replay(run, stream, speed)
-            console.print(f"foxglove: streamed {sent} steps at {speed:g}x real time")
+            console.print(f"foxglove: streamed {sent} steps at {speed:g}x real time; serving until the "
+                          f"viewers leave, at most {LINGER:g} s more")
     except KeyboardInterrupt:
         console.print("foxglove: stopped")
 

@@ -28,6 +28,10 @@ if TYPE_CHECKING:
 #: The most messages the server holds for a viewer that does not keep up (then drops the oldest):
 #: about 4 s of the paper's run.
 BACKLOG = 512
+#: At most this long (s) a closing server waits for its viewers to leave: the SDK sends what it
+#: holds in the background and has no flush, so a server stopped at once cut a slow viewer's
+#: last messages (the verdict) off.
+LINGER = 5.0
 
 
 def address(text: str) -> tuple[str, int]:
@@ -45,18 +49,23 @@ def address(text: str) -> tuple[str, int]:
 
 def _listener() -> Any:
     """The server's callbacks (the SDK's ServerListener, whose other callbacks do nothing):
-    someone subscribed (to anything; to the obstacles, which are sent once to each new subscriber)."""
+    someone subscribed (to anything; to the obstacles, which are sent once to each new
+    subscriber), someone unsubscribed."""
     from foxglove.websocket import ServerListener
 
     class Listener(ServerListener):
         def __init__(self) -> None:
             self.watched = threading.Event()
             self.obstacles = threading.Event()
+            self.left = threading.Event()
 
         def on_subscribe(self, client: Any, channel: Any) -> None:
             self.watched.set()
             if channel.topic == "/scene/obstacles":
                 self.obstacles.set()
+
+        def on_unsubscribe(self, client: Any, channel: Any) -> None:
+            self.left.set()
 
     return Listener()
 
@@ -99,10 +108,16 @@ class Stream:
     def __enter__(self) -> Stream:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        self.close(LINGER if kind is None else 0.0)     # an error or Ctrl-C: at once
 
-    def close(self) -> None:
+    def close(self, linger: float = LINGER) -> None:
+        """Stop serving once every viewer has left (unsubscribed, or gone), at most ``linger``
+        seconds after the last message was published."""
+        deadline = time.monotonic() + linger
+        while self.watched() and time.monotonic() < deadline:
+            self._listener.left.wait(0.05)
+            self._listener.left.clear()
         self.server.stop()
 
     def wait_for_viewer(self, stop: threading.Event | None = None) -> bool:
