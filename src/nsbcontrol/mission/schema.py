@@ -403,8 +403,8 @@ class Mission(Strict):
     sensing: Sensing = Field(default_factory=Sensing, description="Pose measurements.")  # type: ignore[arg-type]
     world: Literal["kinematic", "mujoco"] = Field(
         "kinematic", description="What integrates the robots between commands: the kinematic model "
-        "(the paper's), or MuJoCo's rigid bodies on motor-driven wheels with friction and contacts "
-        "(the mujoco extra).")
+        "(the paper's), or MuJoCo's rigid bodies with friction and contacts (the mujoco extra): a "
+        "differential drive on motor-driven wheels, a point robot as a holonomic base.")
     obstacles: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
     layout: list[LayoutSpec] = Field(default_factory=list, description="Obstacles drawn from each run's seed, by family (discs, polygons, wall_gap, pocket, corridor); a run's resolved mission lists them among the obstacles.")
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] = Field(description="The task stack, highest priority first.")
