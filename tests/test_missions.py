@@ -268,3 +268,21 @@ def test_the_mission_schema_takes_every_shipped_mission_and_flags_plain_mistakes
     }
     for what, doc in mistakes.items():
         assert list(check.iter_errors(doc)), what
+
+
+def test_a_mujoco_mission_without_mujoco_is_refused_before_anything_runs(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """On a machine without MuJoCo, `nsb run` and `nsb study` of a MuJoCo world say how to get it,
+    exit 2, and neither claim a folder nor start workers; the mission file itself stays readable."""
+    import importlib.util
+
+    find = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mujoco" else find(name, *a))
+    for args in (["run", "paper", "--set", "world=mujoco", "--out", str(tmp_path / "run")],
+                 ["study", "paper", "--seeds", "0:4", "--set", "world=kinematic,mujoco", "--workers", "0",
+                  "--out", str(tmp_path / "study")]):
+        code, _, err = nsb_here(capsys, *args)
+        assert code == 2 and "pip install 'nsbcontrol[mujoco]'" in err and "Traceback" not in err, err
+    assert not (tmp_path / "run").exists() and not (tmp_path / "study").exists()
+    code, out, _ = nsb_here(capsys, "validate", "paper", "--set", "world=mujoco")
+    assert code == 0, out

@@ -258,6 +258,7 @@ def run(
     from .run.folder import RunData, claim_run_dir, default_run_dir, replace_run_dir, write_run
     from .sim import simulate
     from .sim.engine import ENGINES
+    from .sim.physics import require
     from .viz.render import render
 
     if video not in ("gif", "mp4"):
@@ -282,6 +283,7 @@ def run(
             reason = batch_reason(m)
             if reason is not None:
                 raise NotBatchable(reason)
+        require(m)      # MuJoCo installed, before anything is claimed, served or compiled
         # the stream's server before the run: a port in use is refused at once, and a viewer may
         # connect while the mission is simulated
         stream = serving.enter_context(_open_stream(m, served)) if served is not None else None

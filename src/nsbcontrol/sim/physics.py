@@ -186,6 +186,18 @@ def _poses(xpos: FloatArray, xquat: FloatArray) -> FloatArray:
     return out
 
 
+def require(mission: Mission) -> None:
+    """NSBError now, before anything is compiled or started, when ``mission`` runs in MuJoCo and
+    MuJoCo is not installed (a mission file naming it stays readable without it: its runs are)."""
+    import importlib.util
+
+    if mission.world == "mujoco" and importlib.util.find_spec("mujoco") is None:
+        raise NSBError(_MISSING)
+
+
+_MISSING = "world: mujoco needs MuJoCo: pip install 'nsbcontrol[mujoco]' (or pick world: kinematic)"
+
+
 class MujocoRobots(SimulatedRobots):
     """The simulated world of :class:`~nsbcontrol.sim.kinematic.SimulatedRobots` with each control
     period integrated by MuJoCo, and its contacts kept for the safety monitor (:meth:`contacts`)."""
@@ -195,8 +207,7 @@ class MujocoRobots(SimulatedRobots):
         try:
             import mujoco
         except ImportError:
-            raise NSBError("world: mujoco needs MuJoCo: pip install 'nsbcontrol[mujoco]' "
-                           "(or pick world: kinematic)") from None
+            raise NSBError(_MISSING) from None
         wheel_base = drive(model)
         super().__init__(mission, model, poses, noise_rng)
         self._mj = mujoco

@@ -28,6 +28,7 @@ from ..errors import NSBError, RecoveryWarning
 from ..files import json_safe, write_atomic, write_json
 from ..mission import Mission
 from ..mission.changes import Setting, parse_set
+from ..sim.physics import require
 from .runner import run_chunk
 from .stats import MAIN_METRICS, Z95, describe, wilson
 from .variants import Variant
@@ -254,6 +255,8 @@ def study(mission: Mission, seeds: list[int], variants: list[Setting] | list[str
             raise NSBError(f"{what}: expected a whole number ≥ {low} or None, got {value!r}")
     settings = [parse_set(s) if isinstance(s, str) else s for s in (variants or [])]
     vs = make_variants(mission, settings)
+    for v in vs:            # a variant's world must be there before any worker starts
+        require(v.mission)
     total = len(vs) * len(seeds)
     folder = Path(out) if out is not None else None
     if folder is not None and not resume and folder.is_dir() \
