@@ -112,8 +112,8 @@ class Stream:
         self.close(LINGER if kind is None else 0.0)     # an error or Ctrl-C: at once
 
     def close(self, linger: float = LINGER) -> None:
-        """Stop serving once every viewer has left (unsubscribed, or gone), at most ``linger``
-        seconds after the last message was published."""
+        """Stop serving once every viewer has left (unsubscribed, or gone), waiting at most
+        ``linger`` seconds for them."""
         deadline = time.monotonic() + linger
         while self.watched() and time.monotonic() < deadline:
             self._listener.left.wait(0.05)
