@@ -96,3 +96,12 @@ def test_a_set_option_from_pieces_is_a_mission_or_one_line(name: str, data: st.D
         assert "\n" not in str(exc)
     except IndexError:
         pytest.fail(f"--set {option!r}: IndexError")
+
+
+def test_a_key_that_is_not_printable_text_is_named_on_one_line() -> None:
+    """An unknown key holding a newline or a tab is quoted where the message names the field."""
+    for key in ("\n", "a\tb", "x\ny"):
+        with pytest.raises(MissionError) as caught:
+            parse_mission({**yaml.safe_load(TEXTS["paper"]), key: 1}, "odd.yaml")
+        _one_line(caught.value, "odd.yaml")
+        assert repr(key) in str(caught.value)

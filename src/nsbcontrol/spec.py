@@ -242,10 +242,12 @@ def _describe(value: Any) -> str:
 
 
 def dotted(loc: Loc) -> str:
-    """A field path as messages write it: ``tasks[1].barycenter.gain``."""
+    """A field path as messages write it: ``tasks[1].barycenter.gain``; a key that is not
+    printable text (a newline, say) as its repr, so a message stays one line."""
     out = ""
     for p in loc:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+        name = p if not isinstance(p, str) or p.isprintable() else repr(p)
+        out += f"[{name}]" if isinstance(p, int) else (f".{name}" if out else str(name))
     return out
 
 
