@@ -159,3 +159,39 @@ def test_a_model_mujoco_cannot_build_is_refused_with_the_mission() -> None:
             m.with_changes({"world": "mujoco"})
     finally:
         ROBOTS.remove("hovercraft_test")
+
+
+def test_a_contact_is_held_until_its_bodies_have_been_apart_for_apart_across_blocks() -> None:
+    """The block-at-once bookkeeping against the rule stepped through one step at a time: a pair
+    in contact reports its depth while it touches, 0 while it has been apart for at most APART,
+    then nothing; a hold carries from one control period's block into the next."""
+    from nsbcontrol.sim.physics import APART
+
+    world = _world([[0.3, 0.3, 0.0], [0.6, 0.3, 0.0]], [Segment((0.0, 0.6), (1.0, 0.6))])
+    apart = round(APART / world.dt)
+    g_robot = [int(np.flatnonzero(world.geom_robot == i)[0]) for i in range(world.n)]
+    g_wall = int(np.flatnonzero(world.geom_obstacle == 0)[0])
+    rng = np.random.default_rng(4)
+    S, blocks = 8, 12
+    touches = rng.random((S * blocks, 2)) < 0.12          # robot pair, robot 1 and the wall
+    held = [-1, -1]
+    for b in range(blocks):
+        seen = []
+        for s in range(S):
+            g1, g2, dist = [], [], []
+            if touches[b * S + s, 0]:
+                g1.append(g_robot[0]), g2.append(g_robot[1]), dist.append(-0.001 * (s + 1))
+            if touches[b * S + s, 1]:
+                g1.append(g_wall), g2.append(g_robot[1]), dist.append(-0.002)
+            if g1:
+                seen.append((s, np.array(g1), np.array(g2), np.array(dist)))
+        pairs, walls = world._held(S, world.n, 1, seen)
+        for s in range(S):
+            for k, (got, depth) in enumerate(((pairs[s, 0, 1], 0.001 * (s + 1)), (walls[s, 1, 0], 0.002))):
+                if touches[b * S + s, k]:
+                    held[k] = 0
+                elif held[k] >= 0:
+                    held[k] = held[k] + 1 if held[k] < apart else -1
+                want = np.nan if held[k] < 0 else (depth if held[k] == 0 else 0.0)
+                np.testing.assert_equal(got, want, err_msg=f"block {b} step {s} pair {k}")
+        assert np.isnan(pairs[:, 1, 0]).all() and np.isnan(walls[:, 0, 0]).all()     # nobody else

@@ -249,43 +249,63 @@ class MujocoRobots(SimulatedRobots):
         """The true poses (S, n, 3) at the end of each physics step of ``block`` (S, n, 2), the
         wheel speeds commanded at each (m/s); the contacts of each kept for :meth:`contacts`."""
         S, n, m = block.shape[0], self.n, self.n_obstacles
-        pairs = np.full((S, n, n), np.nan)
-        walls = np.full((S, n, m), np.nan)
         scale, sub = self._ctrl_scale, self.body.substeps
         mjd, step = self.mjd, self._mj.mj_step
-        robot_of, obstacle_of = self.geom_robot, self.geom_obstacle
-        held_p, held_w = self._held_pairs, self._held_walls        # steps apart while held (−1: not)
-        apart = round(APART / self.dt)
+        robot_of, obstacle_of, floor = self.geom_robot, self.geom_obstacle, self.geom_floor
         xpos, xquat = np.empty((S, n, 3)), np.empty((S, n, 4))
         chassis = self._chassis
+        # the touching geoms of each step, kept raw: what they mean is worked out for the block
+        # at once (a robot pushed against a wall touches it at every step of a long stretch)
+        seen: list[tuple[int, NDArray[np.intp], NDArray[np.intp], FloatArray]] = []
         for s in range(S):
             mjd.ctrl[:] = (block[s] * scale).reshape(-1)     # per robot [left, right] rad/s or [vx, vy] m/s
             step(self.mjm, mjd, sub)
             xpos[s], xquat[s] = mjd.xpos[chassis], mjd.xquat[chassis]
-            if (held_p < 0).all() and (held_w < 0).all() and self._on_floor_only():
-                continue
-            # how near each pair is now, the deepest of its contacts (negative: touching; inf: apart)
-            deep_p, deep_w = np.full((n, n), np.inf), np.full((n, max(m, 1)), np.inf)
             con = mjd.contact
-            ra, rb, dist = robot_of[con.geom1], robot_of[con.geom2], con.dist
-            both = (ra >= 0) & (rb >= 0) & (ra != rb)
-            np.minimum.at(deep_p, (np.minimum(ra, rb)[both], np.maximum(ra, rb)[both]), dist[both])
-            ka, kb = obstacle_of[con.geom1], obstacle_of[con.geom2]
-            hit = ((ra >= 0) & (kb >= 0)) | ((rb >= 0) & (ka >= 0))
-            np.minimum.at(deep_w, (np.maximum(ra, rb)[hit], np.maximum(ka, kb)[hit]), dist[hit])
-            deep_w = deep_w[:, :m]
-            for held, deep, depth in ((held_p, deep_p, pairs[s]), (held_w, deep_w, walls[s])):
-                touch = deep <= 0.0
-                held[:] = np.where(touch, 0, np.where(held >= 0, held + 1, -1))
-                held[held > apart] = -1
-                on = held >= 0
-                depth[on] = np.where(touch[on], -deep[on], 0.0)
+            g1, g2 = con.geom1, con.geom2
+            if len(g1) and not (floor[g1] | floor[g2]).all():
+                seen.append((s, g1.copy(), g2.copy(), con.dist.copy()))
+        pairs, walls = self._held(S, n, m, seen)
         self._blocks.append((self.tick * self.dt, pairs, walls))
         return _poses(xpos, xquat)
 
-    def _on_floor_only(self) -> bool:
-        """Whether every contact now is with the floor (the usual case, checked cheaply)."""
-        return bool((self.geom_floor[self.mjd.contact.geom1] | self.geom_floor[self.mjd.contact.geom2]).all())
+    def _held(self, S: int, n: int, m: int, seen: list[tuple[int, NDArray[np.intp], NDArray[np.intp], FloatArray]]
+              ) -> tuple[FloatArray, FloatArray]:
+        """Each step's contact depth of each robot pair (S, n, n) and robot–obstacle pair (S, n, m)
+        from the touching geoms ``seen`` at some of the block's S steps: the depth while they
+        touch, 0 while they have been apart for less than :data:`APART` since (and from the blocks
+        before: :attr:`_held_pairs`, :attr:`_held_walls`, the steps since they last touched, −1
+        when not held), NaN otherwise."""
+        pairs, walls = np.full((S, n, n), np.nan), np.full((S, n, m), np.nan)
+        held_p, held_w = self._held_pairs, self._held_walls
+        if not seen and (held_p < 0).all() and (held_w < 0).all():
+            return pairs, walls
+        # how near each pair is at each step, the deepest of its contacts (negative: touching; inf: apart)
+        deep_p, deep_w = np.full((S, n, n), np.inf), np.full((S, n, max(m, 1)), np.inf)
+        if seen:
+            at = np.concatenate([np.full(len(g1), s, dtype=np.intp) for s, g1, _, _ in seen])
+            g1 = np.concatenate([g for _, g, _, _ in seen])
+            g2 = np.concatenate([g for _, _, g, _ in seen])
+            dist = np.concatenate([d for _, _, _, d in seen])
+            ra, rb = self.geom_robot[g1], self.geom_robot[g2]
+            both = (ra >= 0) & (rb >= 0) & (ra != rb)
+            np.minimum.at(deep_p, (at[both], np.minimum(ra, rb)[both], np.maximum(ra, rb)[both]), dist[both])
+            ka, kb = self.geom_obstacle[g1], self.geom_obstacle[g2]
+            hit = ((ra >= 0) & (kb >= 0)) | ((rb >= 0) & (ka >= 0))
+            np.minimum.at(deep_w, (at[hit], np.maximum(ra, rb)[hit], np.maximum(ka, kb)[hit]), dist[hit])
+        deep_w = deep_w[:, :, :m]
+        apart = round(APART / self.dt)
+        steps = np.arange(S).reshape(S, 1, 1)
+        never = -(apart + 2 * S + 2)        # a last touch so long ago that nothing is held
+        for held, deep, depth in ((held_p, deep_p, pairs), (held_w, deep_w, walls)):
+            touch = deep <= 0.0
+            # the step each pair last touched at (the block before: −1 − its steps apart since)
+            last = np.maximum.accumulate(np.where(touch, steps, never), axis=0)
+            last = np.maximum(last, np.where(held >= 0, -1 - held, never))
+            on = steps - last <= apart
+            depth[on] = np.where(touch[on], -deep[on], 0.0)
+            held[:] = np.where(on[-1], S - 1 - last[-1], -1)
+        return pairs, walls
 
     def contacts(self) -> list[tuple[float, FloatArray, FloatArray]]:
         """The contacts since the last call, a block per control period: its start time, then at
