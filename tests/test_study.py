@@ -303,6 +303,18 @@ def test_wilson_interval_closed_form() -> None:
     assert wilson(0, 0) == (0.0, 1.0)
 
 
+def test_a_rate_short_of_100_percent_never_reads_as_100_0() -> None:
+    from nsbcontrol.studies.stats import percent, rate_text
+
+    z2 = Z95 ** 2
+    # 10 000 of 10 000: the interval's lower end is n / (n + z²) = 99.9616 %, not "100.0"
+    assert rate_text(10000, 10000, wilson(10000, 10000)) == \
+        f"100.0 % ({100 * 10000 / (10000 + z2):.2f}–100.0 %)" == "100.0 % (99.96–100.0 %)"
+    assert rate_text(0, 1000, wilson(0, 1000)) == f"0.0 % (0.0–{100 * z2 / (1000 + z2):.1f} %)"
+    assert percent(1e-4) == "0.01" and percent(0.99999) == "99.999" and percent(0.482) == "48.2"
+    assert percent(1.0) == "100.0" and percent(0.0) == "0.0"
+
+
 def test_seed_ranges() -> None:
     assert parse_seeds("0:1000") == list(range(1000))
     assert parse_seeds("5") == list(range(5)) and parse_seeds("3,1,2") == [3, 1, 2]

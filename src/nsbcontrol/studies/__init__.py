@@ -30,7 +30,7 @@ from ..mission import Mission
 from ..mission.changes import Setting, parse_set
 from ..sim.physics import require
 from .runner import run_chunk
-from .stats import MAIN_METRICS, Z95, describe, wilson
+from .stats import MAIN_METRICS, Z95, describe, rate_text, wilson
 from .variants import Variant
 from .variants import variants as make_variants
 
@@ -69,9 +69,8 @@ class StudyResult:
         head = ["variant", "success (95 % interval)", "contact runs", "first phase not reached", "errors"]
         out = []
         for st in self.stats:
-            lo, hi = st["interval_95"]
-            rate = f"{st['successes']}/{st['runs']} = {100 * (st['success_rate'] or 0):.1f} %"
-            out.append([st["label"], f"{rate} ({100 * lo:.1f}–{100 * hi:.1f} %)",
+            out.append([st["label"], f"{st['successes']}/{st['runs']} = "
+                        f"{rate_text(st['successes'], st['runs'], st['interval_95'])}",
                         str(st["contact_runs"]), str(st["phase0_not_reached"]), str(st["errors"]),
                         *([str(st.get("infeasible_runs", 0))] if feasibility else [])])
         return head + (["infeasible runs (apart)"] if feasibility else []), out

@@ -15,6 +15,7 @@ from ..files import write_atomic
 from ..mission import Mission, dump_mission
 from ..mission.build import build_model, build_obstacles
 from ..viz.figures import arena_of, new_figure, save_figure
+from .stats import rate_text
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -163,8 +164,8 @@ def write_study_report(result: StudyResult, mission: Mission) -> list[Path]:
         images.append(f'<figure><img alt="{stem}" src="data:image/png;base64,{data}"></figure>')
     rows = "".join(
         f"<tr><td>{html.escape(s['label'])}</td><td>{s['successes']}/{s['runs']}</td>"
-        f"<td>{100 * (s['success_rate'] or 0):.1f} % ({100 * s['interval_95'][0]:.1f}–"
-        f"{100 * s['interval_95'][1]:.1f} %)</td><td>{s['contact_runs']}</td>"
+        f"<td>{rate_text(s['successes'], s['runs'], s['interval_95'])}</td>"
+        f"<td>{s['contact_runs']}</td>"
         f"<td>{s['phase0_not_reached']}</td><td>{s['errors']}</td>"
         f"<td>{_med(s, 'phase0_settling_time')}</td><td>{_med(s, 'min_robot_distance')}</td></tr>"
         for s in result.stats)

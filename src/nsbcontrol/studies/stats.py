@@ -25,6 +25,24 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def percent(fraction: float) -> str:
+    """``fraction`` as a percentage a person reads: one decimal, or as many more (up to three) as
+    keep a value short of 0 or 100 % from reading as 0.0 or 100.0 (99.96 %, the lower end of
+    10000/10000's interval)."""
+    value = 100.0 * fraction
+    for places in (1, 2, 3):
+        text = f"{value:.{places}f}"
+        if not (0.0 < value < 100.0) or float(text) not in (0.0, 100.0):
+            return text
+    return f"{value:.1f}"       # within rounding of 0 or 100 % (an interval's end at 1e-17)
+
+
+def rate_text(successes: int, runs: int, interval: tuple[float, float]) -> str:
+    """``p % (lo–hi %)``: a success rate and its 95 % interval (:func:`percent`)."""
+    lo, hi = interval
+    return f"{percent(successes / runs if runs else 0.0)} % ({percent(lo)}–{percent(hi)} %)"
+
+
 #: The metrics summarised per variant by their median and 5th/95th percentiles.
 MAIN_METRICS = ("phase0_reached_at", "phase1_reached_at", "phase0_settling_time", "phase1_settling_time",
                 "min_robot_distance", "min_obstacle_clearance", "contact_depth", "intrusion_depth",
