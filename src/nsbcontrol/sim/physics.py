@@ -56,6 +56,8 @@ class Body:
 
 
 KHEPERA2 = Body()
+#: A physics step's touching geoms: the step, MuJoCo's geom1 and geom2 of each contact, its dist.
+_Touching = tuple[int, NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]
 #: A contact lasts until its bodies have been apart this long, s: a body pushed against another
 #: chatters in and out of touch, one contact, not hundreds.
 APART = 0.1
@@ -251,12 +253,12 @@ class MujocoRobots(SimulatedRobots):
         S, n, m = block.shape[0], self.n, self.n_obstacles
         scale, sub = self._ctrl_scale, self.body.substeps
         mjd, step = self.mjd, self._mj.mj_step
-        robot_of, obstacle_of, floor = self.geom_robot, self.geom_obstacle, self.geom_floor
+        floor = self.geom_floor
         xpos, xquat = np.empty((S, n, 3)), np.empty((S, n, 4))
         chassis = self._chassis
         # the touching geoms of each step, kept raw: what they mean is worked out for the block
         # at once (a robot pushed against a wall touches it at every step of a long stretch)
-        seen: list[tuple[int, NDArray[np.intp], NDArray[np.intp], FloatArray]] = []
+        seen: list[_Touching] = []
         for s in range(S):
             mjd.ctrl[:] = (block[s] * scale).reshape(-1)     # per robot [left, right] rad/s or [vx, vy] m/s
             step(self.mjm, mjd, sub)
@@ -269,8 +271,7 @@ class MujocoRobots(SimulatedRobots):
         self._blocks.append((self.tick * self.dt, pairs, walls))
         return _poses(xpos, xquat)
 
-    def _held(self, S: int, n: int, m: int, seen: list[tuple[int, NDArray[np.intp], NDArray[np.intp], FloatArray]]
-              ) -> tuple[FloatArray, FloatArray]:
+    def _held(self, S: int, n: int, m: int, seen: list[_Touching]) -> tuple[FloatArray, FloatArray]:
         """Each step's contact depth of each robot pair (S, n, n) and robot–obstacle pair (S, n, m)
         from the touching geoms ``seen`` at some of the block's S steps: the depth while they
         touch, 0 while they have been apart for less than :data:`APART` since (and from the blocks
