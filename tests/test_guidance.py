@@ -375,20 +375,24 @@ def test_a_long_detour_is_guided_from_the_phase_start_a_short_one_is_not() -> No
     assert not guide.guided
 
 
-@pytest.mark.parametrize(("name", "seed"), [("cup", 1), ("cup", 3), ("mixed", 0), ("discs", 3)])
+@pytest.mark.parametrize(("name", "seed"), [("cup", 1), ("cup", 3), ("mixed", 0), ("discs", 3), ("mixed", 8)])
 def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name: str, seed: int,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     """Whole layout missions (both phases) in which the guide takes robots, lets them go, takes
-    them again and has robots make way: the batch runs them on its kernels, the guide stepping
-    between calls, and its robots move as the Python loop's, to the bit."""
+    them again and has robots make way (in mixed's seed 8, for a robot that stalls unguided): the
+    batch runs them on its kernels, the guide stepping between calls, and its robots move as the
+    Python loop's, to the bit."""
     from nsbcontrol.control.guidance import geodesic
 
     made: list[int] = []
+    passing: list[int] = []
     real = geodesic.Yield.__init__
 
     def counted(self: Any, *args: Any, **kwargs: Any) -> None:
         made.append(1)
         real(self, *args, **kwargs)
+        if self.passing is not None:
+            passing.append(1)
 
     monkeypatch.setattr(geodesic.Yield, "__init__", counted)
     m = load_example(name).model_copy(update={"seed": seed})
@@ -412,6 +416,8 @@ def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name:
     assert not np.array_equal(simulate(off, engine="batch").log.pose, loop.log.pose)   # the guide acted
     if (name, seed) == ("cup", 1):
         assert yields                       # robots made way
+    if (name, seed) == ("mixed", 8):
+        assert passing and len(passing) % 2 == 0      # for an unguided robot, in both runs alike
 
 
 @pytest.mark.parametrize(("name", "seed", "acts"), [("cup", 0, True), ("paper", 0, False)])
@@ -524,7 +530,7 @@ def test_a_robot_in_the_way_of_a_stalled_guided_robot_makes_way_until_it_has_pas
     guide.update(stuck, still, slots, points, around)
     assert set(guide.yielding) == {1} and guide.yielding[1].to == 0
     aside = np.asarray(guide.yielding[1].point)
-    way = guide._ahead(0, points[0], around)
+    way = guide._ahead(guide.guided[0], points[0], around)
     assert np.hypot(*(way - aside).T).min() >= 2 * 0.16
     walls = ObstacleField(list(guide.obstacles)).distances(aside[None, :]).min()
     assert walls >= 0.16 + 0.02 - guide.space(around).h         # free, to the grid's cell
@@ -542,6 +548,71 @@ def test_a_robot_in_the_way_of_a_stalled_guided_robot_makes_way_until_it_has_pas
     later = np.vstack([stuck] * (1 + guide.yield_steps // window + 1))
     guide.update(later, np.zeros((len(later), 2, 2)), slots, np.array([[0.8, 0.55], aside]), around)
     assert guide.yielding.get(1) is None or guide.yielding[1].until > len(stuck) + guide.yield_steps
+
+
+def test_robots_settled_in_the_clear_way_of_a_stalled_robot_make_way_and_no_others() -> None:
+    from nsbcontrol.control.guidance.geodesic import Guide
+
+    d = 0.2
+    guide = Guide((), d, box=((-1.0, -1.0), (2.5, 1.0)))          # no obstacle: nobody is guided
+    points = np.array([[0.0, 0.0],      # 0 stalls, its slot 1 m ahead
+                       [0.5, 0.02],     # 1 at its slot, in the way
+                       [0.5, 0.6],      # 2 at its slot, 0.6 m off the way
+                       [0.5, -0.1],     # 3 in the way, but on its way elsewhere
+                       [-0.15, 0.05]])  # 4 at its slot, behind robot 0
+    slots = points.copy()
+    slots[0], slots[3] = [1.0, 0.0], [2.0, -0.8]
+    around = np.vstack([points, slots])
+    window = guide.pass_window
+    errors = np.zeros((window, 5))
+    errors[:, 0] = 1.0                  # robot 0 stalls: its error stays at 1 m
+    errors[:, 3] = np.linspace(2.2, 2.0, window)
+    still = np.repeat(points[None], window, axis=0)
+    # stalled for the guide's window, not yet for the longer one: nobody is asked
+    short = guide.rule.window
+    guide.update(errors[-short:], still[-short:], slots, points, around)
+    assert not guide.yielding and not guide.guided
+    assert guide.asks_way(np.array([True, False, False, False, False]), points, slots, around)
+    guide.update(errors, still, slots, points, around)
+    assert not guide.guided
+    assert set(guide.yielding) == {1}
+    y = guide.yielding[1]
+    assert y.to == 0 and y.passing == (1.0, 0.0) and y.until == window + guide.yield_steps
+    # 2d + margin across the way (a straight line here, to the grid's cell), on robot 1's side
+    h = guide.space(around).h
+    assert y.point[1] >= 2 * d + guide.margin - 2 * h and abs(y.point[0] - 0.5) <= 2 * h
+    # robot 0 short of where robot 1 stood: it holds; past it by d: it goes back
+    moved = points.copy()
+    moved[1] = y.point
+    moved[0] = [0.45, 0.0]
+    guide.update(errors, still, slots, moved, around)
+    assert 1 in guide.yielding
+    moved[0] = [0.75, 0.0]
+    guide.update(errors, still, slots, moved, around)
+    assert not guide.yielding
+    # a decentralized robot's guide, given its own slot and the team's: the same ask
+    own = Guide((), d, box=((-1.0, -1.0), (2.5, 1.0)))
+    mine = np.full_like(slots, np.nan)
+    mine[0] = slots[0]
+    own.update(errors, still, mine, points, around, team=slots)
+    assert set(own.yielding) == {1} and own.yielding[1].to == 0 and own.yielding[1].point == y.point
+    # robot 1 not at its slot (on its way there): robot 0 waits for it
+    away = slots.copy()
+    away[1] = [0.5, 0.3]
+    assert not guide.asks_way(np.array([True, False, False, False, False]), points, away, around)
+
+
+def test_circle_100_seed_147_the_robot_outside_the_ring_gets_in_as_the_ring_makes_way() -> None:
+    """Seed 147 of circle_100: one robot starts outside the ring its neighbours close 0.19 m apart
+    (less than 2d); its straight way to its slot runs along the ring through a robot at its own
+    slot, where it parks without guidance. With it, that robot steps aside and lets it in."""
+    m = load_example("circle_100").with_changes({"seed": 147})
+    guided = simulate(m)
+    assert guided.summary.judge(m) == (True, "")
+    assert guided.summary.contacts.count == 0
+    off = m.with_changes({"controller.guidance": "none"})
+    alone = simulate(off)
+    assert not alone.summary.judge(off)[0] and alone.summary.contacts.count == 0
 
 
 def _gap_observer() -> Any:
@@ -578,7 +649,7 @@ def test_a_decentralized_robot_makes_way_when_its_message_asks_and_until_the_ask
     assert obs._words[1] == {0: ask}
     aside = obs._make_way(1, window, slots, points, around)
     assert aside is not None and np.array_equal(aside, ask.point)
-    way = obs._guides[0]._ahead(0, points[0], around)
+    way = obs._guides[0]._ahead(obs._guides[0].guided[0], points[0], around)
     assert np.hypot(*(way - aside).T).min() >= 2 * 0.16      # off robot 0's way
     # it holds while robot 0 is short of where it stood; once robot 0 is through, it lets go and
     # does not take the same ask again

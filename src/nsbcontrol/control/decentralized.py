@@ -186,7 +186,7 @@ class DistributedObserver:
         at[i] = p
         known = slots[np.isfinite(slots).all(axis=1)]
         around = np.vstack([at, known])
-        guide.update(errors, positions, own, at, around)
+        guide.update(errors, positions, own, at, around, team=slots)
         # the robots robot i asks to make way (its guide's record of them), and the way it makes
         self._asks[i] = {k: y for k, y in guide.yielding.items() if k != i}
         aside = self._make_way(i, len(hist), slots, at, around)

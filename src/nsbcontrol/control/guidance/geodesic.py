@@ -12,9 +12,10 @@ its slot through free space (cells with clearance at least d + ``margin``); the 
 barycenter tasks lead it there (:meth:`~nsbcontrol.control.controller.MissionController.formation_offsets`),
 the obstacle task and the safe law keep it clear as before. A robot waiting for another, with a
 free way ahead, is left alone; a guided robot that stalls again has a robot in its way, which
-makes way (:class:`Yield`). The ways are shortest paths on the grid of
-:class:`~.free_space.FreeSpace` (``scipy.sparse.csgraph.dijkstra`` from the slot), computed once
-per slot.
+makes way (:class:`Yield`), and so do robots already at their slots in the clear straight way of
+an unguided robot that stalls long (a ring closed tighter than 2d round a robot outside it). The
+ways are shortest paths on the grid of :class:`~.free_space.FreeSpace`
+(``scipy.sparse.csgraph.dijkstra`` from the slot), computed once per slot.
 
 A run in which no robot is guided is the run without guidance, to the bit; the batched engine
 relies on it (:func:`first_guided` finds, from a log, whether and where the guide would have
@@ -25,7 +26,7 @@ between the calls, and runs ahead again whenever nobody is guided).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -123,28 +124,34 @@ def first_guided(guide: Guide, errors: FloatArray, positions: FloatArray,
     (nor makes way) the guide's decisions depend on these alone."""
     lo = max(0, since - guide.rule.window)     # a step's stall looks at the window before it
     hits = stall_steps(errors[lo:], positions[lo:], phase[lo:], guide.rule)
+    lo2 = max(0, since - guide.pass_window)
+    long = stall_steps(errors[lo2:], positions[lo2:], phase[lo2:], guide.passing_rule)
     firsts = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]]) if len(phase) else np.zeros(0, np.intp)
     for j in sorted(set((np.flatnonzero(hits[since - lo:].any(axis=1)) + since).tolist())
+                    | set((np.flatnonzero(long[since - lo2:].any(axis=1)) + since).tolist())
                     | set(firsts[firsts >= since].tolist())):
         at = points(j)
         if j in firsts:
             if guide.starts_any(at, slots[j]):
                 return j
-        elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j - lo]).tolist()):
+        elif any(guide.takes(at[k], slots[j, k], at) for k in np.flatnonzero(hits[j - lo]).tolist()) \
+                or guide.asks_way(long[j - lo2], at, slots[j], at):
             return j
     return None
 
 
 @dataclass(frozen=True)
 class Yield:
-    """A robot making way for a guided one: it holds ``point`` (m), off the way of robot ``to``,
-    which it blocked at ``at`` (m), until that robot has passed, is let go, or the phase's step
-    ``until``."""
+    """A robot making way for another: it holds ``point`` (m), off the way of robot ``to``, which
+    it blocked at ``at`` (m), until that robot has passed, is let go, or the phase's step
+    ``until``. ``passing``: the slot of the unguided robot it makes way for; None for a guided
+    one, for which it holds only while that one is guided."""
 
     point: tuple[float, float]
     to: int
     at: tuple[float, float]
     until: int
+    passing: tuple[float, float] | None = None
 
 
 @dataclass
@@ -164,9 +171,13 @@ class Guide:
     extent: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     #: How long a robot makes way for a guided one at most, control periods.
     yield_steps: int = 60
+    #: How long an unguided robot stalls before robots at their slots make way for it, control
+    #: periods: longer than a guided one's window, because most such stalls (two robots of a
+    #: line going round the one between them) come loose by themselves.
+    pass_window: int = 80
     #: Robots guided now (robot index in the team -> its slot when it stalled).
     guided: dict[int, tuple[float, float]] = field(default_factory=dict)
-    #: Robots making way for a guided one now (robot index in the team -> its yield).
+    #: Robots making way for another now (robot index in the team -> its yield).
     yielding: dict[int, Yield] = field(default_factory=dict)
     _space: FreeSpace | None = field(default=None, repr=False)
     _ways: dict[tuple[int, int], tuple[NDArray[np.int32], FloatArray]] = field(default_factory=dict,
@@ -189,14 +200,16 @@ class Guide:
         return self._space
 
     def update(self, errors: FloatArray, positions: FloatArray, slots: FloatArray, points: FloatArray,
-               around: FloatArray) -> None:
+               around: FloatArray, team: FloatArray | None = None) -> None:
         """Start guiding the robots that need it (``errors`` (steps, n) and ``positions``
         (steps, n, 2): this phase's formation errors and positions so far, none at its first
         step; ``slots`` (n, 2): their slots, nan without one; ``points`` (n, 2) where they are
         now): at a phase's first step those whose straight way is blocked by a long detour
         (:meth:`starts`), later those that stall with it blocked; and stop guiding those whose
         straight way is clear. A guided robot that stalls again has a robot in its way: that one
-        makes way (:meth:`_make_way`)."""
+        makes way (:meth:`_make_way`); so does a robot at its slot in the clear straight way of one
+        that stalls. ``team`` (n, 2): every robot's slot, where ``slots`` gives only the ones this
+        guide may guide (a decentralized robot's own)."""
         for i in list(self.guided):
             if not self.blocked(points[i], np.asarray(self.guided[i]), around):
                 del self.guided[i]
@@ -208,38 +221,85 @@ class Guide:
         for k in found:
             if k not in self.guided:
                 self.guided[k] = (float(slots[k, 0]), float(slots[k, 1]))
-        self._make_way(len(errors), stuck, points, around)
+        long = stalled(errors, positions, self.passing_rule)
+        self._make_way(len(errors), stuck, long, points, slots if team is None else team, around)
 
-    def _make_way(self, step: int, stuck: NDArray[np.bool_], points: FloatArray, around: FloatArray) -> None:
+    @property
+    def passing_rule(self) -> StallRule:
+        """The stall after which robots at their slots make way for an unguided robot."""
+        return replace(self.rule, window=self.pass_window)
+
+    def _make_way(self, step: int, stuck: NDArray[np.bool_], long: NDArray[np.bool_], points: FloatArray,
+                  slots: FloatArray, around: FloatArray) -> None:
         """Robot–robot deadlocks: a guided robot that stalls with a robot within 2d of its way
         ahead has it step aside, 2d + margin off the way into free space, until it has passed
         (its way to its slot is shorter than from where the other stood, by d), it is let go, or
         :attr:`yield_steps` have gone. Of two guided robots in each other's way, the one farther
-        from its slot makes way. ``step``: the phase's steps so far; ``stuck``: who stalls now."""
+        from its slot makes way. An unguided robot that stalls for :attr:`pass_window` steps
+        (``long``; its straight way is clear of the obstacles) has the robots already at their
+        slots (``slots`` (n, 2)) that stand within 2d of its way, between it and its slot, make
+        way so: a ring of robots whose spacing is less than 2d is a wall to one outside it.
+        ``step``: the phase's steps so far; ``stuck``: who stalls now."""
         for k, y in list(self.yielding.items()):
-            if y.to not in self.guided or step >= y.until \
-                    or self.passed(y, points[y.to], self.guided[y.to], around):
+            slot = self.guided.get(y.to) if y.passing is None else y.passing
+            if slot is None or step >= y.until or self.passed(y, points[y.to], slot, around):
                 del self.yielding[k]
         if not step:
             return
         for g in [g for g in self.guided if stuck[g] and g not in self.yielding]:
-            ahead = self._ahead(g, points[g], around)
-            if len(ahead) < 2:
+            self._ask(g, self.guided[g], step, points, None, around)
+        for g in self._passers(long, points, slots):
+            if g not in self.yielding:      # (asked by a robot before it, this step)
+                self._ask(g, (float(slots[g, 0]), float(slots[g, 1])), step, points, slots, around)
+
+    def _ask(self, g: int, slot: tuple[float, float], step: int, points: FloatArray, slots: FloatArray | None,
+             around: FloatArray) -> None:
+        """Have the robots of :meth:`_asks` make way for robot g from this ``step`` on."""
+        for k, aside in self._asks(g, slot, points, slots, around):
+            self.yielding[k] = Yield(aside, g, (float(points[k, 0]), float(points[k, 1])),
+                                     step + self.yield_steps, None if slots is None else slot)
+
+    def _passers(self, stuck: NDArray[np.bool_], points: FloatArray, slots: FloatArray) -> list[int]:
+        """The robots that stall unguided, with a slot, and make no way themselves."""
+        return [g for g in np.flatnonzero(stuck).tolist() if g not in self.guided and g not in self.yielding
+                and np.isfinite(slots[g]).all() and np.isfinite(points[g]).all()]
+
+    def _asks(self, g: int, slot: tuple[float, float], points: FloatArray, slots: FloatArray | None,
+              around: FloatArray) -> list[tuple[int, tuple[float, float]]]:
+        """Who makes way for robot g on its way to ``slot`` (:meth:`_make_way`), and the point
+        each steps aside to: for a guided robot (``slots`` None) any robot within 2d of its way
+        ahead, for an unguided one the robots at their ``slots`` strictly between it and its slot;
+        none already making way."""
+        ahead = self._ahead(slot, points[g], around)
+        if len(ahead) < 2:
+            return []
+        out: list[tuple[int, tuple[float, float]]] = []
+        for k in range(len(points)):
+            if k == g or k in self.yielding or not np.isfinite(points[k]).all():
                 continue
-            for k in range(len(points)):
-                if k == g or k in self.yielding or not np.isfinite(points[k]).all():
-                    continue
-                gap = np.hypot(ahead[:, 0] - points[k, 0], ahead[:, 1] - points[k, 1])
-                j = int(np.argmin(gap))
-                if gap[j] >= 2 * self.d:
-                    continue
+            gap = np.hypot(ahead[:, 0] - points[k, 0], ahead[:, 1] - points[k, 1])
+            j = int(np.argmin(gap))
+            if gap[j] >= 2 * self.d:
+                continue
+            if slots is None:
                 if k in self.guided and self.way_left(points[k], self.guided[k], around) < \
                         self.way_left(points[g], self.guided[g], around):
-                    continue        # k is nearer its slot: it goes first, g makes way when k stalls
-                aside = self._aside(ahead, j, points[k], around)
-                if aside is not None:
-                    self.yielding[k] = Yield(aside, g, (float(points[k, 0]), float(points[k, 1])),
-                                             step + self.yield_steps)
+                    continue    # k is nearer its slot: it goes first, g makes way when k stalls
+            elif k in self.guided or not 0 < j < len(ahead) - 1 or not np.isfinite(slots[k]).all() \
+                    or np.hypot(*(points[k] - slots[k])) > self.rule.error:
+                continue        # not settled in g's way: it moves on (or g waits for it)
+            aside = self._aside(ahead, j, points[k], around)
+            if aside is not None:
+                out.append((k, aside))
+        return out
+
+    def asks_way(self, long: NDArray[np.bool_], points: FloatArray, slots: FloatArray,
+                 around: FloatArray) -> bool:
+        """Whether a robot that stalls unguided for :attr:`pass_window` steps (``long``), with
+        nobody guided nor making way, has robots make way for it (:meth:`_make_way`): the guide
+        acts although it takes nobody."""
+        return any(self._asks(g, (float(slots[g, 0]), float(slots[g, 1])), points, slots, around)
+                   for g in self._passers(long, points, slots))
 
     def way_left(self, p: FloatArray, slot: tuple[float, float], around: FloatArray) -> float:
         """The length of the shortest free way from ``p`` to ``slot``, m (inf where none leads)."""
@@ -259,10 +319,9 @@ class Guide:
             return True
         return bool(dist[here[0] * nx + here[1]] < dist[there[0] * nx + there[1]] - self.d)
 
-    def _ahead(self, i: int, p: FloatArray, around: FloatArray) -> FloatArray:
-        """The points (m, 2) of guided robot i's way from ``p``, over look_ahead + 4d."""
+    def _ahead(self, slot: tuple[float, float], p: FloatArray, around: FloatArray) -> FloatArray:
+        """The points (m, 2) of the way from ``p`` to ``slot``, over look_ahead + 4d."""
         space = self.space(around)
-        slot = self.guided[i]
         parent, _ = self._way(space, space.cell(slot))
         here = self._here(space, p)
         if here is None:
