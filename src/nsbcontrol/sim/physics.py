@@ -274,7 +274,7 @@ class MujocoRobots(SimulatedRobots):
     def _held(self, S: int, n: int, m: int, seen: list[_Touching]) -> tuple[FloatArray, FloatArray]:
         """Each step's contact depth of each robot pair (S, n, n) and robot–obstacle pair (S, n, m)
         from the touching geoms ``seen`` at some of the block's S steps: the depth while they
-        touch, 0 while they have been apart for less than :data:`APART` since (and from the blocks
+        touch, 0 while they have been apart for at most :data:`APART` since (and from the blocks
         before: :attr:`_held_pairs`, :attr:`_held_walls`, the steps since they last touched, −1
         when not held), NaN otherwise."""
         pairs, walls = np.full((S, n, n), np.nan), np.full((S, n, m), np.nan)
