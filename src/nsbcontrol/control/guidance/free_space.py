@@ -45,6 +45,12 @@ class FreeSpace:
     _tree: tuple[IntArray, int] | None = field(default=None, repr=False)
     #: Per clearance d asked of :meth:`nearest_free`: each cell's nearest cell of that clearance.
     _nearest: dict[float, tuple[IntArray, IntArray]] = field(default_factory=dict, repr=False)
+    _lo: tuple[float, float] = field(init=False, repr=False)
+    #: Per sample count of :meth:`line_clearance`: the samples' fractions of the way (k, 1).
+    _fractions: dict[int, FloatArray] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._lo = (float(self.lo[0]), float(self.lo[1]))
 
     @classmethod
     def build(cls, obstacles: Sequence[Obstacle], lo: ArrayLike, hi: ArrayLike, h: float,
@@ -71,10 +77,13 @@ class FreeSpace:
         """The (row, column) of the cell holding point ``p`` (clipped to the grid)."""
         # Python floats: the same IEEE arithmetic and round-half-to-even as numpy's, at a tenth
         # of the cost on two numbers (the guide asks this several times a control step)
-        x, y = (float(c) for c in np.asarray(p, dtype=np.float64).reshape(2))
+        if type(p) is tuple and len(p) == 2:
+            x, y = float(p[0]), float(p[1])
+        else:
+            x, y = (float(c) for c in np.asarray(p, dtype=np.float64).reshape(2))
         ny, nx = self.clearance.shape
-        return (_index((y - float(self.lo[1])) / self.h, ny - 1),
-                _index((x - float(self.lo[0])) / self.h, nx - 1))
+        x0, y0 = self._lo
+        return (_index((y - y0) / self.h, ny - 1), _index((x - x0) / self.h, nx - 1))
 
     def point(self, cell: tuple[int, int]) -> tuple[float, float]:
         return (float(self.lo[0] + self.h * cell[1]), float(self.lo[1] + self.h * cell[0]))
@@ -86,16 +95,26 @@ class FreeSpace:
         """The smallest clearance of the cells along the straight way from ``p`` to ``q`` (sampled
         a cell apart, both ends included), m."""
         a, b = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
-        steps = max(2, int(np.ceil(np.hypot(*(b - a)) / self.h)) + 1)
-        return float(self.clearances_at(a + np.linspace(0.0, 1.0, steps)[:, None] * (b - a)).min())
+        span = b - a
+        steps = max(2, int(np.ceil(np.hypot(span[0], span[1]) / self.h)) + 1)
+        # the guide asks this of every guided robot each control period: the samples' fractions
+        # made once per count, the cells' rows and columns clipped in one call
+        lin = self._fractions.get(steps)
+        if lin is None:
+            lin = self._fractions[steps] = np.linspace(0.0, 1.0, steps)[:, None]
+        return float(self.clearance.ravel()[self._flat(a + lin * span)].min())
 
     def clearances_at(self, points: ArrayLike) -> FloatArray:
         """The clearance of the cells holding ``points`` (k, 2) (clipped to the grid), (k,)."""
-        q = (np.asarray(points, dtype=np.float64).reshape(-1, 2) - self.lo) / self.h
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        out: FloatArray = self.clearance.ravel()[self._flat(pts)]
+        return out
+
+    def _flat(self, points: FloatArray) -> IntArray:
+        """The flat index of the cells holding ``points`` (k, 2), clipped to the grid (as :meth:`cell`)."""
         ny, nx = self.clearance.shape
-        rows = np.clip(np.rint(q[:, 1]), 0, ny - 1).astype(np.intp)
-        cols = np.clip(np.rint(q[:, 0]), 0, nx - 1).astype(np.intp)
-        out: FloatArray = self.clearance[rows, cols]
+        rc = np.clip(np.rint((points - self.lo) / self.h), 0.0, (nx - 1, ny - 1)).astype(np.intp)
+        out: IntArray = rc[:, 1] * nx + rc[:, 0]
         return out
 
     def nearest_free(self, p: ArrayLike, d: float) -> tuple[int, int] | None:

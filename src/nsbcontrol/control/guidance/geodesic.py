@@ -183,6 +183,9 @@ class Guide:
     _ways: dict[tuple[int, int], tuple[NDArray[np.int32], FloatArray]] = field(default_factory=dict,
                                                                                repr=False)
     _graph: Any = field(default=None, repr=False)
+    #: (slot, cell) -> the reference of a robot in that cell guided to that slot (None: no way).
+    _refs: dict[tuple[tuple[float, float], tuple[int, int]], FloatArray | None] = field(
+        default_factory=dict, repr=False)
 
     def space(self, around: FloatArray) -> FreeSpace:
         """The grid of the environment (made once): around :attr:`extent` where it is given, so that
@@ -414,6 +417,16 @@ class Guide:
         here = self._here(space, p)
         if here is None:
             return None
+        # a robot stays in a cell for a few control periods: its reference is the cell's
+        key = (slot, here)
+        if key not in self._refs:
+            self._refs[key] = self._ahead_of(space, parent, here, slot)
+        ref = self._refs[key]
+        return None if ref is None else ref.copy()
+
+    def _ahead_of(self, space: FreeSpace, parent: NDArray[np.int32], here: tuple[int, int],
+                  slot: tuple[float, float]) -> FloatArray | None:
+        """The reference of a robot in cell ``here`` on the way (``parent``) to ``slot``."""
         ahead = self._walk(space, parent, here, slot, self.look_ahead)
         if not ahead:
             return None                  # no free way from here
