@@ -9,9 +9,20 @@ Public API: :func:`nsb_velocity`, :func:`compose`, the :mod:`~nsbcontrol.tasks`,
 import importlib
 import sys
 import types
+from typing import TYPE_CHECKING
 
 from .errors import ArgumentError, CompositionError, MissionError, NSBError, RobotIOError, TaskDefinitionError
 from .version import __version__
+
+if TYPE_CHECKING:       # what a type checker sees; at run time they load on first use (below)
+    from . import formations, obstacles, tasks
+    from .compose import CompositionResult, LevelReport, compose, nsb_velocity
+    from .control.own_loop import Controller
+    from .linalg import Damping
+    from .mission import Mission, load_mission
+    from .sim import simulate
+    from .sim.world import World
+    from .studies import StudyResult, study
 
 #: The public names and the modules they live in, imported when first asked for: a command pays
 #: only for what it uses (``nsb validate`` needs neither the studies nor the own-loop controller).

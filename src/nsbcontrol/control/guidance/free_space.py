@@ -77,7 +77,7 @@ class FreeSpace:
         """The (row, column) of the cell holding point ``p`` (clipped to the grid)."""
         # Python floats: the same IEEE arithmetic and round-half-to-even as numpy's, at a tenth
         # of the cost on two numbers (the guide asks this several times a control step)
-        if type(p) is tuple and len(p) == 2:
+        if isinstance(p, tuple) and len(p) == 2:
             x, y = float(p[0]), float(p[1])
         else:
             x, y = (float(c) for c in np.asarray(p, dtype=np.float64).reshape(2))
