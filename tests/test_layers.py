@@ -213,3 +213,36 @@ def test_the_import_reader_resolves_relative_imports_and_skips_type_checking(tmp
     assert upward(graph, layers) == [("nsbcontrol.sub.mod", "nsbcontrol.high")]
     # high runs sub's __init__, which imports mod, which imports high (inside a function)
     assert cycles(graph) == [["nsbcontrol.high", "nsbcontrol.sub", "nsbcontrol.sub.mod"]]
+
+
+def test_the_package_loads_its_public_names_when_asked_and_the_command_line_only_what_it_uses() -> None:
+    """``import nsbcontrol`` gives every public name (the same objects as their modules'), keeps
+    ``nsbcontrol.compose`` the function once the library has imported the submodule of that
+    name, and refuses an unknown one; ``nsb``'s start-up imports neither the studies nor the
+    own-loop controller nor the world, which ``nsb validate`` never uses."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, nsbcontrol\n"
+        "import nsbcontrol.cli\n"
+        "late = [m for m in ('nsbcontrol.studies', 'nsbcontrol.control.own_loop', 'nsbcontrol.sim.world')\n"
+        "        if m in sys.modules]\n"
+        "import nsbcontrol.compose as module_name_taken\n"
+        "from nsbcontrol.compose import compose as f\n"
+        "from nsbcontrol.studies import study\n"
+        "from nsbcontrol.mission import load_mission\n"
+        "from nsbcontrol import tasks\n"
+        "import nsbcontrol.tasks as t2\n"
+        "ok = (nsbcontrol.compose is f and nsbcontrol.study is study and nsbcontrol.load_mission is load_mission\n"
+        "      and tasks is t2 and set(nsbcontrol.__all__) <= set(dir(nsbcontrol))\n"
+        "      and all(getattr(nsbcontrol, n) is not None for n in nsbcontrol.__all__))\n"
+        "try:\n"
+        "    nsbcontrol.no_such_name\n"
+        "    refused = False\n"
+        "except AttributeError as e:\n"
+        "    refused = 'no_such_name' in str(e)\n"
+        "print(late, ok, refused)\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[0] == "[] True True"
