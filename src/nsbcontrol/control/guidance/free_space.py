@@ -46,11 +46,15 @@ class FreeSpace:
     #: Per clearance d asked of :meth:`nearest_free`: each cell's nearest cell of that clearance.
     _nearest: dict[float, tuple[IntArray, IntArray]] = field(default_factory=dict, repr=False)
     _lo: tuple[float, float] = field(init=False, repr=False)
+    #: The last column and row, for clipping: (2,).
+    _top: FloatArray = field(init=False, repr=False)
     #: Per sample count of :meth:`line_clearance`: the samples' fractions of the way (k, 1).
     _fractions: dict[int, FloatArray] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self._lo = (float(self.lo[0]), float(self.lo[1]))
+        ny, nx = self.clearance.shape
+        self._top = np.array([nx - 1.0, ny - 1.0])
 
     @classmethod
     def build(cls, obstacles: Sequence[Obstacle], lo: ArrayLike, hi: ArrayLike, h: float,
@@ -112,9 +116,8 @@ class FreeSpace:
 
     def _flat(self, points: FloatArray) -> IntArray:
         """The flat index of the cells holding ``points`` (k, 2), clipped to the grid (as :meth:`cell`)."""
-        ny, nx = self.clearance.shape
-        rc = np.clip(np.rint((points - self.lo) / self.h), 0.0, (nx - 1, ny - 1)).astype(np.intp)
-        out: IntArray = rc[:, 1] * nx + rc[:, 0]
+        rc = np.clip(np.rint((points - self.lo) / self.h), 0.0, self._top).astype(np.intp)
+        out: IntArray = rc[:, 1] * self.clearance.shape[1] + rc[:, 0]
         return out
 
     def nearest_free(self, p: ArrayLike, d: float) -> tuple[int, int] | None:

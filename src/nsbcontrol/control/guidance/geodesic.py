@@ -329,7 +329,7 @@ class Guide:
         here = self._here(space, p)
         if here is None:
             return np.zeros((0, 2))
-        return np.asarray(self._walk(space, parent, here, slot, self.look_ahead + 4 * self.d))
+        return self._walk(space, parent, here, slot, self.look_ahead + 4 * self.d)
 
     def _aside(self, ahead: FloatArray, j: int, p: FloatArray,
                around: FloatArray) -> tuple[float, float] | None:
@@ -428,7 +428,7 @@ class Guide:
                   slot: tuple[float, float]) -> FloatArray | None:
         """The reference of a robot in cell ``here`` on the way (``parent``) to ``slot``."""
         ahead = self._walk(space, parent, here, slot, self.look_ahead)
-        if not ahead:
+        if not len(ahead):
             return None                  # no free way from here
         end = space.point(space.cell(slot))
         if all(abs(a - b) <= 1e-8 + 1e-5 * abs(b) for a, b in zip(ahead[-1], end, strict=True)):  # allclose
@@ -437,23 +437,30 @@ class Guide:
 
     @staticmethod
     def _walk(space: FreeSpace, parent: NDArray[np.int32], here: tuple[int, int], slot: tuple[float, float],
-              length: float) -> list[tuple[float, float]]:
-        """The cells' points along the way from cell ``here`` towards ``slot``, over ``length`` m
-        (to the slot's cell when nearer); empty when no way leads there."""
+              length: float) -> FloatArray:
+        """The cells' points (m, 2) along the way from cell ``here`` towards ``slot``, over
+        ``length`` m (to the slot's cell when nearer; the step that reaches ``length`` included);
+        none when no way leads there."""
         nx = space.clearance.shape[1]
         k = here[0] * nx + here[1]
-        goal = space.cell(slot)[0] * nx + space.cell(slot)[1]
+        end = space.cell(slot)
+        goal = end[0] * nx + end[1]
         if parent[k] < 0 and k != goal:
-            return []
-        out = [space.point((k // nx, k % nx))]
-        walked = 0.0
-        while k != goal and walked < length:
+            return np.zeros((0, 2))
+        # a step is a cell's side or its diagonal: this many reach ``length`` (two spare, for
+        # rounding), which the running sum below then cuts where it does
+        most = int(length / space.h) + 2
+        cells = [k]
+        while k != goal and len(cells) <= most:
             k = int(parent[k])
             if k < 0:
                 break
-            q = space.point((k // nx, k % nx))
-            walked += float(np.hypot(q[0] - out[-1][0], q[1] - out[-1][1]))
-            out.append(q)
+            cells.append(k)
+        idx = np.asarray(cells)
+        pts = np.column_stack([space.lo[0] + space.h * (idx % nx), space.lo[1] + space.h * (idx // nx)])
+        walked = np.cumsum(np.hypot(pts[1:, 0] - pts[:-1, 0], pts[1:, 1] - pts[:-1, 1]))
+        past = np.flatnonzero(walked >= length)
+        out: FloatArray = pts[:int(past[0]) + 2] if len(past) else pts
         return out
 
     def _way(self, space: FreeSpace, slot: tuple[int, int]) -> tuple[NDArray[np.int32], FloatArray]:
