@@ -106,19 +106,18 @@ class FreeSpace:
         lin = self._fractions.get(steps)
         if lin is None:
             lin = self._fractions[steps] = np.linspace(0.0, 1.0, steps)[:, None]
-        return float(self.clearance.ravel()[self._flat(a + lin * span)].min())
+        return float(self.clearance[self._cells(a + lin * span)].min())
 
     def clearances_at(self, points: ArrayLike) -> FloatArray:
         """The clearance of the cells holding ``points`` (k, 2) (clipped to the grid), (k,)."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        out: FloatArray = self.clearance.ravel()[self._flat(pts)]
+        out: FloatArray = self.clearance[self._cells(np.asarray(points, dtype=np.float64).reshape(-1, 2))]
         return out
 
-    def _flat(self, points: FloatArray) -> IntArray:
-        """The flat index of the cells holding ``points`` (k, 2), clipped to the grid (as :meth:`cell`)."""
+    def _cells(self, points: FloatArray) -> tuple[IntArray, IntArray]:
+        """The rows and columns of the cells holding ``points`` (k, 2), clipped to the grid (as
+        :meth:`cell`)."""
         rc = np.clip(np.rint((points - self.lo) / self.h), 0.0, self._top).astype(np.intp)
-        out: IntArray = rc[:, 1] * self.clearance.shape[1] + rc[:, 0]
-        return out
+        return rc[:, 1], rc[:, 0]
 
     def nearest_free(self, p: ArrayLike, d: float) -> tuple[int, int] | None:
         """The cell nearest to ``p`` whose clearance is at least ``d`` (None if there is none)."""
