@@ -251,9 +251,9 @@ class Guide:
             return
         for g in [g for g in self.guided if stuck[g] and g not in self.yielding]:
             self._ask(g, self.guided[g], step, points, None, around)
-        for g in self._passers(long, points, slots):
+        for g, slot in self._passers(long, points, slots):
             if g not in self.yielding:      # (asked by a robot before it, this step)
-                self._ask(g, (float(slots[g, 0]), float(slots[g, 1])), step, points, slots, around)
+                self._ask(g, slot, step, points, slots, around)
 
     def _ask(self, g: int, slot: tuple[float, float], step: int, points: FloatArray, slots: FloatArray | None,
              around: FloatArray) -> None:
@@ -262,9 +262,12 @@ class Guide:
             self.yielding[k] = Yield(aside, g, (float(points[k, 0]), float(points[k, 1])),
                                      step + self.yield_steps, None if slots is None else slot)
 
-    def _passers(self, stuck: NDArray[np.bool_], points: FloatArray, slots: FloatArray) -> list[int]:
-        """The robots that stall unguided, with a slot, and make no way themselves."""
-        return [g for g in np.flatnonzero(stuck).tolist() if g not in self.guided and g not in self.yielding
+    def _passers(self, stuck: NDArray[np.bool_], points: FloatArray,
+                 slots: FloatArray) -> list[tuple[int, tuple[float, float]]]:
+        """The robots that stall unguided, with a slot, and make no way themselves, each with its
+        slot."""
+        return [(g, (float(slots[g, 0]), float(slots[g, 1]))) for g in np.flatnonzero(stuck).tolist()
+                if g not in self.guided and g not in self.yielding
                 and np.isfinite(slots[g]).all() and np.isfinite(points[g]).all()]
 
     def _asks(self, g: int, slot: tuple[float, float], points: FloatArray, slots: FloatArray | None,
@@ -301,8 +304,8 @@ class Guide:
         """Whether a robot that stalls unguided for :attr:`pass_window` steps (``long``), with
         nobody guided nor making way, has robots make way for it (:meth:`_make_way`): the guide
         acts although it takes nobody."""
-        return any(self._asks(g, (float(slots[g, 0]), float(slots[g, 1])), points, slots, around)
-                   for g in self._passers(long, points, slots))
+        return any(self._asks(g, slot, points, slots, around)
+                   for g, slot in self._passers(long, points, slots))
 
     def way_left(self, p: FloatArray, slot: tuple[float, float], around: FloatArray) -> float:
         """The length of the shortest free way from ``p`` to ``slot``, m (inf where none leads)."""
