@@ -354,6 +354,41 @@ def test_a_detour_is_the_free_way_over_the_straight_one() -> None:
     assert guide.detour(p, np.array([0.3, 0.8]), around) == pytest.approx(1.0, abs=0.1)   # in the open
 
 
+def test_the_way_round_a_large_disc_runs_through_the_grid_not_off_its_edge() -> None:
+    # a disc of radius 1.2 m between a robot and its slot: the grid must hold the disc's rim and
+    # the free space round it, not only its centre (a disc's one defining point)
+    from nsbcontrol.control.guidance.geodesic import Guide
+    from nsbcontrol.obstacles import Circle
+
+    d, r = 0.16, 1.2
+    guide = Guide((Circle((0.0, 0.0), r),), d)
+    p, slot = np.array([0.0, -1.4]), (0.0, 1.4)
+    around = np.array([p, slot])
+    space = guide.space(around)
+    hi = space.lo + space.h * (np.array(space.clearance.shape[::-1]) - 1)
+    assert (space.lo <= -r - 2 * d).all() and (hi >= r + 2 * d).all()
+    # the shortest way keeping d + margin off the rim: two tangents to the circle of radius R and
+    # the arc between; an 8-neighbour grid's way is at most 8.3 % longer (cos θ + (√2 − 1) sin θ
+    # at 22.5°), plus a cell at either end
+    R = r + d + guide.margin
+    way = 2 * np.sqrt(1.4**2 - R**2) + R * (np.pi - 2 * np.arccos(R / 1.4))
+    ratio = guide.detour(p, np.asarray(slot), around)
+    assert way / 2.8 <= ratio <= (1.083 * way + 2 * space.h) / 2.8
+    assert guide.starts(p, np.asarray(slot), around)        # blocked, and round the rim is long
+    guide.guided[0] = slot
+    # the references lead round the rim, d + margin off it, to the slot
+    q = p.copy()
+    for _ in range(100):
+        ref = guide.reference(0, q, around)
+        assert ref is not None
+        assert np.hypot(*ref) - r >= d + guide.margin - 1e-9
+        if np.array_equal(ref, slot):
+            break
+        q = ref
+    else:
+        raise AssertionError("the references never reached the slot")
+
+
 def test_a_long_detour_is_guided_from_the_phase_start_a_short_one_is_not() -> None:
     guide = _gap_guide()
     around = np.array([[0.0, 0.8], [0.8, 1.4]])

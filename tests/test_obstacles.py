@@ -166,3 +166,20 @@ print(found.feasible, "numba" in sys.modules)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "True"]
+
+
+def test_an_obstacles_bounds_are_the_smallest_box_holding_its_boundary() -> None:
+    rng = np.random.default_rng(7)
+    shapes: list[Obstacle] = [Circle((0.3, -0.2), 0.5), Point((0.4, 0.1)), Segment((-0.5, 0.2), (0.7, -0.3)),
+                              Polyline([(0.0, 0.0), (0.6, 0.4), (0.2, 0.9)]),
+                              random_polygon(rng, np.array([0.2, 0.3]), 0.6)]
+    # the boundary's closest points to points all round, far off: they reach every side of the box
+    ang = np.linspace(0.0, 2 * np.pi, 3600, endpoint=False)
+    far = 50.0 * np.column_stack([np.cos(ang), np.sin(ang)])
+    near = rng.uniform(-2.0, 2.0, (2000, 2))
+    for ob in shapes:
+        lo, hi = ob.bounds()
+        edge = np.vstack([ob.distance(far).closest, ob.distance(near).closest])
+        assert (edge >= lo - 1e-12).all() and (edge <= hi + 1e-12).all(), ob
+        np.testing.assert_allclose(edge.min(axis=0), lo, atol=1e-3)
+        np.testing.assert_allclose(edge.max(axis=0), hi, atol=1e-3)

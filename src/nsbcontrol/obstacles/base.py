@@ -95,6 +95,13 @@ class Obstacle(ABC):
         default the chain through :attr:`vertices`, filled when the obstacle is solid."""
         return Outline(self.vertices, None, self.solid)
 
+    def bounds(self) -> FloatArray:
+        """The corners (2, 2) of the smallest box that holds the shape, m: lower left, upper right."""
+        o = self.outline()
+        r = o.radius or 0.0
+        pts = np.asarray(o.points, dtype=np.float64).reshape(-1, 2)
+        return np.vstack([pts.min(axis=0) - r, pts.max(axis=0) + r])
+
     def kernel_shape(self) -> KernelShape | None:
         """The shape as the compiled kernels measure it, or None (default: the numpy path,
         :meth:`distance`, with a :class:`~nsbcontrol.errors.PerformanceWarning`)."""

@@ -193,11 +193,13 @@ class Guide:
         if self._space is None:
             spans = self.extent if len(self.extent) else np.asarray(around, dtype=np.float64)
             pts = [spans.reshape(-1, 2)]
-            pts += [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in self.obstacles]
+            pts += [ob.bounds() for ob in self.obstacles]
             allp = np.vstack(pts)
             if self.box is not None:
                 allp = np.vstack([allp, np.asarray(self.box, dtype=np.float64)])
-            grow = 2 * self.d + 0.5
+            # room for a way round the outermost obstacle (d + margin from it) and a robot
+            # stepping aside from it; every cell more costs every way planned
+            grow = 2 * self.d + 0.1
             self._space = FreeSpace.build(self.obstacles, allp.min(axis=0) - grow, allp.max(axis=0) + grow,
                                           self.d / 8, self.box)
         return self._space
