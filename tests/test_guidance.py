@@ -83,6 +83,19 @@ def test_a_slot_inside_an_obstacle_is_named() -> None:
                for u in found.unreachable)
 
 
+def test_a_way_round_a_disc_wider_than_the_team_is_found_beyond_its_rim() -> None:
+    # two robots below a disc of radius 1 m, their slots above it: the way round it passes beyond
+    # its rim, 1.16 m from its centre, which the grid must hold
+    m = _paper(obstacles=[{"circle": {"center": [0.15, 1.5], "radius": 1.0}}], events=[])
+    m["robots"] = {**m["robots"], "count": 2, "initial": {"poses": [[0.0, 0.0, 90.0], [0.3, 0.0, 90.0]]}}
+    m["tasks"][1]["barycenter"]["target"] = [0.15, 3.0]
+    m["tasks"][2]["rigid_formation"]["shape"]["line"] = {"spacing": 0.3, "angle_deg": 0.0}
+    mission = parse_mission(m)
+    found = check(mission, start_poses(mission))
+    assert found.feasible, found.message()
+    assert found.narrowest is not None and found.narrowest >= 0.16
+
+
 def test_every_shipped_mission_is_feasible() -> None:
     from nsbcontrol.mission import example_names
 

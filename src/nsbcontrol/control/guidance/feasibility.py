@@ -89,7 +89,7 @@ def check(mission: Mission, starts: FloatArray, resolution: float | None = None)
     starts = np.asarray(starts, dtype=np.float64)[:, :2]
     slots = np.concatenate(phases) if phases else np.zeros((0, 2))
     known = slots[np.isfinite(slots).all(axis=1)]
-    pts = [starts, known] + [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in obstacles]
+    pts = [starts, known] + [ob.bounds() for ob in obstacles]
     allp = np.vstack(pts)
     lo, hi = allp.min(axis=0) - (2 * d + 0.3), allp.max(axis=0) + (2 * d + 0.3)
     h = resolution if resolution is not None else d / 16
