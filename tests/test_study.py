@@ -347,3 +347,18 @@ def test_a_study_where_no_run_failed_says_so_instead_of_an_empty_plot(tmp_path: 
     page = (tmp_path / "s" / "study.html").read_text()
     assert "No run failed" in page and not (tmp_path / "s" / "study_failures.png").exists()
     assert re.search(r'<pre id="failing">none</pre>', page)
+
+
+def test_the_failure_map_frames_a_discs_rim_not_only_its_centre() -> None:
+    from nsbcontrol.mission import load_example, parse_mission
+    from nsbcontrol.studies import StudyResult
+    from nsbcontrol.studies.report import fig_failures
+
+    m = load_example("paper").model_dump(mode="json")
+    m["obstacles"] = [{"circle": {"center": [3.0, 3.0], "radius": 1.0}}]
+    mission = parse_mission(m)
+    table = pd.DataFrame({"success": [True], "reason": [""], "fail_x": [None], "fail_y": [None]})
+    fig = fig_failures(StudyResult(table, [], [], [0]), mission)
+    (ax,) = fig.axes
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    assert x0 <= 2.0 and x1 >= 4.0 and y0 <= 2.0 and y1 >= 4.0      # the whole disc, rim and all

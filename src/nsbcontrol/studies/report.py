@@ -117,7 +117,7 @@ def fig_failures(result: StudyResult, mission: Mission) -> Figure:
     obstacles = build_obstacles(mission)
     clear = mission.clearance()
     d = None if clear is None else float(clear.distance)
-    pts = [ob.vertices for ob in obstacles]
+    pts = [ob.bounds() for ob in obstacles]
     for kind, color in (("contact", "tab:red"), ("not in time", "tab:orange")):
         rows = t[~t["success"] & t["reason"].str.contains(kind if kind == "contact" else "not reached|late",
                                                           regex=True, na=False)]

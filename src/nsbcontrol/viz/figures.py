@@ -53,11 +53,7 @@ def robot_colors(n: int) -> list[tuple[float, float, float, float]]:
 
 def data_bounds(run: RunData, margin: float = 0.25) -> tuple[float, float, float, float]:
     """(x_min, x_max, y_min, y_max) around every pose and obstacle of the run, m."""
-    pts = [run.pose[..., :2].reshape(-1, 2)] + [ob.vertices for ob in run.obstacles] + run.regions
-    for ob in run.obstacles:
-        o = ob.outline()
-        if o.radius:
-            pts.append(o.points[0] + np.array([[-o.radius, -o.radius], [o.radius, o.radius]]))
+    pts = [run.pose[..., :2].reshape(-1, 2)] + [ob.bounds() for ob in run.obstacles] + run.regions
     allp = np.vstack(pts)
     lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
