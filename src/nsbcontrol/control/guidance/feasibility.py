@@ -89,11 +89,8 @@ def check(mission: Mission, starts: FloatArray, resolution: float | None = None)
     starts = np.asarray(starts, dtype=np.float64)[:, :2]
     slots = np.concatenate(phases) if phases else np.zeros((0, 2))
     known = slots[np.isfinite(slots).all(axis=1)]
-    pts = [starts, known] + [ob.bounds() for ob in obstacles]
-    allp = np.vstack(pts)
-    lo, hi = allp.min(axis=0) - (2 * d + 0.3), allp.max(axis=0) + (2 * d + 0.3)
     h = resolution if resolution is not None else d / 16
-    space = FreeSpace.build(obstacles, lo, hi, h, box)
+    space = FreeSpace.covering(obstacles, [starts, known], 2 * d + 0.3, h, box)
     # robots start where they are, perhaps within d of an obstacle: the avoidance task moves them
     # out to the nearest free place first
     entry = [space.nearest_free(p, d) for p in starts]

@@ -76,6 +76,15 @@ class FreeSpace:
         # the grid's own edge is not a wall: beyond it the clearance is unknown, not zero
         return cls(lo_, h, clear.reshape(ny, nx))
 
+    @classmethod
+    def covering(cls, obstacles: Sequence[Obstacle], points: Sequence[ArrayLike], margin: float, h: float,
+                 box: tuple[tuple[float, float], tuple[float, float]] | None = None) -> FreeSpace:
+        """The grid holding ``points`` (arrays of (k, 2) points) and every obstacle's whole shape,
+        ``margin`` (m) beyond them on each side."""
+        allp = np.vstack([np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in points]
+                         + [ob.bounds() for ob in obstacles])
+        return cls.build(obstacles, allp.min(axis=0) - margin, allp.max(axis=0) + margin, h, box)
+
     # -- cells and points -------------------------------------------------------------------------
     def cell(self, p: ArrayLike) -> tuple[int, int]:
         """The (row, column) of the cell holding point ``p`` (clipped to the grid)."""

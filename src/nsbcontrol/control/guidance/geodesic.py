@@ -192,16 +192,10 @@ class Guide:
         the grid depends on the mission alone, else around the points ``around``."""
         if self._space is None:
             spans = self.extent if len(self.extent) else np.asarray(around, dtype=np.float64)
-            pts = [spans.reshape(-1, 2)]
-            pts += [ob.bounds() for ob in self.obstacles]
-            allp = np.vstack(pts)
-            if self.box is not None:
-                allp = np.vstack([allp, np.asarray(self.box, dtype=np.float64)])
+            pts = [spans] if self.box is None else [spans, np.asarray(self.box, dtype=np.float64)]
             # room for a way round the outermost obstacle (d + margin from it) and a robot
             # stepping aside from it; every cell more costs every way planned
-            grow = 2 * self.d + 0.1
-            self._space = FreeSpace.build(self.obstacles, allp.min(axis=0) - grow, allp.max(axis=0) + grow,
-                                          self.d / 8, self.box)
+            self._space = FreeSpace.covering(self.obstacles, pts, 2 * self.d + 0.1, self.d / 8, self.box)
         return self._space
 
     def update(self, errors: FloatArray, positions: FloatArray, slots: FloatArray, points: FloatArray,
