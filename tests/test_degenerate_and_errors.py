@@ -160,6 +160,37 @@ def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
     assert after < 0.02 * before, (before, after)
 
 
+_IMPORTING = """
+import gc, sys
+from nsbcontrol.startup import importing
+collected = []
+gc.callbacks.append(lambda phase, info: collected.append(info["generation"]) if phase == "stop" else None)
+frozen = gc.get_freeze_count()
+with importing():
+    during = gc.isenabled()
+    made = [[i] for i in range(20_000)]     # would set off dozens of collections
+print(during, len(collected), gc.isenabled(), gc.get_freeze_count() - frozen - len(made))
+gc.disable()
+with importing():
+    pass
+print(gc.isenabled())
+"""
+
+
+def test_a_commands_imports_set_off_no_collection_and_are_left_out_of_later_ones() -> None:
+    """In a new process (freezing is for the whole process): 20 000 new lists inside
+    ``importing()`` set off no collection; afterwards the collector is on again and every one of
+    them is frozen; a collector that was off stays off."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _IMPORTING], capture_output=True, text=True, check=True,
+                         timeout=120).stdout.split()
+    assert out[:3] == ["False", "0", "True"], out
+    assert int(out[3]) >= 0, out            # the lists and whatever else existed
+    assert out[4] == "False", out
+
+
 def _api_misuse() -> dict[str, tuple[Any, str]]:
     from nsbcontrol import formations, simulate
     from nsbcontrol.mission import load_example, load_mission, loads_mission

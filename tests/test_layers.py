@@ -17,7 +17,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "nsbcontrol"
 #: Bottom first. A name is a top-level module or package of ``nsbcontrol``.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "errors", "numbering"),
-    ("files", "yamlfile", "heap", "_validate", "_jit"),
+    ("files", "yamlfile", "heap", "startup", "_validate", "_jit"),
     ("registry",),
     ("spec", "linalg", "_kernels"),
     ("trajectories", "formations"),

@@ -1,5 +1,14 @@
-"""``python -m nsbcontrol`` runs the ``nsb`` command line."""
+"""The ``nsb`` command line: ``python -m nsbcontrol`` and the ``nsb`` console script."""
 
-from .cli import main
+from .startup import importing
 
-main()
+
+def nsb() -> None:
+    """Run ``nsb``: :mod:`nsbcontrol.cli` imported with the garbage collector held off."""
+    with importing():
+        from .cli import main
+    main()
+
+
+if __name__ == "__main__":
+    nsb()

@@ -140,14 +140,17 @@ def _serve() -> None:
     """The helper's side: import what a figure needs, load matplotlib's fonts, then draw each job."""
     import io
 
-    import pyarrow.parquet  # noqa: F401  (reading the log)
+    from ..startup import importing
 
-    from ..run.folder import RunData
-    from .figures import FIGURES, new_figure, save_figure
+    with importing():
+        import pyarrow.parquet  # noqa: F401  (reading the log)
 
-    fig, ax = new_figure(figsize=(1, 1))
-    ax.set_title("0.1 (m)")
-    fig.savefig(io.BytesIO(), format="png")
+        from ..run.folder import RunData
+        from .figures import FIGURES, new_figure, save_figure
+
+        fig, ax = new_figure(figsize=(1, 1))
+        ax.set_title("0.1 (m)")
+        fig.savefig(io.BytesIO(), format="png")
     loaded: dict[str, Any] = {}
     for line in sys.stdin:
         try:
