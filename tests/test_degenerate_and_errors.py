@@ -162,12 +162,16 @@ def test_keep_heap_stops_a_large_step_faulting_in_fresh_pages() -> None:
 
 _IMPORTING = """
 import gc, sys
-from nsbcontrol.startup import importing
+from nsbcontrol.startup import importing, own
 collected = []
 gc.callbacks.append(lambda phase, info: collected.append(info["generation"]) if phase == "stop" else None)
+with importing():           # not a process of nsbcontrol's own: nothing changes
+    print(gc.isenabled(), gc.get_freeze_count())
+own()
 frozen = gc.get_freeze_count()
 with importing():
     during = gc.isenabled()
+    collected.clear()
     made = [[i] for i in range(20_000)]     # would set off dozens of collections
 print(during, len(collected), gc.isenabled(), gc.get_freeze_count() - frozen - len(made))
 gc.disable()
@@ -178,17 +182,19 @@ print(gc.isenabled())
 
 
 def test_a_commands_imports_set_off_no_collection_and_are_left_out_of_later_ones() -> None:
-    """In a new process (freezing is for the whole process): 20 000 new lists inside
-    ``importing()`` set off no collection; afterwards the collector is on again and every one of
-    them is frozen; a collector that was off stays off."""
+    """In a new process (freezing is for the whole process): outside a process of nsbcontrol's
+    own, ``importing()`` changes nothing; inside one, 20 000 new lists set off no collection,
+    and afterwards the collector is on again and every one of them is frozen; a collector that
+    was off stays off."""
     import subprocess
     import sys
 
     out = subprocess.run([sys.executable, "-c", _IMPORTING], capture_output=True, text=True, check=True,
                          timeout=120).stdout.split()
-    assert out[:3] == ["False", "0", "True"], out
-    assert int(out[3]) >= 0, out            # the lists and whatever else existed
-    assert out[4] == "False", out
+    assert out[:2] == ["True", "0"], out
+    assert out[2:5] == ["False", "0", "True"], out
+    assert int(out[5]) >= 0, out            # the lists and whatever else existed
+    assert out[6] == "False", out
 
 
 def _api_misuse() -> dict[str, tuple[Any, str]]:

@@ -97,3 +97,16 @@ def _load() -> None:
                 space[key] = value._real
             elif value is range and key == "prange":
                 space[key] = numba.prange
+
+
+def ready() -> None:
+    """:func:`load`, and numba's CPU target made ready now (its hundreds of implementation
+    modules, which the first kernel call would import; a command that will call kernels can do it
+    inside :func:`nsbcontrol.startup.importing`). Another numba's internals: only :func:`load`."""
+    load()
+    try:
+        from numba.core.registry import cpu_target
+
+        cpu_target.target_context.refresh()
+    except Exception:       # pragma: no cover - a numba whose internals moved: its first call does it
+        pass

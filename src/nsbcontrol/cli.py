@@ -135,8 +135,9 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
     ``preload``: load cached kernels now rather than at their first call (a live run, whose loop
     must not wait for them; a simulation loads them as it goes, which its warm-up run cost
     `nsb run` 0.4 s more)."""
-    from . import _kernels
+    from . import _jit, _kernels
     from .sim import compiling
+    from .startup import importing
 
     threads = m.robots.count >= _kernels.PARALLEL_MIN
     in_batch = elsewhere      # a study's workers run the batch wherever it runs a variant
@@ -144,10 +145,14 @@ def _compiled(m: Mission, batched: bool = False, elsewhere: bool = False,
         from .sim.batched import planner as batch
 
         in_batch = batch.batch_reason(m) is None
-    lacking = compiling.missing(compiling.needed(threads, in_batch))
+    # numba's hundreds of modules load here, with the collector held off (nsbcontrol.startup)
+    with importing():
+        lacking = compiling.missing(compiling.needed(threads, in_batch))
+        if not lacking and not elsewhere:
+            _jit.ready()
+            if preload:
+                _kernels.warm_up(threads=threads)
     if not lacking:
-        if preload:
-            _kernels.warm_up(threads=threads)
         return contextlib.nullcontext()
     steps = round(m.duration / m.timing.control_period)
     # a small run reads them as Python (saying so, as a warning) while they compile elsewhere

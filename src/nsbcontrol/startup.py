@@ -1,15 +1,16 @@
-"""A command's start-up: no garbage collection while it imports, and none of those objects after.
+"""A command's imports: no garbage collection while they run, and none of those objects after.
 
 Python's cyclic garbage collector runs every 700 new container objects. Importing what a command
-needs (pydantic's mission schema, numpy, numba, matplotlib) makes hundreds of thousands that live
-as long as the process, so it ran hundreds of times over them for nothing: about a sixth of
-``nsb validate`` and of ``nsb run paper --no-report``. :func:`importing` holds the collector off
-for a block of imports, then freezes what exists (``gc.freeze``: later collections never look at
-it again). The few hundred garbage objects among those frozen stay: collecting them once would
-cost more than they weigh.
+needs (pydantic's mission schema, numpy, numba and its hundreds of modules, matplotlib) makes
+hundreds of thousands that live as long as the process, so it ran hundreds of times over them for
+nothing: about a sixth of ``nsb validate`` and of ``nsb run paper --no-report``. :func:`importing`
+holds the collector off for a block of imports, then freezes what exists (``gc.freeze``: later
+collections never look at it again). The few hundred garbage objects among those frozen stay:
+collecting them once would cost more than they weigh.
 
-It changes the whole process, so the library never calls it on import: the ``nsb`` command (and
-``python -m nsbcontrol``) and the figure helper do, at their start.
+That is the whole process's collector, so :func:`importing` acts only in a process nsbcontrol
+owns (:func:`own`: the ``nsb`` command and ``python -m nsbcontrol``, the figure helper); in a
+program, a notebook or a test that imports the library it does nothing.
 """
 
 from __future__ import annotations
@@ -18,11 +19,22 @@ import contextlib
 import gc
 from collections.abc import Iterator
 
+_OWN = [False]
+
+
+def own() -> None:
+    """Make :func:`importing` act in this process: call it first thing in a process of nsbcontrol's own."""
+    _OWN[0] = True
+
 
 @contextlib.contextmanager
 def importing() -> Iterator[None]:
-    """Within the block, no cyclic garbage collection; after it, the objects that exist are left
-    out of later collections (collection stays off when it was off before)."""
+    """In a process of nsbcontrol's own (:func:`own`): within the block, no cyclic garbage
+    collection; after it, the objects that exist are left out of later collections (collection
+    stays off when it was off before). Elsewhere nothing."""
+    if not _OWN[0]:
+        yield
+        return
     was = gc.isenabled()
     gc.disable()
     try:
@@ -31,4 +43,3 @@ def importing() -> Iterator[None]:
         gc.freeze()
         if was:
             gc.enable()
-

@@ -140,8 +140,9 @@ def _serve() -> None:
     """The helper's side: import what a figure needs, load matplotlib's fonts, then draw each job."""
     import io
 
-    from ..startup import importing
+    from ..startup import importing, own
 
+    own()
     with importing():
         import pyarrow.parquet  # noqa: F401  (reading the log)
 
