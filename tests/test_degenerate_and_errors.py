@@ -197,6 +197,35 @@ def test_a_commands_imports_set_off_no_collection_and_are_left_out_of_later_ones
     assert out[6] == "False", out
 
 
+_LEAVE = """
+import atexit, sys, threading
+from nsbcontrol.startup import leave
+atexit.register(lambda: print("atexit ran", end=""))
+print("buffered ", end="")           # still in stdout's buffer: leave() must flush it
+if sys.argv[1] == "thread":          # alive for a second whatever leave() does: Python waits for it
+    done = threading.Event()
+    threading.Thread(target=lambda: (done.wait(1.0), print(" thread done", end=""))).start()
+leave(sys.argv[2] if sys.argv[2].startswith("msg") else int(sys.argv[2]))
+"""
+
+
+@pytest.mark.parametrize(("how", "code", "status"), [("plain", "0", 0), ("plain", "3", 3),
+                                                     ("plain", "msg: no", 1), ("thread", "2", 2)])
+def test_the_console_script_ends_as_sys_exit_would(how: str, code: str, status: int) -> None:
+    """``startup.leave`` (the end of the ``nsb`` console script): the exit status ``sys.exit``
+    gives, atexit handlers run and buffered output written; with a thread Python waits for, it
+    waits for it."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _LEAVE, how, code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == status, out
+    assert out.stdout.startswith("buffered ") and out.stdout.endswith("atexit ran"), out.stdout
+    assert ("thread done" in out.stdout) == (how == "thread"), out.stdout
+    assert out.stderr.strip() == (code if code.startswith("msg") else ""), out.stderr
+
+
 def _api_misuse() -> dict[str, tuple[Any, str]]:
     from nsbcontrol import formations, simulate
     from nsbcontrol.mission import load_example, load_mission, loads_mission

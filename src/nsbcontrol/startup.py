@@ -10,14 +10,20 @@ collecting them once would cost more than they weigh.
 
 That is the whole process's collector, so :func:`importing` acts only in a process nsbcontrol
 owns (:func:`own`: the ``nsb`` command and ``python -m nsbcontrol``, the figure helper); in a
-program, a notebook or a test that imports the library it does nothing.
+program, a notebook or a test that imports the library it does nothing. The ``nsb`` console
+script also ends without Python's teardown (:func:`leave`).
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import gc
+import os
+import sys
+import threading
 from collections.abc import Iterator
+from typing import NoReturn
 
 _OWN = [False]
 
@@ -43,3 +49,28 @@ def importing() -> Iterator[None]:
         gc.freeze()
         if was:
             gc.enable()
+
+
+def leave(code: str | int | None = 0) -> NoReturn:
+    """End the process as ``sys.exit(code)`` would, without Python's teardown of every module and
+    object (a tenth of a second once numba is loaded, in a command that takes one or two): the
+    ``atexit`` handlers run and the standard streams are flushed, then ``os._exit``. While another
+    thread that Python would wait for is alive, the normal way instead."""
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if others or run_exitfuncs is None:
+        sys.exit(code)
+    if code is None:
+        status = 0
+    elif isinstance(code, int):
+        status = code
+    else:                   # a message, as sys.exit prints one
+        print(code, file=sys.stderr)
+        status = 1
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):     # a closed pipe: Python's own exit says 120 then
+            status = status or 120
+    os._exit(status)
