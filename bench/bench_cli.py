@@ -1,8 +1,9 @@
 """Benchmark (not a test): what a person waits for at the command line, each command a new process.
 
 Warm (numba's cache holds the kernels; the first command, which loads them into the OS's file
-cache, is left out). Each command is timed ``--repeat`` times and the best wall time kept. The
-baseline beside each: the same command with its figures drawn in one process
+cache, is left out), through the ``nsb`` console script beside this Python (``python -m
+nsbcontrol`` where there is none). Each command is timed ``--repeat`` times and the best wall
+time kept. The baseline beside each: the same command with its figures drawn in one process
 (``NSBCONTROL_FIGURE_HELPER=0``), and ``python -c 'import nsbcontrol.cli'``, what every command
 pays before it does anything.
 Usage: python bench/bench_cli.py [--repeat 3] [--mission paper]
@@ -34,7 +35,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--mission", default="paper")
     a = ap.parse_args()
-    nsb = [sys.executable, "-m", "nsbcontrol"]
+    script = Path(sys.executable).with_name("nsb")      # what a user types: the console script
+    nsb = [str(script)] if script.is_file() else [sys.executable, "-m", "nsbcontrol"]
     one = {"NSBCONTROL_FIGURE_HELPER": "0"}
     with tempfile.TemporaryDirectory() as tmp:
         runs = iter(range(10_000))
