@@ -100,9 +100,9 @@ def _load() -> None:
 
 
 def ready() -> None:
-    """:func:`load`, and numba's CPU target made ready now (its hundreds of implementation
-    modules, which the first kernel call would import; a command that will call kernels can do it
-    inside :func:`nsbcontrol.startup.importing`). Another numba's internals: only :func:`load`."""
+    """:func:`load`, and numba's CPU target made ready now: its hundreds of implementation modules,
+    which the first kernel call would import (a command that will call kernels does it inside
+    :func:`nsbcontrol.startup.importing`). With a numba whose internals differ, only :func:`load`."""
     load()
     try:
         from numba.core.registry import cpu_target
