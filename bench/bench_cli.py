@@ -4,8 +4,9 @@ Warm (numba's cache holds the kernels; the first command, which loads them into 
 cache, is left out), through the ``nsb`` console script beside this Python (``python -m
 nsbcontrol`` where there is none). Each command is timed ``--repeat`` times and the best wall
 time kept. The baseline beside each: the same command with its figures drawn in one process
-(``NSBCONTROL_FIGURE_HELPER=0``), and ``python -c 'import nsbcontrol.cli'``, what every command
-pays before it does anything.
+(``NSBCONTROL_FIGURE_HELPER=0``); and ``nsb --version``, what every command pays before it does
+anything, beside ``python -c 'import nsbcontrol.cli'``, the same import with the garbage
+collector on (as a program importing the library makes it).
 Usage: python bench/bench_cli.py [--repeat 3] [--mission paper]
 """
 
@@ -50,6 +51,7 @@ def main() -> None:
         imports = [sys.executable, "-c", "import nsbcontrol.cli"]
         rows = [
             ("python -c 'import nsbcontrol.cli'", best(a.repeat, lambda: wall(imports)), None),
+            ("nsb --version", best(a.repeat, lambda: wall([*nsb, "--version"])), None),
             (f"nsb validate {a.mission}", best(a.repeat, lambda: wall([*nsb, "validate", a.mission])), None),
             (f"nsb run {a.mission} --no-report --no-mcap",
              best(a.repeat, lambda: run("--no-report", "--no-mcap")), None),
