@@ -95,6 +95,30 @@ def test_arrow_arrays_from_buffers_equal_pyarrows_own(dtype: type) -> None:
     assert arrow_strings(words).equals(pa.array(words, pa.string()))
 
 
+def test_a_run_folder_is_read_back_and_drawn_without_pandas(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``nsb report`` and the figure helper read log.parquet and draw from it; pyarrow imports
+    pandas (a quarter of a second) for many of its numpy conversions, so a fresh process that
+    loads a run folder, draws a figure and writes log.mcap must not have pandas loaded, while
+    its log is the one written."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("pandas")       # otherwise there is nothing it could import
+    folder = write_run(short_run, tmp_path / "run")
+    probe = ("import sys, io, numpy as np\n"
+             "from nsbcontrol.run.folder import RunData\n"
+             "from nsbcontrol.viz.figures import fig_activity\n"
+             "from nsbcontrol.export.mcap import write_mcap\n"
+             f"run = RunData.load({str(folder)!r})\n"
+             "fig_activity(run).savefig(io.BytesIO(), format='png')\n"
+             "write_mcap(run)\n"
+             "print('pandas' in sys.modules, sum(len(a) for row in run.log.active for a in row))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    records = sum(len(a) for row in short_run.log.active for a in row)
+    assert records > 0 and out.stdout.split() == ["False", str(records)]
+
+
 def test_summary_file_round_trip_and_version(short_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     s = short_run.summary
     path = tmp_path / "summary.json"

@@ -290,7 +290,7 @@ class ActiveRecords:
         import pyarrow as pa
 
         arr: Any = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
-        offsets = np.asarray(arr.offsets.to_numpy(), dtype=np.int64)
+        offsets = np.asarray(numpy_column(arr.offsets), dtype=np.int64)
         flat = arr.flatten()
         cell = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
         words = flat.field("source").dictionary_encode()        # two words over many rows
