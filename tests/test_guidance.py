@@ -49,6 +49,61 @@ def test_the_widest_way_through_a_gap_keeps_half_its_width(width: float) -> None
     assert abs(way.at[1]) <= h and abs(way.at[0]) <= width / 2    # in the gap
 
 
+@pytest.mark.parametrize("width", [0.3, 0.5, 0.8])
+def test_the_narrowest_way_by_thresholds_is_the_spanning_trees(width: float) -> None:
+    """Through a gap in a wall turned off the grid's axes (no two cells of the same clearance):
+    the thresholds give the tree's narrowest way, half the gap, in it; with an end nearer the
+    wall than that, the end itself; asked for more than the gap keeps, they leave it to the tree."""
+    h = 0.01
+    turn = np.array([[np.cos(0.1), -np.sin(0.1)], [np.sin(0.1), np.cos(0.1)]])
+    wall = (Segment(turn @ (-1.5, 0.0), turn @ (-width / 2, 0.0)), Segment(turn @ (width / 2, 0.0), turn @ (1.5, 0.0)))
+    space = FreeSpace.build(wall, (-1.5, -1.5), (1.5, 1.5), h, box=((-1.5, -1.5), (1.5, 1.5)))
+    root, cells = space.cell((0.0, 0.8)), [space.cell((0.3, -0.8)), space.cell((-0.2, -0.6))]
+    found = space.narrowest_way(root, cells, width / 2 - 2 * h)
+    assert found == min(space.widest_ways(root, cells), key=lambda w: w.clearance)
+    assert found is not None and found.clearance == pytest.approx(width / 2, abs=h)
+    assert np.hypot(*found.at) < width / 2          # in the gap, between its two ends
+    near = space.cell(turn @ (1.0, -0.1))           # 0.1 m from the wall
+    found = space.narrowest_way(root, [*cells, near], 0.05)
+    assert found == min(space.widest_ways(root, [*cells, near]), key=lambda w: w.clearance)
+    assert found is not None and found.at == space.point(near)
+    assert space.narrowest_way(root, cells, width / 2 + 2 * h) is None
+
+
+@pytest.mark.parametrize("levels", [None, 6, 3])
+def test_the_narrowest_way_by_thresholds_agrees_with_the_tree_on_random_fields(levels: int | None) -> None:
+    """On random clearance fields (smooth, so with rooms and gaps; ``levels``: rounded to that
+    many values, so that many cells tie) the thresholds give the tree's first narrowest way
+    exactly, or leave it to the tree, which they do only where cells tie; where a cell is cut
+    off at d they leave it to the tree, which names it."""
+    from scipy.ndimage import gaussian_filter
+
+    rng = np.random.default_rng(11)
+    answered = 0
+    for _ in range(60):
+        field = gaussian_filter(rng.normal(size=(40, 50)), 3.0)
+        field = (field - field.min()) / np.ptp(field)
+        if levels is not None:
+            field = np.round(field * levels) / levels
+        space = FreeSpace(np.zeros(2), 0.01, field)
+        pick = rng.integers(0, [40, 50], size=(5, 2))
+        root, cells = (int(pick[0, 0]), int(pick[0, 1])), [(int(r), int(k)) for r, k in pick[1:]]
+        ways = space.widest_ways(root, cells)
+        tree = min(ways, key=lambda w: w.clearance)
+        d = float(rng.uniform(0.0, 0.6))
+        found = space.narrowest_way(root, cells, d)
+        ends = [field[root], *(field[c] for c in cells)]
+        if min(w.clearance for w in ways) < d or min(ends) < d:
+            assert found is None
+            continue
+        if found is None:
+            assert levels is not None     # only a tie leaves it to the tree
+        else:
+            answered += 1
+            assert found == tree
+    assert answered >= 10
+
+
 def test_a_point_sealed_off_has_no_way() -> None:
     box = ((0.0, 0.0), (1.0, 1.0))
     wall = (Segment((0.0, 0.5), (1.0, 0.5)),)

@@ -119,6 +119,10 @@ def check(mission: Mission, starts: FloatArray, resolution: float | None = None)
     if unreachable:
         return Feasibility(False, d, resolution=space.h, unreachable=unreachable)
     cells = [space.cell(s) for rows in phases for s in rows if np.isfinite(s).all()]
+    if len(starts_ok) == len(entry):        # the usual answer, without the spanning tree
+        found = space.narrowest_way(root, starts_ok + cells, d)
+        if found is not None:
+            return Feasibility(True, d, found.clearance, found.at, space.h)
     owners = [(k, i) for k, rows in enumerate(phases) for i, s in enumerate(rows) if np.isfinite(s).all()]
     ways = space.widest_ways(root, starts_ok + cells)
     narrowest = min(ways, key=lambda w: w.clearance)

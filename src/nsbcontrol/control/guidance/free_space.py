@@ -5,13 +5,15 @@ and, inside an arena box, to the box's walls. A robot keeping a safety distance 
 the clearance is at least d. The widest way from a point to another is the path whose smallest
 clearance is largest (the bottleneck, or maximin, path): it is the path between them in a maximum
 spanning tree of the grid graph whose edges weigh the smaller clearance of their two cells, which
-``scipy.sparse.csgraph`` builds in one call.
+``scipy.sparse.csgraph`` builds in one call. How narrow the narrowest of several such ways is, and
+where, labelling the cells above a few thresholds (``scipy.ndimage.label``) answers faster.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -163,6 +165,62 @@ class FreeSpace:
                 low, where = -np.inf, c[0] * nx + c[1]
             out.append(Way(float(low), self.point((where // nx, where % nx))))
         return out
+
+    def narrowest_way(self, root: tuple[int, int], cells: Sequence[tuple[int, int]], d: float) -> Way | None:
+        """``min(widest_ways(root, cells))``, the narrowest of the widest ways between ``root``
+        and each of ``cells`` (the first of them when several are as narrow), when each keeps at
+        least ``d``; found by thresholds instead of the spanning tree. None when one of them keeps
+        less than ``d`` or no finite clearance, or when the tree's choice among places of the same
+        clearance cannot be told without it: then :meth:`widest_ways` answers.
+
+        A widest way keeps at least t exactly when both ends lie in one 4-connected part of the
+        cells of clearance ≥ t; the narrowest of them keeps the largest t that joins every cell to
+        ``root``, a cell's own clearance, found by halving the candidates. The way that narrow is
+        that of the first cell whose own clearance is t (the place is the cell itself) or that
+        leaves the part of clearance > t; a place that is the only cell of clearance t lies on
+        it. A few labellings of the grid cost a fifth of the tree."""
+        from scipy import ndimage  # 0.3 s to import: only where feasibility is checked
+
+        c = self.clearance
+        rows = np.array([root[0], *(r for r, _ in cells)], dtype=np.intp)
+        cols = np.array([root[1], *(k for _, k in cells)], dtype=np.intp)
+
+        def labels(keep: NDArray[np.bool_]) -> NDArray[np.integer[Any]]:
+            at: NDArray[np.integer[Any]] = ndimage.label(keep)[0][rows, cols]
+            return at
+
+        def joined(keep: NDArray[np.bool_]) -> bool:
+            at = labels(keep)
+            return bool(at[0] != 0 and (at == at[0]).all())
+
+        part_of = ndimage.label(c >= d)[0]
+        home = part_of[rows[0], cols[0]]
+        part = part_of == home
+        if home == 0 or not part[rows, cols].all():
+            return None
+        top = float(c[rows, cols].min())
+        if not np.isfinite(top):
+            return None
+        # the largest candidate that still joins them (the smallest does: it keeps all of `part`)
+        best, left = top, c[part & (c < top)]
+        if not joined(part & (c >= top)):
+            best = float(left.min())
+            while left.size:
+                m = float(np.partition(left, left.size // 2)[left.size // 2])
+                if joined(part & (c >= m)):
+                    best, left = m, left[left > m]
+                else:
+                    left = left[left < m]
+        wider = labels(part & (c > best))
+        first = next(k for k in range(1, len(rows)) if c[rows[k], cols[k]] == best
+                     or wider[k] == 0 or wider[k] != wider[0])
+        if c[rows[first], cols[first]] == best:
+            return Way(best, self.point((int(rows[first]), int(cols[first]))))
+        at = np.flatnonzero((c == best) & part)
+        if at.size != 1:
+            return None
+        nx = c.shape[1]
+        return Way(best, self.point((int(at[0]) // nx, int(at[0]) % nx)))
 
     def _parents(self, root: tuple[int, int]) -> IntArray:
         """Each cell's parent on its widest way to ``root`` (a maximum spanning tree, rooted)."""
