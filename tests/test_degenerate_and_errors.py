@@ -202,9 +202,8 @@ import atexit, sys, threading
 from nsbcontrol.startup import leave
 atexit.register(lambda: print("atexit ran", end=""))
 print("buffered ", end="")           # still in stdout's buffer: leave() must flush it
-if sys.argv[1] == "thread":          # alive for a second whatever leave() does: Python waits for it
-    done = threading.Event()
-    threading.Thread(target=lambda: (done.wait(1.0), print(" thread done", end=""))).start()
+if sys.argv[1] == "thread":          # alive until Python's own shutdown begins, which then waits for it
+    threading.Thread(target=lambda: (threading.main_thread().join(), print(" thread done", end=""))).start()
 leave(sys.argv[2] if sys.argv[2].startswith("msg") else int(sys.argv[2]))
 """
 

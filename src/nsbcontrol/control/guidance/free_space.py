@@ -163,7 +163,7 @@ class FreeSpace:
                     low, where = flat[k], k
             if k < 0:            # not in the root's tree: no way at all (a wall of unknown cells)
                 low, where = -np.inf, c[0] * nx + c[1]
-            out.append(Way(float(low), self.point((where // nx, where % nx))))
+            out.append(Way(float(low), self.point(divmod(where, nx))))
         return out
 
     def narrowest_way(self, root: tuple[int, int], cells: Sequence[tuple[int, int]], d: float) -> Way | None:
@@ -219,8 +219,7 @@ class FreeSpace:
         at = np.flatnonzero((c == best) & part)
         if at.size != 1:
             return None
-        nx = c.shape[1]
-        return Way(best, self.point((int(at[0]) // nx, int(at[0]) % nx)))
+        return Way(best, self.point(divmod(int(at[0]), c.shape[1])))
 
     def _parents(self, root: tuple[int, int]) -> IntArray:
         """Each cell's parent on its widest way to ``root`` (a maximum spanning tree, rooted)."""
