@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -469,3 +470,47 @@ def test_a_large_team_is_drawn_and_logged_as_a_whole(tmp_path: Path) -> None:
             assert np.array_equal(xy, run.pose[steps, :, :2])
             steps += 1
     assert steps == len(run.t)
+
+
+def _layout_faults(fig: Any) -> list[str]:
+    """What of a drawn figure's text is cut off or overlaps: every panel's ink (its ticks' and
+    axis labels, title and legends included) inside the canvas, no two panels' ink overlapping,
+    the figure's title clear of every panel."""
+    from matplotlib.transforms import Bbox
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    canvas = Bbox.from_bounds(0, 0, fig.bbox.width, fig.bbox.height).expanded(1.0, 1.0)
+    inks = [(k, ax.get_tightbbox(renderer)) for k, ax in enumerate(fig.axes) if ax.get_visible()]
+    faults = [f"panel {k} reaches out of the canvas: {ink.bounds} in {canvas.bounds}"
+              for k, ink in inks if not canvas.containsx(ink.x0 + 1) or not canvas.containsx(ink.x1 - 1)
+              or not canvas.containsy(ink.y0 + 1) or not canvas.containsy(ink.y1 - 1)]
+    shrunk = [(k, ink.padded(-1.0)) for k, ink in inks]      # a pixel of antialiasing may touch
+    faults += [f"panels {a} and {b} overlap" for i, (a, p) in enumerate(shrunk) for b, q in shrunk[i + 1:]
+               if p.overlaps(q)]
+    title = fig._suptitle
+    if title is not None and title.get_text():
+        box = title.get_window_extent(renderer).padded(-1.0)
+        faults += [f"the title overlaps panel {k}" for k, ink in shrunk if box.overlaps(ink)]
+        if not canvas.containsy(box.y1):
+            faults.append("the title reaches out of the canvas")
+    return faults
+
+
+@pytest.mark.parametrize("mission", ["paper", "polygon_field", "decentralized_paper", "circle_100"])
+def test_every_figure_keeps_its_text_on_the_canvas_and_apart(mission: str, run_dir: Path,
+                                                             tmp_path: Path) -> None:
+    """Every figure of a run, for a few teams (5 robots, 12 with their legends, a decentralized
+    one with its observer panel, a large one drawn as a whole): no label cut off by the canvas's
+    edge, none drawn over another panel's."""
+    from nsbcontrol.mission import load_example
+
+    if mission == "paper":
+        folder = run_dir
+    else:
+        m = load_example(mission)
+        short = {"duration": 6.0} | {f"events.{k}.at": 3.0 for k, e in enumerate(m.events) if e.at is not None}
+        folder = write_run(simulate(m.with_changes(short)), tmp_path / mission)
+    run = RunData.load(folder)
+    faults = {stem: found for stem, make in FIGURES.items() if (found := _layout_faults(make(run)))}
+    assert not faults, faults

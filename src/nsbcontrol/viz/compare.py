@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..run.folder import RunData
-from .figures import new_figure, save_figure
+from .figures import new_figure, place, save_figure
 
 
 def metrics_row(run: RunData) -> dict[str, Any]:
@@ -43,6 +43,6 @@ def compare(folders: list[Path], out: Path) -> tuple[list[dict[str, Any]], list[
         ax.set_yscale("symlog", linthresh=0.01)
     axes[0].legend(fontsize=7)
     fig.suptitle("runs compared: formation and barycenter errors")
-    fig.tight_layout()
+    place(fig, top=0.5, hgap=0.2)
     out.mkdir(parents=True, exist_ok=True)
     return rows, save_figure(fig, out, "compare")

@@ -45,6 +45,21 @@ def new_figure(nrows: int = 1, ncols: int = 1, **kwargs: Any) -> tuple[Figure, A
     return fig, fig.subplots(nrows, ncols, squeeze=squeeze, sharex=sharex)
 
 
+def place(fig: Figure, left: float = 0.8, right: float = 0.15, bottom: float = 0.58, top: float = 0.38,
+          wgap: float = 0.0, hgap: float = 0.0) -> Figure:
+    """Lay the panels out by hand: the margins round them and the gaps between them, in inches,
+    room for the text each figure kind draws there. ``tight_layout`` would measure every label
+    once more to find the same margins, a third of the time a run's figures take."""
+    w, h = fig.get_size_inches()
+    spec = fig.axes[0].get_subplotspec()
+    nrows, ncols = (1, 1) if spec is None else spec.get_gridspec().get_geometry()
+    width = (w - left - right - (ncols - 1) * wgap) / ncols
+    height = (h - top - bottom - (nrows - 1) * hgap) / nrows
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        wspace=wgap / width, hspace=hgap / height)
+    return fig
+
+
 def robot_colors(n: int) -> list[tuple[float, float, float, float]]:
     """One colour per robot, the same in every figure."""
     cmap = matplotlib.colormaps["tab10" if n <= 10 else "turbo"]
@@ -208,8 +223,7 @@ def fig_snapshots(run: RunData, times: list[float] | None = None) -> Figure:
     note = ("" if not unreached else
             "; phase " + ", ".join(str(k) for k in unreached) + " never converged")
     fig.suptitle(f"{run.mission.name}: snapshots (grey rings: d/2 around the steered points{note})")
-    fig.tight_layout()
-    return fig
+    return place(fig, left=0.75, bottom=0.6, top=0.72, wgap=0.75)
 
 
 def fig_paths(run: RunData) -> Figure:
@@ -238,8 +252,7 @@ def fig_paths(run: RunData) -> Figure:
     if run.n <= 12:
         ax.legend(fontsize=7, loc="best")
     ax.set_title(title)
-    fig.tight_layout()
-    return fig
+    return place(fig, left=0.75)
 
 
 def _events(ax: Axes, run: RunData, labels: bool = False) -> None:
@@ -252,15 +265,15 @@ def _events(ax: Axes, run: RunData, labels: bool = False) -> None:
                         textcoords="offset points")
 
 
-def _time_panels(fig: Figure, axes: Any, run: RunData, title: str) -> Figure:
+def _time_panels(fig: Figure, axes: Any, run: RunData, title: str, top: float = 0.5,
+                 left: float = 0.85) -> Figure:
     """Event lines on every panel of a time plot (named on the top one) and a grid, then the
-    title and layout."""
+    title and layout (``top``, ``left``: the margins, inches, for what is drawn there)."""
     for k, ax in enumerate(axes):
         _events(ax, run, labels=k == 0)
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    fig.tight_layout()
-    return fig
+    return place(fig, left=left, top=top, hgap=0.2)
 
 
 def _spread(ax: Axes, t: Any, values: Any, color: str = "k", low: bool = False) -> None:
@@ -293,8 +306,7 @@ def fig_formation_errors(run: RunData) -> Figure:
     ax.grid(alpha=0.3)
     if run.n <= 12 or run.n >= LARGE_TEAM:
         ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    return fig
+    return place(fig)
 
 
 def fig_barycenter(run: RunData) -> Figure:
@@ -311,8 +323,7 @@ def fig_barycenter(run: RunData) -> Figure:
     ax.set_title("barycenter task: desired (dashed) and actual (solid)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
-    fig.tight_layout()
-    return fig
+    return place(fig)
 
 
 def _closest_pairs(p: Any) -> Any:
@@ -369,8 +380,7 @@ def fig_activity(run: RunData) -> Figure:
         ax.legend(fontsize=7)
         ax.set_title("robots whose obstacle tasks are active")
         _events(ax, run, labels=True)
-        fig.tight_layout()
-        return fig
+        return place(fig, left=0.9)
     fig, ax = new_figure(figsize=(7.5, max(2.4, 0.6 + 0.3 * run.n)))
     for i in range(run.n):
         for source, color, off in (("obstacle", OBSTACLE_COLOR, 0.0), ("robot", "tab:orange", 0.4)):
@@ -385,8 +395,7 @@ def fig_activity(run: RunData) -> Figure:
     ax.set_xlim(run.t[0], run.t[-1] + dt)
     ax.set_title("active obstacle tasks (blue: static obstacles, orange: other robots)")
     _events(ax, run, labels=True)
-    fig.tight_layout()
-    return fig
+    return place(fig, left=0.7, right=0.3)
 
 
 def fig_commands(run: RunData) -> Figure:
@@ -414,7 +423,8 @@ def fig_commands(run: RunData) -> Figure:
     axes[0].set_ylabel("v (m/s)")
     axes[1].set_ylabel("ω (deg/s)")
     axes[1].set_xlabel("t (s)")
-    return _time_panels(fig, axes, run, "commands and their limits (red dashed)")
+    rows = 1 if run.n >= LARGE_TEAM else -(-run.n // 6) if run.n <= 12 else 0
+    return _time_panels(fig, axes, run, "commands and their limits (red dashed)", top=0.5 + 0.2 * rows)
 
 
 def fig_task_errors(run: RunData) -> Figure:
