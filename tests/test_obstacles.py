@@ -183,3 +183,19 @@ def test_an_obstacles_bounds_are_the_smallest_box_holding_its_boundary() -> None
         assert (edge >= lo - 1e-12).all() and (edge <= hi + 1e-12).all(), ob
         np.testing.assert_allclose(edge.min(axis=0), lo, atol=1e-3)
         np.testing.assert_allclose(edge.max(axis=0), hi, atol=1e-3)
+
+
+def test_the_clearance_of_a_field_is_each_point_s_nearest_obstacle() -> None:
+    """ObstacleField.clearance: every point's signed distance to the nearest of the obstacles,
+    each obstacle's own distance minimised over them (inside one: negative), inf without any."""
+    from nsbcontrol.obstacles import ObstacleField
+
+    rng = np.random.default_rng(3)
+    obstacles = [Circle((0.5, 0.5), 0.2), Segment((1.0, 0.0), (1.0, 1.0)), Point((0.2, 0.9)),
+                 random_polygon(rng, (1.5, 1.5), 0.3), Polyline([(0.0, 1.5), (0.6, 1.8), (0.9, 1.4)])]
+    pts = rng.uniform(-0.5, 2.5, (3000, 2))
+    pts[:5] = [(0.5, 0.5), (1.0, 0.5), (0.2, 0.9), (1.5, 1.5), (0.6, 1.8)]    # on or inside each
+    expected = np.min([ob.distance(pts).distance for ob in obstacles], axis=0)
+    np.testing.assert_allclose(ObstacleField(obstacles).clearance(pts), expected, rtol=0, atol=1e-12)
+    assert (ObstacleField(obstacles).clearance(pts[:5]) <= 1e-12).all()
+    assert np.isposinf(ObstacleField(()).clearance(pts)).all()

@@ -49,6 +49,8 @@ def kernel_array(value: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:
 
 
 def finite(arr: FloatArray, name: str, err: type[ArgumentError] = ArgumentError) -> FloatArray:
+    if arr.size and arr.min() >= -POSITION_LIMIT and arr.max() <= POSITION_LIMIT:
+        return arr      # the usual case in two reductions (NaN fails the comparisons)
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if arr.ndim else ()

@@ -70,7 +70,7 @@ def initial_poses(mission: Mission, rng: np.random.Generator) -> FloatArray:
     # (one candidate at a time is Python's pace, which a 10 000-robot start feels)
     while len(pts) < n and drawn < tries:
         batch = rng.uniform((x0, y0), (x1, y1), (min(tries - drawn, max(64, 2 * (n - len(pts)))), 2))
-        clear = (field.distances(batch).min(axis=1) >= 0.5 * spacing if len(field)
+        clear = (field.clearance(batch) >= 0.5 * spacing if len(field)
                  else np.ones(len(batch), dtype=bool))
         for t, (qx, qy) in enumerate(batch.tolist()):
             if not clear[t]:

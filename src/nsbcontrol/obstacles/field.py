@@ -108,6 +108,17 @@ class ObstacleField:
             return out
         return np.stack([ob.distance(q).distance for ob in self.obstacles], axis=1)
 
+    def clearance(self, points: FloatArray) -> FloatArray:
+        """Signed distance (P,) of every point (P, 2) to its nearest obstacle, m (inf without one):
+        the row minima of :meth:`distances`."""
+        dist = self.distances(points)
+        if not dist.shape[1]:
+            return np.full(len(dist), np.inf)
+        out: FloatArray = dist[:, 0].copy()
+        for k in range(1, dist.shape[1]):       # a column at a time: numpy reduces a short last
+            np.minimum(out, dist[:, k], out=out)    # axis some fifteen times slower
+        return out
+
     def distances_normals(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Signed distance (P, m) and outward unit normal (P, m, 2) of every point to every obstacle."""
         q = v.kernel_array(points).reshape(-1, 2)

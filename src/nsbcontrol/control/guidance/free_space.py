@@ -69,7 +69,7 @@ class FreeSpace:
         xs, ys = lo_[0] + h * np.arange(nx), lo_[1] + h * np.arange(ny)
         gx, gy = np.meshgrid(xs, ys)
         pts = np.column_stack([gx.ravel(), gy.ravel()])
-        clear = (ObstacleField(obstacles).distances(pts).min(axis=1) if obstacles
+        clear = (ObstacleField(obstacles).clearance(pts) if obstacles
                  else np.full(len(pts), np.inf))
         if box is not None:
             (x0, y0), (x1, y1) = box

@@ -78,12 +78,12 @@ class SafetyLayer:
             # a large team: along the paths only the robots whose travel can bring them within
             # contact + margin of an obstacle; the others keep their present distance, which
             # judges them exactly as their whole path would (never within reach: not unsafe)
-            now = self._field.distances(paths[0]).min(axis=1)
+            now = self._field.clearance(paths[0])
             near = np.flatnonzero(now < self.radius + self.margin + travel + 1e-9)
             obst = np.broadcast_to(now, (K, n)).copy()
-            obst[:, near] = self._field.distances(paths[:, near].reshape(-1, 2)).min(axis=1).reshape(K, -1)
+            obst[:, near] = self._field.clearance(paths[:, near].reshape(-1, 2)).reshape(K, -1)
         elif len(self._field):
-            obst = self._field.distances(paths.reshape(-1, 2)).min(axis=1).reshape(K, n)
+            obst = self._field.clearance(paths.reshape(-1, 2)).reshape(K, n)
         return pairs, pair, obst
 
     def _paths(self, poses: FloatArray, cmd: Command, wheels: FloatArray | None) -> FloatArray:

@@ -482,6 +482,7 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
     dt, per_control = _timing(mission)[:2]
     exempt = b.state.exempt[0]
     p0 = np.zeros((n, 2))
+    one_level = bool((level == level[0]).all())
     phase_step = 0
     for j in range(first):          # the unguided steps' events, as the loop applies them
         if _apply_due(ctrl, j * per_control * dt):
@@ -505,8 +506,12 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
         due = _apply_due(ctrl, t)
         if due:
             phase_step = j
-        rows = np.arange(phase_step, j)
-        ctrl.guide_step(t, points, b.out.rerr[0, rows, level[rows]], b.out.measured[0, rows, :, :2], due)
+        if one_level:       # a view: no copy of the phase's rows at every period
+            errors = b.out.rerr[0, phase_step:j, level[0]]
+        else:
+            rows = np.arange(phase_step, j)
+            errors = b.out.rerr[0, rows, level[rows]]
+        ctrl.guide_step(t, points, errors, b.out.measured[0, phase_step:j, :, :2], due)
         if ctrl.references:
             stack, g = ctrl.stack(), plan.seg[j]
             top, args = fold_args(stack, p0, t, ctrl.damping)
