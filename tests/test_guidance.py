@@ -523,6 +523,31 @@ def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name:
         assert passing and len(passing) % 2 == 0      # for an unguided robot, in both runs alike
 
 
+@pytest.mark.parametrize(("name", "seeds"), [("discs", [3, 4, 5]), ("mixed", [0, 8])])
+def test_the_draws_of_a_layout_batched_together_are_each_seed_s_loop_run(name: str, seeds: list[int]) -> None:
+    """Several seeds of a layout mission in one call: the first draw's plan serves the others with
+    their own obstacles, monitor and guide, and each run is the loop's run of its seed, guided or
+    not (of discs' seeds 3-5 some need the guide, some do not; mixed's 0 and 8 have robots make
+    way), to the bit."""
+    from nsbcontrol.sim.batched.planner import simulate_batch
+
+    m = load_example(name)
+    batch = simulate_batch(m, seeds)
+    guided = []
+    for res, seed in zip(batch, seeds, strict=True):
+        loop = simulate(m.model_copy(update={"seed": seed}), engine="loop")
+        assert len(res.mission.obstacles) == len(loop.mission.obstacles) > len(m.obstacles)
+        for column in ("pose", "measured", "wheels", "phase"):
+            np.testing.assert_array_equal(getattr(res.log, column), getattr(loop.log, column),
+                                          err_msg=f"seed {seed}: {column}")
+        np.testing.assert_allclose(res.log.u, loop.log.u, rtol=0, atol=1e-12)
+        assert res.summary.judge(res.mission) == loop.summary.judge(loop.mission)
+        assert res.summary.feasibility == loop.summary.feasibility
+        off = res.mission.model_copy(update={"controller": m.controller.model_copy(update={"guidance": "none"})})
+        guided.append(not np.array_equal(simulate(off, engine="batch").log.pose, loop.log.pose))
+    assert any(guided) and (name != "discs" or not all(guided))
+
+
 @pytest.mark.parametrize(("name", "seed", "acts"), [("cup", 0, True), ("paper", 0, False)])
 def test_the_batched_engine_gives_the_guided_run_whether_guidance_acts_or_not(name: str, seed: int,
                                                                              acts: bool) -> None:

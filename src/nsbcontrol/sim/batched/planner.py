@@ -225,6 +225,21 @@ def _plan(mission: Mission) -> _Plan:
         ctrl.guide, slots, phase_starts)
 
 
+def _redrawn(plan: _Plan, mission: Mission) -> _Plan | None:
+    """The plan of ``mission``, another draw of the layout of ``plan``'s mission, from ``plan``:
+    the steps' stacks, targets, slots and logged values do not depend on where the obstacles lie,
+    only the packed obstacles, the monitor and the guide do (their grid); None unless both draws
+    have obstacles the kernels take (then :func:`_plan` plans it whole)."""
+    ctrl = MissionController(mission, plan.model)
+    pk = ObstacleField(ctrl.obstacles).packed if ctrl.obstacles else None
+    if pk is None or not len(plan.obstacles[0]):
+        return None
+    verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in ctrl.obstacles]
+    return replace(plan, mission=mission, obstacles=(pk.shapes, pk.params, pk.edges),
+                   verts=np.concatenate(verts), vptr=np.cumsum([0] + [len(x) for x in verts]).astype(np.intp),
+                   monitor=monitor_args(ctrl, plan.model), guide=ctrl.guide)
+
+
 def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[tuple[int, FoldOp | None]]:
     """The codes (and ops) of the levels above the fold: the barrier on top, then a level whose
     op nests with the trap escape (the obstacle task's); anything else is not batched (the
@@ -263,17 +278,23 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
     loop (``threads``: the runs on numba's threads); ``rngs``: a generator per run instead of its
     seed's, as ``simulate``'s ``rng``. The runs go in groups of at most :data:`MEMORY` bytes of
     arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason. A mission with
-    a layout has obstacles of its own in every run, so each run is planned on its own."""
+    a layout has obstacles of its own in every run, so each run is a batch of its own: its packed
+    obstacles, monitor and guide its own, the rest of the first draw's plan shared
+    (:func:`_redrawn`)."""
     if mission.layout:
         if len(seeds) > 1:
             _plan(mission)  # what cannot be batched cannot be, whatever the layout: before any run
-        out = []
+        out: list[SimulationResult] = []
+        first: _Plan | None = None
         for k, s in enumerate(seeds):
             m = mission.model_copy(update={"seed": int(s)})
             rng = None if rngs is None else rngs[k]
             # drawn from a copy: the run itself spawns the same streams from the generator
             drawn = resolve_layout(m, run_streams(m, None if rng is None else copy.deepcopy(rng))[3])
-            out += simulate_batch(drawn, [int(s)], threads, None if rng is None else [rng])
+            plan = _redrawn(first, drawn) if first is not None else None
+            if plan is None:
+                plan = first = _plan(drawn)
+            out += _run_group(plan, [int(s)], threads, None if rng is None else [rng])
         return out
     plan = _plan(mission)
     if rngs is not None and len(rngs) != len(seeds):
