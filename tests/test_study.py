@@ -362,3 +362,25 @@ def test_the_failure_map_frames_a_discs_rim_not_only_its_centre() -> None:
     (ax,) = fig.axes
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     assert x0 <= 2.0 and x1 >= 4.0 and y0 <= 2.0 and y1 >= 4.0      # the whole disc, rim and all
+
+
+def test_a_chunk_with_a_layout_that_cannot_be_drawn_batches_its_other_seeds() -> None:
+    """Six discs 0.36 m apart do not fit the region at seeds 2 and 3: those rows are errors that
+    say so, and the chunk's other seeds still run on the batched engine, each its own run."""
+    from nsbcontrol.mission import load_example
+    from nsbcontrol.sim import simulate
+    from nsbcontrol.studies.runner import metrics_row, run_chunk
+
+    m = load_example("discs").with_changes({"layout.0.discs.count": 6, "layout.0.discs.gap": 0.36})
+    rows = run_chunk(m.model_dump(mode="json"), 0, [1, 2, 3, 4])
+    assert [r["seed"] for r in rows] == [1, 2, 3, 4]
+    for r in rows[1:3]:
+        assert r["reason"] == "error" and "could place only 5 of 6 discs" in r["error"]
+    for r in (rows[0], rows[3]):
+        assert r["error"] is None and r["simulator"] == "batch"
+        alone = metrics_row(simulate(m.model_copy(update={"seed": r["seed"]}), engine="loop"))
+        for key, value in alone.items():      # the batch's fold and the loop's numpy: to rounding
+            if isinstance(value, float):
+                assert r[key] == pytest.approx(value, rel=0, abs=1e-9, nan_ok=True), key
+            else:
+                assert r[key] == value, key
