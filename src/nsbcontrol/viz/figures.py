@@ -48,8 +48,8 @@ def new_figure(nrows: int = 1, ncols: int = 1, **kwargs: Any) -> tuple[Figure, A
 def place(fig: Figure, left: float = 0.8, right: float = 0.15, bottom: float = 0.58, top: float = 0.38,
           wgap: float = 0.0, hgap: float = 0.0) -> Figure:
     """Lay the panels out by hand: the margins round them and the gaps between them, in inches,
-    room for the text each figure kind draws there. ``tight_layout`` would measure every label
-    once more to find the same margins, a third of the time a run's figures take."""
+    room for the text each figure kind draws there (``tight_layout`` would measure every label
+    once more to find them: a third of the time a run's figures take)."""
     w, h = fig.get_size_inches()
     spec = fig.axes[0].get_subplotspec()
     nrows, ncols = (1, 1) if spec is None else spec.get_gridspec().get_geometry()
@@ -265,15 +265,14 @@ def _events(ax: Axes, run: RunData, labels: bool = False) -> None:
                         textcoords="offset points")
 
 
-def _time_panels(fig: Figure, axes: Any, run: RunData, title: str, top: float = 0.5,
-                 left: float = 0.85) -> Figure:
+def _time_panels(fig: Figure, axes: Any, run: RunData, title: str, top: float = 0.5) -> Figure:
     """Event lines on every panel of a time plot (named on the top one) and a grid, then the
-    title and layout (``top``, ``left``: the margins, inches, for what is drawn there)."""
+    title and layout (``top``: the margin above the panels, inches, for what is drawn there)."""
     for k, ax in enumerate(axes):
         _events(ax, run, labels=k == 0)
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    return place(fig, left=left, top=top, hgap=0.2)
+    return place(fig, left=0.85, top=top, hgap=0.2)
 
 
 def _spread(ax: Axes, t: Any, values: Any, color: str = "k", low: bool = False) -> None:
