@@ -160,7 +160,7 @@ class SafetyMonitor:
         if self.all_obstacle_pairs:
             near = self._robots
         else:
-            first = self._field.clearance(xy[0])                      # (n,)
+            first = self._field.clearance(xy[0])            # (n,)
             reach = max(self.r, self.d or 0.0)
             near = np.flatnonzero((first < reach + travel) | (first <= first.min() + 2.0 * travel))
         pk = self._field.packed

@@ -12,13 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import NotBatchable, NSBError
 from ..heap import keep_heap
 from ..mission import Mission, parse_mission
 from ..run.summary import RunSummary
 from ..sim import simulate
-from ..sim.batched.planner import simulate_batch
-from ..sim.engine import Engine
+from ..sim.batched.planner import each_draw, simulate_batch
 from ..sim.result import SimulationResult
 
 
@@ -111,39 +109,40 @@ def run_chunk(mission: dict[str, Any], variant: int, seeds: list[int]) -> list[d
     base = parse_mission(mission, "study")
     steps = max(round(base.duration / base.timing.control_period), 1)
     t0 = time.perf_counter()
-    engine: Engine = "loop"
-    try:
-        batch = simulate_batch(base, seeds)
-    except NotBatchable:    # run by run on the loop, each error its own row
+    try:    # a seed whose layout cannot be drawn is an error row; the others still run batched
+        batch = list(each_draw(base, seeds)) if base.layout else simulate_batch(base, seeds)
+    except Exception:   # not batchable (or a batch that raised): run by run, each error its own row
         batch = None
-    except Exception:       # a run that raised (a layout that cannot be drawn at its seed): the
-        batch, engine = None, "auto"    # others each batched on their own
     if batch is not None:
         each = (time.perf_counter() - t0) / max(len(seeds), 1)
-        return [{"variant": variant, "seed": int(res.mission.seed), **metrics_row(res), "error": None,
-                 "simulator": "single" if res.engine == "loop" else "batch", "wall_time": each,
-                 "wall_per_step": each / steps} for res in batch]
+        rows = []
+        for seed, res in zip(seeds, batch, strict=True):
+            if isinstance(res, Exception):
+                got = _error(res) | {"simulator": "single"}
+            else:
+                got = metrics_row(res) | {"error": None,
+                                          "simulator": "single" if res.engine == "loop" else "batch"}
+            rows.append({"variant": variant, "seed": int(seed), **got, "wall_time": each,
+                         "wall_per_step": each / steps})
+        return rows
     rows = []
     for seed in seeds:
         t0 = time.perf_counter()
         row: dict[str, Any] = {"variant": variant, "seed": int(seed)}
         try:
-            run = base.model_copy(update={"seed": int(seed)})
-            try:
-                res = simulate(run, engine=engine)
-            except NSBError:    # the mission's own (its layout at this seed): the loop's too
-                raise
-            except Exception:   # anything else is the loop's to report, as a run of its own gives it
-                if engine == "loop":
-                    raise
-                res = simulate(run, engine="loop")
-            row.update(metrics_row(res), error=None, simulator="single" if res.engine == "loop" else "batch")
+            row.update(metrics_row(simulate(base.model_copy(update={"seed": int(seed)}), engine="loop")))
+            row["error"] = None
         except Exception as exc:  # a run that raises is a result too: the study goes on
-            last = traceback.extract_tb(exc.__traceback__)[-1:]
-            where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
-            row.update({"success": False, "reason": "error", "error": f"{type(exc).__name__}: {exc}{where}"})
-        row.setdefault("simulator", "single")
+            row.update(_error(exc))
+        row["simulator"] = "single"
         row["wall_time"] = time.perf_counter() - t0
         row["wall_per_step"] = row["wall_time"] / steps
         rows.append(row)
     return rows
+
+
+def _error(exc: BaseException) -> dict[str, Any]:
+    """The row of a run that raised ``exc``: failed, and the exception with where it was raised."""
+    last = traceback.extract_tb(exc.__traceback__)[-1:]
+    where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
+    return {"success": False, "reason": "error", "error": f"{type(exc).__name__}: {exc}{where}"}

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -31,10 +31,10 @@ from ...control.controller import MissionController
 from ...control.guidance.feasibility import feasibility_record
 from ...control.guidance.geodesic import Guide, first_guided
 from ...control.loop import monitor_args
-from ...errors import ArgumentError, NotBatchable
+from ...errors import ArgumentError, MissionError, NotBatchable
 from ...mission.build import build_model, initial_poses, resolve_layout, run_streams
 from ...mission.schema import Mission
-from ...obstacles import ObstacleField
+from ...obstacles import Obstacle, ObstacleField
 from ...robots import RobotModel, kernel_model
 from ...run.log import ActiveRecords, LevelLog, Log
 from ...run.metrics import DENSE_PAIRS_MAX, SafetyMonitor
@@ -183,10 +183,7 @@ def _plan(mission: Mission) -> _Plan:
     L = len(first)
     if any(len(st) != L for st in stacks):
         raise NotBatchable("the batch runs stacks of one size")
-    field = ObstacleField(ctrl.obstacles)
-    pk = field.packed if ctrl.obstacles else None
-    if ctrl.obstacles and pk is None:
-        raise NotBatchable("the batch runs the built-in obstacle shapes")
+    obstacles, verts, vptr = _obstacle_arrays(ctrl.obstacles)
     codes = np.zeros((len(stacks), L), dtype=np.intp)
     offsets = np.zeros((len(stacks) + 2 * len(turning), n, 2))
     off_rows = np.repeat(seg[:, None], 2, axis=1)
@@ -202,12 +199,6 @@ def _plan(mission: Mission) -> _Plan:
                 offsets[g] = args[2]
         if oa is not None:     # the obstacle task's kernel arguments: d, λ_o, speed, advancing, …, robots
             avoid[g] = (oa[0], oa[1], oa[2], float(oa[3]), int(oa[7]))
-    if pk is not None:
-        obstacles = (pk.shapes, pk.params, pk.edges)
-    else:
-        obstacles = (np.zeros((0, 3), dtype=np.intp), np.zeros((0, 7)), np.zeros((1, 6)))
-    verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in ctrl.obstacles]
-    vptr = np.cumsum([0] + [len(x) for x in verts]).astype(np.intp)
     b, cc = ctrl.barrier, ctrl.command_check
     safe = pack_record(BarrierRecord(
         float(ctrl.escape is not None), b.radius if b else 0.0, b.margin if b else 0.0,
@@ -219,7 +210,7 @@ def _plan(mission: Mission) -> _Plan:
     return _Plan(
         mission, model, pack_record(compiled), steps, seg, tops, codes,
         np.array(scal_rows), offsets, off_rows, avoid, obstacles,
-        np.concatenate(verts) if verts else np.zeros((0, 2)), vptr, safe, check,
+        verts, vptr, safe, check,
         [[t.name for t in st] for st in stacks], levels, values, phase, monitor,
         None if ctrl.guide is None else next(t.name for t in mission.tasks if t.spec.formation() is not None),
         ctrl.guide, slots, phase_starts)
@@ -229,15 +220,27 @@ def _redrawn(plan: _Plan, mission: Mission) -> _Plan | None:
     """The plan of ``mission``, another draw of the layout of ``plan``'s mission, from ``plan``:
     the steps' stacks, targets, slots and logged values do not depend on where the obstacles lie,
     only the packed obstacles, the monitor and the guide do (their grid); None unless both draws
-    have obstacles the kernels take (then :func:`_plan` plans it whole)."""
+    have obstacles (then :func:`_plan` plans it whole)."""
     ctrl = MissionController(mission, plan.model)
-    pk = ObstacleField(ctrl.obstacles).packed if ctrl.obstacles else None
-    if pk is None or not len(plan.obstacles[0]):
+    if not ctrl.obstacles or not len(plan.obstacles[0]):
         return None
-    verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in ctrl.obstacles]
-    return replace(plan, mission=mission, obstacles=(pk.shapes, pk.params, pk.edges),
-                   verts=np.concatenate(verts), vptr=np.cumsum([0] + [len(x) for x in verts]).astype(np.intp),
+    obstacles, verts, vptr = _obstacle_arrays(ctrl.obstacles)
+    return replace(plan, mission=mission, obstacles=obstacles, verts=verts, vptr=vptr,
                    monitor=monitor_args(ctrl, plan.model), guide=ctrl.guide)
+
+
+def _obstacle_arrays(obstacles: list[Obstacle]) -> tuple[tuple[NDArray[np.intp], FloatArray, FloatArray],
+                                                         FloatArray, NDArray[np.intp]]:
+    """The obstacles as the kernels take them: packed (shapes, params, edges), their vertices and
+    where each one's start; :class:`NotBatchable` for a shape the kernels do not take."""
+    pk = ObstacleField(obstacles).packed if obstacles else None
+    if obstacles and pk is None:
+        raise NotBatchable("the batch runs the built-in obstacle shapes")
+    packed = ((pk.shapes, pk.params, pk.edges) if pk is not None else
+              (np.zeros((0, 3), dtype=np.intp), np.zeros((0, 7)), np.zeros((1, 6))))
+    verts = [np.asarray(ob.vertices, dtype=np.float64).reshape(-1, 2) for ob in obstacles]
+    vptr = np.cumsum([0] + [len(x) for x in verts]).astype(np.intp)
+    return packed, np.concatenate(verts) if verts else np.zeros((0, 2)), vptr
 
 
 def _above_the_fold(levels: list[Task], ctrl: MissionController) -> list[tuple[int, FoldOp | None]]:
@@ -278,23 +281,14 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
     loop (``threads``: the runs on numba's threads); ``rngs``: a generator per run instead of its
     seed's, as ``simulate``'s ``rng``. The runs go in groups of at most :data:`MEMORY` bytes of
     arrays. Raises :class:`NotBatchable` when :func:`batch_reason` finds a reason. A mission with
-    a layout has obstacles of its own in every run, so each run is a batch of its own: its packed
-    obstacles, monitor and guide its own, the rest of the first draw's plan shared
-    (:func:`_redrawn`)."""
+    a layout has obstacles of its own in every run, so each run is a batch of its own
+    (:func:`each_draw`)."""
     if mission.layout:
-        if len(seeds) > 1:
-            _plan(mission)  # what cannot be batched cannot be, whatever the layout: before any run
         out: list[SimulationResult] = []
-        first: _Plan | None = None
-        for k, s in enumerate(seeds):
-            m = mission.model_copy(update={"seed": int(s)})
-            rng = None if rngs is None else rngs[k]
-            # drawn from a copy: the run itself spawns the same streams from the generator
-            drawn = resolve_layout(m, run_streams(m, None if rng is None else copy.deepcopy(rng))[3])
-            plan = _redrawn(first, drawn) if first is not None else None
-            if plan is None:
-                plan = first = _plan(drawn)
-            out += _run_group(plan, [int(s)], threads, None if rng is None else [rng])
+        for res in each_draw(mission, seeds, threads, rngs):
+            if isinstance(res, MissionError):
+                raise res
+            out.append(res)
         return out
     plan = _plan(mission)
     if rngs is not None and len(rngs) != len(seeds):
@@ -304,6 +298,29 @@ def simulate_batch(mission: Mission, seeds: list[int], threads: bool = False,
     for k in range(0, len(seeds), group):
         results += _run_group(plan, seeds[k:k + group], threads, None if rngs is None else rngs[k:k + group])
     return results
+
+
+def each_draw(mission: Mission, seeds: list[int], threads: bool = False,
+              rngs: list[np.random.Generator] | None = None) -> Iterator[SimulationResult | MissionError]:
+    """The runs of a mission with a layout, seed by seed, as :func:`simulate_batch` makes them
+    (each a batch of its own: its packed obstacles, monitor and guide its own, the rest of the
+    first draw's plan shared, :func:`_redrawn`); a seed whose layout cannot be drawn gives the
+    :class:`MissionError` that says so in its place, and the next seeds run."""
+    if len(seeds) > 1:
+        _plan(mission)  # what cannot be batched cannot be, whatever the layout: before any run
+    first: _Plan | None = None
+    for k, s in enumerate(seeds):
+        m = mission.model_copy(update={"seed": int(s)})
+        rng = None if rngs is None else rngs[k]
+        try:    # drawn from a copy: the run itself spawns the same streams from the generator
+            drawn = resolve_layout(m, run_streams(m, None if rng is None else copy.deepcopy(rng))[3])
+        except MissionError as why:
+            yield why
+            continue
+        plan = _redrawn(first, drawn) if first is not None else None
+        if plan is None:
+            plan = first = _plan(drawn)
+        yield from _run_group(plan, [int(s)], threads, None if rng is None else [rng])
 
 
 def _timing(mission: Mission) -> tuple[float, int, int, int, int]:
