@@ -850,3 +850,61 @@ def test_a_points_cell_is_numpys_rounding_and_clipping_of_its_grid_coordinates()
         q = (p - space.lo) / space.h
         want = (int(np.clip(np.rint(q[1]), 0, 159)), int(np.clip(np.rint(q[0]), 0, 169)))
         assert space.cell(p) == want, p
+
+
+def _walled_controller() -> Any:
+    """The paper's controller behind the wall with a 0.6–1.0 m gap, robot 0 facing the wall far
+    from the gap with its slot beyond it (a long detour: guided from the phase's first step)."""
+    from nsbcontrol.control.controller import MissionController
+    from nsbcontrol.mission.build import build_model
+
+    m = parse_mission(_paper(obstacles=[{"segment": [[-1.0, 1.0], [0.6, 1.0]]},
+                                        {"segment": [[1.0, 1.0], [2.0, 1.0]]}], events=[]))
+    ctrl = MissionController(m, build_model(m.robots))
+    points = ctrl.slot_points(0.0) - [0.0, 0.9]          # every robot 0.9 m below its slot
+    points[0] = [ctrl.slot_points(0.0)[0, 0], 0.7]
+    return ctrl, points
+
+
+def test_a_stack_remade_for_new_references_keeps_only_the_tasks_that_do_not_read_them() -> None:
+    ctrl, points = _walled_controller()
+    before = ctrl.stack()
+    n = ctrl.n
+    ctrl.guide_step(0.0, points, np.zeros((0, n)), np.zeros((0, n, 2)), True)
+    assert ctrl.references and set(ctrl.references) <= set(ctrl.guide.guided)
+    after = ctrl.stack()
+    fresh = ctrl.build_stack(ctrl.context())          # every task built anew on the same context
+    by_name = {task.name: task for task in before}
+    for task, new in zip(after, fresh, strict=True):
+        assert task.name == new.name
+        if task.name == "obstacle_avoidance":
+            assert task is by_name[task.name]         # it reads no reference: kept
+        elif task.name in ("barycenter", "rigid_formation"):
+            assert task is not by_name[task.name]
+        p = points + 0.01
+        assert np.array_equal(task.sigma(p), new.sigma(p))
+        assert np.array_equal(task.jacobian(p), new.jacobian(p))
+        for a, b in zip(task.desired(0.0), new.desired(0.0), strict=True):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+    # the formation follows the reference: robot 0's destination is it, not its slot
+    form = next(task for task in after if task.name == "rigid_formation")
+    bary = next(task for task in after if task.name == "barycenter")
+    dest = np.asarray(bary.desired(0.0).sigma_d)[:2] + form.offsets[0]
+    assert np.allclose(dest, ctrl.references[0])
+
+
+def test_an_event_after_new_references_remakes_every_task_and_moves_the_slots() -> None:
+    from nsbcontrol.mission.schema import EventSpec
+
+    ctrl, points = _walled_controller()
+    ctrl.stack()
+    slots = ctrl.slot_points(0.0)
+    n = ctrl.n
+    ctrl.guide_step(0.0, points, np.zeros((0, n)), np.zeros((0, n, 2)), True)
+    assert ctrl.references
+    ctrl.apply(EventSpec.model_validate({"at": 1.0, "gain": {"task": "obstacle_avoidance", "gain": 0.3}}))
+    task = next(task for task in ctrl.stack() if task.name == "obstacle_avoidance")
+    assert task.lambda_o == 0.3
+    ctrl.apply(EventSpec.model_validate({"at": 2.0, "barycenter": {"target": [0.5, 1.8]}}))
+    moved = ctrl.slot_points(2.0)
+    assert np.allclose(moved - slots, np.asarray([0.5, 1.8]) - np.asarray(ctrl.mission.tasks[1].spec.target))

@@ -82,6 +82,10 @@ class TaskSpecBase(Strict):
     #: The task places the team's barycenter: a ``barycenter`` event changes its target
     #: (``target``, ``waypoints``, ``trajectory``) and the figures draw that target.
     places_barycenter: ClassVar[bool] = False
+    #: The task is built from the formation's offsets or the barycenter's shift of the
+    #: :class:`~nsbcontrol.tasks.base.TaskContext`, which guidance moves every few control
+    #: periods: it is built again then (a task that reads neither is kept).
+    reads_references: ClassVar[bool] = True
 
     name: str | None = Field(None, description="Label; defaults to the task's kind.")
 

@@ -69,6 +69,12 @@ class MissionController:
         self._phase_start = -1.0        # before the first step: the start is a phase like any other
         self._reached_since: float | None = None
         self._stack: list[Task] | None = None
+        #: The stack before guidance moved its references, whose tasks that do not read them
+        #: (``reads_references``) :meth:`stack` keeps; None when it must build every task.
+        self._stale: list[Task] | None = None
+        #: :meth:`slot_points` of the stack it was made for, while it stays the same (a fixed
+        #: barycenter target): everything the slots depend on is in the stack or remakes it.
+        self._fixed_slots: tuple[list[Task], FloatArray] | None = None
         self._slots = np.zeros((self.n, 2))     # the slots the references depart from
         #: The team's measured poses (n, 3) of the current step (None until the loop gives them).
         self.poses: FloatArray | None = None
@@ -189,7 +195,7 @@ class MissionController:
         new[act[rows]] = cols
         if not np.array_equal(new, self.slots):
             self.slots = new
-            self._stack = None
+            self._stack = self._stale = None
 
     def slots_fixed(self) -> bool:
         """Whether :meth:`slot_points` stays the same while the stack does (the barycenter's
@@ -203,12 +209,19 @@ class MissionController:
     def slot_points(self, t: float) -> FloatArray:
         """Each robot's slot (n, 2) at time ``t``: the barycenter target plus its formation offset
         (nan for a failed robot, or without a formation or a barycenter target)."""
+        fixed = self._fixed_slots
+        if fixed is not None and fixed[0] is self._stack:
+            return fixed[1].copy()
         out = np.full((self.n, 2), np.nan)
         target = self._target(t) if self.shape is not None else None
         if target is None:
             return out
         act = self.active
         out[act] = target + self.slot_offsets[self.slots[act]]
+        # a guided run asks this every control period, a fixed target's the same until the stack
+        # is remade (an event, a failure, new slots or references)
+        if self._stack is not None and self.slots_fixed():
+            self._fixed_slots = (self._stack, out.copy())
         return out
 
     def guide_step(self, t: float, points: FloatArray, errors: FloatArray, positions: FloatArray,
@@ -245,8 +258,10 @@ class MissionController:
                     and np.array_equal(slots, self._slots, equal_nan=True)
                     and all(np.array_equal(ref, self.references[i]) for i, ref in refs.items()))
             self._slots, self.shift, self.references = slots, shift, refs
-            if not same:
-                self._stack = None      # the formation follows this step's references
+            if not same:        # the formation follows this step's references
+                if self._stack is not None:
+                    self._stale = self._stack
+                self._stack = None
 
     # -- events --------------------------------------------------------------------------------
     def due_events(self, t: float) -> list[EventSpec]:
@@ -338,7 +353,7 @@ class MissionController:
     def apply(self, event: EventSpec, positions: FloatArray | None = None) -> None:
         """Apply one event; ``positions`` (n, 2), the robots' latest measured positions, are
         needed for a failure (the failed robot stays an obstacle where it stopped)."""
-        self._stack = None
+        self._stack = self._stale = None
         if event.formation is not None:
             self._reform(event)
         elif event.barycenter is not None:
@@ -431,13 +446,16 @@ class MissionController:
         """The task stack for the active robots, highest priority first (each task built by its
         registered kind from its current spec; the safe law's barrier on top)."""
         if self._stack is None:
-            self._stack = self.build_stack(self.context())
+            self._stack, self._stale = self.build_stack(self.context(), self._stale), None
         return self._stack
 
-    def build_stack(self, ctx: TaskContext) -> list[Task]:
+    def build_stack(self, ctx: TaskContext, stale: list[Task] | None = None) -> list[Task]:
         """A new stack on ``ctx`` (a robot of a decentralized mission builds its own, with its own
-        trap escapes)."""
-        stack = [self.specs[name].build(ctx) for name in self.order]
+        trap escapes); the tasks of ``stale`` that do not read guidance's references kept, when
+        only those changed since it was built."""
+        kept = {} if stale is None else {task.name: task for task in stale if task is not self.barrier}
+        stack = [kept[name] if name in kept and not getattr(self.specs[name].spec, "reads_references", True)
+                 else self.specs[name].build(ctx) for name in self.order]
         if self.barrier is not None:
             # failed robots stay where they stopped: bodies of the robots' radius
             r = self.barrier.radius

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,6 +84,8 @@ class Candidates:
 
 class ObstacleAvoidanceSpec(TaskSpecBase):
     """The obstacle- and collision-avoidance task in a mission file (section III-C)."""
+
+    reads_references: ClassVar[bool] = False
 
     safety_distance: Positive = Field(0.16, description="d = σ_o,d, m.")
     gain: Positive = Field(0.5, description="λ_o, 1/s.")
