@@ -368,7 +368,7 @@ def test_guidance_takes_the_team_through_a_wall_gap_the_safe_law_alone_cannot_pa
     assert not alone.summary.judge(alone.mission)[0]      # today's law parks under the wall
 
 
-@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs", "polygons", "mixed"])
+@pytest.mark.parametrize("name", ["wall_gap", "cup", "discs", "polygons", "mixed", "boulder"])
 def test_the_layout_missions_are_feasible_at_their_seed_and_succeed(name: str) -> None:
     m = load_example(name)
     drawn = resolve_layout(m, run_streams(m, None)[3])
@@ -478,13 +478,14 @@ def test_a_long_detour_is_guided_from_the_phase_start_a_short_one_is_not() -> No
     assert not guide.guided
 
 
-@pytest.mark.parametrize(("name", "seed"), [("cup", 1), ("cup", 3), ("mixed", 0), ("discs", 3), ("mixed", 8)])
+@pytest.mark.parametrize(("name", "seed"), [("cup", 1), ("cup", 3), ("mixed", 0), ("discs", 3), ("mixed", 8),
+                                           ("boulder", 0)])
 def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name: str, seed: int,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     """Whole layout missions (both phases) in which the guide takes robots, lets them go, takes
-    them again and has robots make way (in mixed's seed 8, for a robot that stalls unguided): the
-    batch runs them on its kernels, the guide stepping between calls, and its robots move as the
-    Python loop's, to the bit."""
+    them again and has robots make way (in mixed's seed 8, for a robot that stalls unguided), or
+    leads the team whole (boulder): the batch runs them on its kernels, the guide stepping between
+    calls, and its robots move as the Python loop's, to the bit."""
     from nsbcontrol.control.guidance import geodesic
 
     made: list[int] = []
@@ -498,12 +499,23 @@ def test_a_guided_run_on_the_compiled_kernels_is_the_loops_run_bit_for_bit(name:
             passing.append(1)
 
     monkeypatch.setattr(geodesic.Yield, "__init__", counted)
+    led: list[int] = []
+    lead = geodesic.Guide.update_lead
+
+    def leading(self: Any, *args: Any) -> Any:
+        shift = lead(self, *args)
+        led.append(shift is not None)
+        return shift
+
+    monkeypatch.setattr(geodesic.Guide, "update_lead", leading)
     m = load_example(name).model_copy(update={"seed": seed})
     batch = simulate(m, engine="batch")
     assert batch.engine == "batch"          # on the kernels, not run again on the loop
-    yields = len(made)
+    yields, steps_led = len(made), sum(led)
     loop = simulate(m, engine="loop")
     assert len(made) == 2 * yields          # the loop's guide made the same ways
+    assert sum(led) == 2 * steps_led        # and led the team whole as long
+    assert (steps_led > 0) is (name == "boulder")
     for column in ("pose", "measured", "wheels", "phase"):
         np.testing.assert_array_equal(getattr(batch.log, column), getattr(loop.log, column), err_msg=column)
     # the demands and errors come from the compiled fold, the loop's from numpy: equal to rounding
@@ -908,3 +920,61 @@ def test_an_event_after_new_references_remakes_every_task_and_moves_the_slots() 
     ctrl.apply(EventSpec.model_validate({"at": 2.0, "barycenter": {"target": [0.5, 1.8]}}))
     moved = ctrl.slot_points(2.0)
     assert np.allclose(moved - slots, np.asarray([0.5, 1.8]) - np.asarray(ctrl.mission.tasks[1].spec.target))
+
+
+def _boulder_guide(**kwargs: Any) -> Any:
+    """A guide round a disc of radius 0.4 m at (0.8, 1.75), no walls; the paper's line formation
+    (5 robots 0.3 m apart: radius 0.6 m) with its centre at (0.8, 3.4)."""
+    from nsbcontrol.control.guidance.geodesic import Guide
+    from nsbcontrol.formations import line
+    from nsbcontrol.obstacles import Circle
+
+    offsets = line(5, 0.3, np.deg2rad(-25.0))
+    guide = Guide((Circle((0.8, 1.75), 0.4),), 0.16, extent=np.array([[0.2, 0.2], [1.4, 0.7], [0.8, 3.4]]),
+                  **kwargs)
+    return guide, offsets, np.array([0.8, 3.4]) + offsets
+
+
+def test_the_team_is_led_whole_round_a_disc_with_room_for_its_formation_on_one_side() -> None:
+    guide, offsets, slots = _boulder_guide()
+    R = float(np.hypot(*offsets.T).max())
+    assert pytest.approx(0.6) == R
+    centre = np.array([0.8, 0.5])
+    shift = guide.update_lead(True, centre + offsets, slots)
+    assert shift is not None and guide.leading == (0.8, 3.4)
+    # the barycenter follows its references (each the target moved by the shift) to the target
+    walk = [centre]
+    for _ in range(200):
+        shift = guide.update_lead(False, walk[-1] + offsets, slots)
+        if shift is None:
+            break
+        walk.append(np.array([0.8, 3.4]) + shift)
+    pts = np.array(walk)
+    # every point of the way keeps the formation's radius + d + margin from the disc's rim
+    rim = np.hypot(pts[1:, 0] - 0.8, pts[1:, 1] - 1.75) - 0.4
+    assert rim.min() >= R + 0.16 + 0.02 - 1e-9
+    # on one side of the disc, not through it, and let go once the straight way has room: beyond
+    # the disc, where the line from there to the target keeps R + d
+    beside = np.abs(pts[:, 1] - 1.75) < 0.4 + R + 0.16
+    assert beside.any() and len(set(np.sign(pts[beside, 0] - 0.8))) == 1
+    last = pts[-1]
+    assert shift is None and guide.leading is None
+    far = np.linspace(last, [0.8, 3.4], 200)
+    assert (np.hypot(far[:, 0] - 0.8, far[:, 1] - 1.75) - 0.4).min() >= R + 0.16 - 1e-9
+    before = pts[-2]
+    near = np.linspace(before, [0.8, 3.4], 200)
+    assert (np.hypot(near[:, 0] - 0.8, near[:, 1] - 1.75) - 0.4).min() < R + 0.16 + 0.02
+
+
+def test_the_team_is_not_led_where_its_straight_way_or_its_target_has_no_need_or_no_room() -> None:
+    guide, offsets, slots = _boulder_guide()
+    # the disc well to the side of the straight way: the formation passes whole as it is
+    assert guide.update_lead(True, np.array([2.6, 0.5]) + offsets, slots + [1.8, 0.0]) is None
+    # a target within R + d of the disc (the paper's, 0.5 m past its segment): no room there
+    assert guide.update_lead(True, np.array([0.8, 0.5]) + offsets, slots - [0.0, 1.0]) is None
+    # only the robots' own ways (guidance: robots)
+    alone, _, _ = _boulder_guide(lead=False)
+    assert alone.update_lead(True, np.array([0.8, 0.5]) + offsets, slots) is None
+    # nor when the only way is more than lead_ratio times the straight one
+    short, _, _ = _boulder_guide(lead_ratio=1.0)
+    assert short.update_lead(True, np.array([0.8, 0.5]) + offsets, slots) is None

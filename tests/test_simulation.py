@@ -224,3 +224,20 @@ def test_obstacle_task_error_is_logged() -> None:
                             tasks=[{"obstacle_avoidance": {}}, {"barycenter": {"target": [1.0, 0.5]}}])).log
     assert np.isnan(far.levels["obstacle_avoidance"].robot_error).all()
     assert (far.levels["obstacle_avoidance"].error == 0).all()      # a set-based task that never acted
+
+
+def test_a_phase_s_mean_errors_average_its_worst_robot_error_and_the_barycenter_s_over_its_steps() -> None:
+    from nsbcontrol.studies.runner import metrics_row
+
+    r = simulate(load_example("paper").model_copy(update={"duration": 60.0}))    # the inversion at 50 s
+    assert len(r.summary.phases) == 2
+    form, bary = r.log.levels["rigid_formation"], r.log.levels["barycenter"]
+    for k, ph in enumerate(r.summary.phases):
+        steps = (r.log.t >= ph.start - 1e-9) & (r.log.t < ph.end - 1e-9)
+        # the formation's: its farthest robot from its slot, on the true poses, step by step
+        worst = np.max(form.true_robot_error[steps], axis=1)
+        assert ph.mean_errors["rigid_formation"] == pytest.approx(worst.sum() / steps.sum(), rel=1e-12)
+        assert ph.mean_errors["barycenter"] == pytest.approx(bary.true_error[steps].mean(), rel=1e-12)
+        assert metrics_row(r)[f"phase{k}_mean_error.rigid_formation"] == ph.mean_errors["rigid_formation"]
+    # the inversion's 10 s are mostly spent re-forming; phase 0 holds its formation for half its 50 s
+    assert r.summary.phases[1].mean_errors["rigid_formation"] > r.summary.phases[0].mean_errors["rigid_formation"] > 0

@@ -111,12 +111,15 @@ class MissionController:
         #: How far the guided robots' references are from their slots, on average over the team
         #: (m): the barycenter target moves by it, so that no robot is dragged by another's detour.
         self.shift = np.zeros(2)
+        #: Whether guidance leads the team whole now (:meth:`~.guidance.geodesic.Guide.update_lead`):
+        #: :attr:`shift` moves the barycenter target along the way, the formation as it is.
+        self.led = False
         places = self._offering(lambda spec: spec.places_barycenter) is not None
-        if (model is not None and safe and c.guidance == "geodesic"
+        if (model is not None and safe and c.guidance != "none"
                 and clearance is not None and self.shape is not None and places):
             box = next((b for t in mission.tasks if (b := t.spec.box()) is not None), None)
             self.guide = Guide(tuple(self.obstacles), float(clearance.distance), box,
-                               extent=_extent(mission))
+                               extent=_extent(mission), lead=c.guidance == "geodesic")
 
     @property
     def margin(self) -> float:
@@ -234,28 +237,39 @@ class MissionController:
             return
         if new_phase:
             guide.new_phase()
-        before = set(self.references)
+        before, was_led = set(self.references), self.led
         slots = self.slot_points(t)
-        known = slots[np.isfinite(slots).all(axis=1)]
-        around = np.vstack([points, known])
-        guide.update(errors, positions, slots, points, around)
+        # the team led whole round the obstacles, where its formation has room (to a fixed
+        # target): the barycenter target moves, nobody is guided alone; else each robot that needs it
+        lead = guide.update_lead(not len(errors), points, slots) if self.slots_fixed() else None
         refs: dict[int, FloatArray] = {}
-        for i in guide.guided:
-            ref = guide.reference(i, points[i], around) if i not in guide.yielding else None
-            if ref is not None:
-                refs[i] = ref
-        for i, y in guide.yielding.items():
-            if np.isfinite(slots[i]).all():
-                refs[i] = np.asarray(y.point)
+        if lead is not None:
+            guide.guided.clear()
+            guide.yielding.clear()
+        else:
+            known = slots[np.isfinite(slots).all(axis=1)]
+            around = np.vstack([points, known])
+            guide.update(errors, positions, slots, points, around)
+            for i in guide.guided:
+                ref = guide.reference(i, points[i], around) if i not in guide.yielding else None
+                if ref is not None:
+                    refs[i] = ref
+            for i, y in guide.yielding.items():
+                if np.isfinite(slots[i]).all():
+                    refs[i] = np.asarray(y.point)
         if self.escape is not None:
             self.escape.exempt = frozenset(refs)
-        if refs or before:
+        self.led = lead is not None
+        if refs or before or self.led or was_led:
             act = self.active
-            shift = (guided_offsets(np.zeros((len(act), 2)), act,
-                                    {i: ref - slots[i] for i, ref in refs.items()})[1]
-                     if refs and len(act) else np.zeros(2))
+            if lead is not None:
+                shift = lead
+            else:
+                shift = (guided_offsets(np.zeros((len(act), 2)), act,
+                                        {i: ref - slots[i] for i, ref in refs.items()})[1]
+                         if refs and len(act) else np.zeros(2))
             same = (refs.keys() == self.references.keys() and np.array_equal(shift, self.shift)
-                    and np.array_equal(slots, self._slots, equal_nan=True)
+                    and self.led == was_led and np.array_equal(slots, self._slots, equal_nan=True)
                     and all(np.array_equal(ref, self.references[i]) for i, ref in refs.items()))
             self._slots, self.shift, self.references = slots, shift, refs
             if not same:        # the formation follows this step's references
@@ -426,7 +440,7 @@ class MissionController:
         return TaskContext(len(act), act, tuple(self.obstacles) + extra, self.formation_offsets(),
                            self.mission.controller.compiled, self.escape,
                            path.heading() if path is not None else None,
-                           self.shift.copy() if self.references else None)
+                           self.shift.copy() if self.references or self.led else None)
 
     def observe_poses(self, poses: FloatArray) -> None:
         """This step's measured poses (n, 3) of the whole team, for the tasks that read them."""

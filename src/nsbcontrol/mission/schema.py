@@ -227,8 +227,12 @@ class ControllerSpec(Strict):
                             "the paper's law alone (with activation: distance, its literal rule).")
     safety: SafetySpec = Field(default_factory=SafetySpec,  # type: ignore[arg-type]
                                description="The safety layers of the safe law.")
-    guidance: Literal["geodesic", "none"] = Field(
-        "geodesic", description="geodesic: a robot that stalls short of its slot follows the shortest free way there (the safe law's centralized NSB only); none: the references as the file gives them.")
+    guidance: Literal["geodesic", "robots", "none"] = Field(
+        "geodesic", description="geodesic: where the formation has room, the team is led whole round the obstacles "
+                                "(its barycenter along a way keeping the formation's radius + d), and a robot that "
+                                "stalls short of its slot follows the shortest free way there (the safe law's "
+                                "centralized NSB only); robots: only the robots' own ways; none: the references as "
+                                "the file gives them.")
 
     composition: str = Field("nsb", description="Composition scheme, a registered name: nsb (eq. 6) or strict.")
     damping: NonNegative | DampingSpec | None = Field(

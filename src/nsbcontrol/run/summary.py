@@ -34,13 +34,16 @@ SUMMARY_SCHEMA_VERSION = 2
 
 @dataclass(frozen=True)
 class Phase:
-    """A phase of the mission (every event starts one) and when its targets were reached and held."""
+    """A phase of the mission (every event starts one), when its targets were reached and held,
+    and each equality task's convergence error on average over the phase (m): how well a
+    formation held together on its way, besides where it ended."""
 
     start: float
     end: float
     event: str | None
     reached_at: float | None
     settling_time: float | None
+    mean_errors: dict[str, float | None] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -306,7 +309,9 @@ def summarize(mission: Mission, log: Log, safety: dict[str, Any],
     for k, (t0, why) in enumerate(phase_starts):
         sel = (times >= t0 - 1e-9) & (times < bounds[k + 1] - 1e-9)
         r = reached_at(times[sel], ok[sel])
-        phases.append(Phase(t0, bounds[k + 1], why, r, None if r is None else r - t0))
+        means = {name: float(np.nanmean(err[sel])) if np.isfinite(err[sel]).any() else None
+                 for name, err in conv.items()}
+        phases.append(Phase(t0, bounds[k + 1], why, r, None if r is None else r - t0, means))
     robot_err = np.zeros(log.v.shape)
     for lv in goals.values():
         if lv.per_robot:
@@ -380,10 +385,12 @@ def _fmt(x: float | None, unit: str = "", digits: int = 3) -> str:
 def summary_sections(s: RunSummary, mission: Mission) -> dict[str, list[list[str]]]:
     """The summary as tables of text (the console and report.html both show these):
     ``phases`` (a header row, then one row per phase) and ``safety`` (label, value rows)."""
-    phases = [["phase", "starts (s)", "event", "reached and held at (s)", "settling (s)"]]
+    tasks = list(dict.fromkeys(name for ph in s.phases for name in ph.mean_errors))
+    phases = [["phase", "starts (s)", "event", "reached and held at (s)", "settling (s)",
+               *(f"mean error: {name} (m)" for name in tasks)]]
     for k, ph in enumerate(s.phases):
         phases.append([str(k), f"{ph.start:g}", ph.event or "start", _fmt(ph.reached_at, digits=1),
-                       _fmt(ph.settling_time, digits=1)])
+                       _fmt(ph.settling_time, digits=1), *(_fmt(ph.mean_errors.get(name)) for name in tasks)])
     mr, mc, it, sat = s.min_robot_distance, s.min_obstacle_clearance, s.intrusions, s.saturations
     m = mission.metrics
     safety = [

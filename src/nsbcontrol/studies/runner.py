@@ -48,6 +48,8 @@ def metrics_row(result: SimulationResult) -> dict[str, Any]:
     for k, ph in enumerate(s.phases):
         row[f"phase{k}_reached_at"] = ph.reached_at
         row[f"phase{k}_settling_time"] = ph.settling_time
+        for name, err in ph.mean_errors.items():
+            row[f"phase{k}_mean_error.{name}"] = err
     for name, err in s.final_errors.items():
         row[f"final_error.{name}"] = err
     if s.observer:

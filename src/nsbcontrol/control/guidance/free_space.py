@@ -68,13 +68,7 @@ class FreeSpace:
         nx, ny = (int(np.ceil(e / h)) + 1 for e in extent)
         xs, ys = lo_[0] + h * np.arange(nx), lo_[1] + h * np.arange(ny)
         gx, gy = np.meshgrid(xs, ys)
-        pts = np.column_stack([gx.ravel(), gy.ravel()])
-        clear = (ObstacleField(obstacles).clearance(pts) if obstacles
-                 else np.full(len(pts), np.inf))
-        if box is not None:
-            (x0, y0), (x1, y1) = box
-            walls = np.minimum.reduce([pts[:, 0] - x0, x1 - pts[:, 0], pts[:, 1] - y0, y1 - pts[:, 1]])
-            clear = np.minimum(clear, walls)
+        clear = clearance(obstacles, np.column_stack([gx.ravel(), gy.ravel()]), box)
         # the grid's own edge is not a wall: beyond it the clearance is unknown, not zero
         return cls(lo_, h, clear.reshape(ny, nx))
 
@@ -251,6 +245,24 @@ class FreeSpace:
         parent[key] = key
         self._tree = (parent, key)
         return parent
+
+
+def clearance(obstacles: Sequence[Obstacle], points: FloatArray,
+              box: tuple[tuple[float, float], tuple[float, float]] | None = None,
+              made: ObstacleField | None = None) -> FloatArray:
+    """The clearance (k,) of ``points`` (k, 2), m: the distance to the nearest obstacle (negative
+    inside one) and to the walls of ``box``, inf with neither (``made``: the obstacles' field,
+    made already)."""
+    if made is None and obstacles:
+        made = ObstacleField(obstacles)
+    clear = made.clearance(points) if made is not None else np.full(len(points), np.inf)
+    if box is not None:
+        (x0, y0), (x1, y1) = box
+        x, y = points[:, 0], points[:, 1]
+        walls = np.minimum.reduce([x - x0, x1 - x, y - y0, y1 - y])
+        clear = np.minimum(clear, walls)
+    out: FloatArray = clear
+    return out
 
 
 def _index(q: float, top: int) -> int:

@@ -1,6 +1,9 @@
-"""Geodesic references: a blocked robot's reference moved along the shortest free way to its slot.
+"""Geodesic references: the team led whole where its formation has room, a blocked robot alone otherwise.
 
-The NSB stack is left as it is; only its references change. A robot is *guided* when its straight
+The NSB stack is left as it is; only its references change. Where the formation has room round
+the obstacles (R + d from them, R its radius), a team whose straight way lacks that room is *led*
+from a phase's first step: the barycenter target moves along a way with that room, the formation
+as it is (:meth:`Guide.update_lead`). Otherwise a robot is *guided* when its straight
 way to its slot comes closer than d to an obstacle and either (at the first step of a phase) the
 shortest free way is more than ``detour_ratio`` times longer, a detour on which a reactive law
 parks, or (later) it *stalls*: over the last ``window`` control periods of the phase its formation
@@ -32,8 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...obstacles import Obstacle
-from .free_space import FreeSpace
+from ...obstacles import Obstacle, ObstacleField
+from .free_space import FreeSpace, clearance
 
 FloatArray = NDArray[np.float64]
 
@@ -175,6 +178,14 @@ class Guide:
     #: periods: longer than a guided one's window, because most such stalls (two robots of a
     #: line going round the one between them) come loose by themselves.
     pass_window: int = 80
+    #: Lead the team's barycenter round the obstacles with room for the whole formation, when
+    #: its straight way lacks that room and such a way is at most :attr:`lead_ratio` times
+    #: longer (:meth:`update_lead`); off: only the robots' own ways.
+    lead: bool = True
+    lead_ratio: float = 2.0
+    #: The formation's centre (the barycenter target its slots lie about) the team is led to
+    #: now; None when it is not.
+    leading: tuple[float, float] | None = None
     #: Robots guided now (robot index in the team -> its slot when it stalled).
     guided: dict[int, tuple[float, float]] = field(default_factory=dict)
     #: Robots making way for another now (robot index in the team -> its yield).
@@ -186,6 +197,18 @@ class Guide:
     #: (slot, cell) -> the reference of a robot in that cell guided to that slot (None: no way).
     _refs: dict[tuple[tuple[float, float], tuple[int, int]], FloatArray | None] = field(
         default_factory=dict, repr=False)
+    #: (centre, radius) -> the grid of the formation's room, each cell's next cell on the way
+    #: there and its length (:meth:`_room_way`).
+    _rooms: dict[tuple[float, float, float], tuple[FreeSpace, NDArray[np.int32], FloatArray]] = field(
+        default_factory=dict, repr=False)
+    _field: ObstacleField | None = field(default=None, repr=False)
+    #: (centre, radius, cell) -> the barycenter's reference from that cell.
+    _lead_refs: dict[tuple[float, float, float, tuple[int, int]], FloatArray | None] = field(
+        default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.obstacles:
+            self._field = ObstacleField(list(self.obstacles))
 
     def space(self, around: FloatArray) -> FreeSpace:
         """The grid of the environment (made once): around :attr:`extent` where it is given, so that
@@ -365,8 +388,10 @@ class Guide:
 
     def starts_any(self, points: FloatArray, slots: FloatArray) -> bool:
         """Whether a phase whose first step has the team at ``points`` (n, 2), with ``slots``
-        (n, 2), starts with a robot guided (:meth:`starts`; the points are the grid's extent)."""
-        return any(self.starts(points[k], slots[k], points) for k in range(points.shape[0]))
+        (n, 2), starts guided: the team led whole (:meth:`update_lead`) or a robot guided
+        (:meth:`starts`; the points are the grid's extent)."""
+        return self._lead_way(points, slots) is not None or \
+            any(self.starts(points[k], slots[k], points) for k in range(points.shape[0]))
 
     def takes(self, p: FloatArray, slot: FloatArray, around: FloatArray) -> bool:
         """Whether a stalled robot at ``p`` is guided to ``slot``: it has one, and its straight way
@@ -404,6 +429,127 @@ class Guide:
         """A new phase has new slots: nobody is guided until they stall again."""
         self.guided.clear()
         self.yielding.clear()
+        self.leading = None
+
+    # -- the formation led whole ------------------------------------------------------------------
+    @staticmethod
+    def room(slots: FloatArray) -> tuple[FloatArray, float] | None:
+        """The formation's centre (2,) (the barycenter target its ``slots`` (n, 2) lie about,
+        their mean) and its radius (the distance of the slot farthest from it), m; nan rows left
+        out; None with fewer than two slots."""
+        known = slots[np.isfinite(slots).all(axis=1)]
+        if len(known) < 2:
+            return None
+        centre = known.mean(axis=0)
+        return centre, float(np.hypot(known[:, 0] - centre[0], known[:, 1] - centre[1]).max())
+
+    @staticmethod
+    def _centre(points: FloatArray, slots: FloatArray) -> FloatArray | None:
+        """The barycenter (2,) of the robots at ``points`` (n, 2) that have a slot, None without one."""
+        pts = points[np.isfinite(slots).all(axis=1) & np.isfinite(points).all(axis=1)]
+        return pts.mean(axis=0) if len(pts) else None
+
+    def _clear(self, points: FloatArray) -> FloatArray:
+        return clearance(self.obstacles, points, self.box, self._field)
+
+    def _lead_way(self, points: FloatArray, slots: FloatArray) -> tuple[FreeSpace, NDArray[np.int32],
+                                                                         tuple[float, float]] | None:
+        """The grid and the way (:meth:`_room_way`) on which the team at ``points`` (n, 2) is
+        led to the centre of ``slots`` (n, 2), and that centre, or None: when the team's straight
+        way from its barycenter to the centre keeps R + d from every obstacle (R: the formation's
+        radius; it passes whole as it is), or either end has less than R + d + margin, or no way
+        with that room leads there, or the way is more than :attr:`lead_ratio` times longer."""
+        room, centre = self.room(slots), self._centre(points, slots)
+        if not self.lead or room is None or centre is None:
+            return None
+        target, R = room
+        need = R + self.d + self.margin
+        straight = float(np.hypot(*(target - centre)))
+        if straight <= self.d or self._clear(np.vstack([target, centre])).min() < need:
+            return None
+        if self._has_room(centre, target, R):
+            return None
+        key = (float(target[0]), float(target[1]))
+        space, parent, dist = self._room_way(key, R)
+        here = space.cell(centre)
+        way = float(dist[here[0] * space.clearance.shape[1] + here[1]])
+        if not way <= self.lead_ratio * straight:
+            return None
+        return space, parent, key
+
+    def _has_room(self, centre: FloatArray, target: FloatArray, R: float) -> bool:
+        """Whether the straight way from ``centre`` to ``target`` keeps R + d from every obstacle
+        (sampled d/4 apart): a formation of radius R passes whole along it."""
+        k = int(np.ceil(float(np.hypot(*(target - centre))) / (self.d / 4))) + 1
+        line = centre + np.linspace(0.0, 1.0, k)[:, None] * (target - centre)
+        return bool(self._clear(line).min() >= R + self.d)
+
+    def _room_way(self, target: tuple[float, float],
+                  R: float) -> tuple[FreeSpace, NDArray[np.int32], FloatArray]:
+        """A grid (d/4) over the mission's extent and the obstacles with room for a formation of
+        radius ``R`` round them, each cell's next cell on its shortest way to ``target`` through
+        the cells of clearance at least R + d + margin (−9999 where none leads there) and that
+        way's length, m (made once per centre and radius)."""
+        key = (target[0], target[1], R)
+        found = self._rooms.get(key)
+        if found is not None:
+            return found
+        need = R + self.d + self.margin
+        h = self.d / 4
+        spans = [self.extent, np.asarray([target])] if len(self.extent) else [np.asarray([target])]
+        if self.box is not None:
+            spans.append(np.asarray(self.box, dtype=np.float64))
+        space = FreeSpace.covering(self.obstacles, spans, need + 2 * h + 0.1, h, self.box)
+        nx = space.clearance.shape[1]
+        home = space.cell(target)
+        passable = space.clearance.ravel() >= need
+        passable[home[0] * nx + home[1]] = True
+        from scipy.sparse.csgraph import dijkstra  # only when a way is planned (0.3 s to import)
+
+        dist, pred = dijkstra(self._grid_graph(space, passable), directed=False,
+                              indices=home[0] * nx + home[1], return_predecessors=True)
+        self._rooms[key] = (space, np.asarray(pred, dtype=np.int32), np.asarray(dist, dtype=np.float64))
+        return self._rooms[key]
+
+    def update_lead(self, first: bool, points: FloatArray, slots: FloatArray) -> FloatArray | None:
+        """How far the barycenter target moves at this step while the team at ``points`` (n, 2)
+        is led whole to the centre of its ``slots`` (n, 2): from the phase's ``first`` step, when
+        :meth:`_lead_way` finds a way, until the team's straight way keeps R + d; None when it is
+        not led. The reference is the point ``look_ahead`` along the way from the team's
+        barycenter (the centre when nearer)."""
+        if first:
+            found = self._lead_way(points, slots)
+            self.leading = None if found is None else found[2]
+            if self.leading is None:
+                return None
+        if self.leading is None:
+            return None
+        room, centre = self.room(slots), self._centre(points, slots)
+        if room is None or centre is None or (float(room[0][0]), float(room[0][1])) != self.leading:
+            self.leading = None         # the slots moved (or the team is gone): led no more
+            return None
+        target, R = room
+        if not first and self._has_room(centre, target, R):
+            self.leading = None
+            return None
+        space, parent, _ = self._room_way(self.leading, R)
+        # a formation still forming, or pressed by a robot, drifts out of the room: its way
+        # starts at the nearest cell with room
+        here: tuple[int, int] | None = space.cell(centre)
+        if here is not None and space.clearance[here] < R + self.d + self.margin:
+            here = space.nearest_free(centre, R + self.d + self.margin)
+        if here is None:
+            self.leading = None
+            return None
+        key = (self.leading[0], self.leading[1], R, here)
+        if key not in self._lead_refs:
+            self._lead_refs[key] = self._ahead_of(space, parent, here, self.leading)
+        ref = self._lead_refs[key]
+        if ref is None:             # the team is off the way (pushed out of the room): not led
+            self.leading = None
+            return None
+        out: FloatArray = ref - target
+        return out
 
     def reference(self, i: int, p: FloatArray, around: FloatArray) -> FloatArray | None:
         """Robot i's reference at ``p`` (2,): ``look_ahead`` along its way to its slot (the slot

@@ -1,7 +1,8 @@
-# Twelve robots cross a field of polygonal and round obstacles in a grid formation and regroup
-# beyond it; the distance to a polygon is to its boundary, and solids push a robot out.
+# Twelve robots in a grid formation pass a field of polygonal and round obstacles to a goal beyond
+# it (guidance leads the grid round the field whole, where it has room); the distance to a polygon
+# is to its boundary, and solids push a robot out.
 name: polygon_field
-description: 12 robots in a 4x3 grid cross a field of polygons and discs.
+description: 12 robots in a 4x3 grid pass a field of polygons and discs.
 duration: 90.0
 seed: 1
 robots:

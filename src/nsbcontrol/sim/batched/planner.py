@@ -530,7 +530,7 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
         _call(plan, b, False, j0, min(j0 + segment, first))
     j = first
     while j < J:
-        if j > first and not guide.guided and not guide.yielding and segment == J:
+        if j > first and not guide.guided and not guide.yielding and guide.leading is None and segment == J:
             # nobody is guided: run ahead, unguided, to where the guide would act next
             k = _run_ahead(plan, b, guide, level, j)
             if k is None:
@@ -550,7 +550,7 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
             rows = np.arange(phase_step, j)
             errors = b.out.rerr[0, rows, level[rows]]
         ctrl.guide_step(t, points, errors, b.out.measured[0, phase_step:j, :, :2], due)
-        if ctrl.references:
+        if ctrl.references or ctrl.led:
             stack, g = ctrl.stack(), plan.seg[j]
             top, args = fold_args(stack, p0, t, ctrl.damping)
             if args is None or top != plan.tops[g] or not np.array_equal(args[0], plan.codes[g, top:]) \
