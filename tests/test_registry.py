@@ -53,6 +53,28 @@ def test_plugin_task_through_its_entry_point_is_used_by_nsb_run(tmp_path: Path) 
     assert summary["contacts"]["count"] == 0
 
 
+def test_a_plug_in_installed_after_the_registries_loaded_is_found_when_its_name_is_asked(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The registries read the installed entry points once between them; a name none of them
+    knows reads them again, so a distribution installed since (a notebook's ``pip install``) is
+    found without a restart."""
+    assert "obstacle_avoidance" in TASKS.names()          # loaded, the entry points read
+    assert "leader_x" not in TASKS.names()
+    dist = tmp_path / "leader_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: leader-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[nsbcontrol.tasks]\nleader_x = custom_task:LeaderX\n")
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        assert TASKS.get("leader_x").name == "leader_x"
+        assert "leader_x" in TASKS.names()
+    finally:
+        if "leader_x" in TASKS.names():
+            TASKS.remove("leader_x")
+        sys.modules.pop("custom_task", None)
+
+
 def test_plugin_listed_in_the_mission_file_is_imported_relative_to_it() -> None:
     m = loads_mission(_leader_mission(f"plugins: [{EXAMPLES / 'custom_task.py'}]"))
     assert [t.kind for t in m.tasks] == ["obstacle_avoidance", "barycenter", "leader_x", "rigid_formation"]

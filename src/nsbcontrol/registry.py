@@ -31,7 +31,7 @@ import sys
 import types
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
@@ -67,6 +67,23 @@ def _same_definition(a: Any, b: Any) -> bool:
 def _first_line(obj: Any) -> str:
     doc = (getattr(obj, "__doc__", None) or "").strip()
     return " ".join(doc.split("\n\n")[0].split())
+
+
+class _Installed:
+    """The installed distributions' entry points, read once for every registry's group: one read
+    costs as much as selecting one group did (a command's five registries read them five times)."""
+
+    def __init__(self) -> None:
+        self._found: Any = None     # EntryPoints (SelectableGroups before Python 3.12): .select()
+
+    def group(self, group: str, fresh: bool) -> list[EntryPoint]:
+        """The entry points of ``group``, read again when ``fresh`` (or never read yet)."""
+        if fresh or self._found is None:
+            self._found = entry_points()
+        return list(self._found.select(group=group))
+
+
+_INSTALLED = _Installed()
 
 
 class Registry(Generic[T]):
@@ -121,11 +138,15 @@ class Registry(Generic[T]):
                 # a package's every module registers its kinds: a built-in is its module alone
                 for info in pkgutil.iter_modules(getattr(module, "__path__", ())):
                     importlib.import_module(f"{name}.{info.name}")
-            self.load_plugins()
+            self._load_plugins(fresh=False)
 
     def load_plugins(self) -> None:
-        """Load the entry points of this registry's group not loaded yet."""
-        for ep in entry_points(group=self.group):
+        """Load the entry points of this registry's group not loaded yet (the installed
+        distributions read again)."""
+        self._load_plugins(fresh=True)
+
+    def _load_plugins(self, fresh: bool) -> None:
+        for ep in _INSTALLED.group(self.group, fresh):
             key = f"{ep.name}={ep.value}"
             if key in self._seen_plugins:
                 continue
