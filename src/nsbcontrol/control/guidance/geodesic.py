@@ -452,10 +452,9 @@ class Guide:
     def _clear(self, points: FloatArray) -> FloatArray:
         return clearance(self.obstacles, points, self.box, self._field)
 
-    def _lead_way(self, points: FloatArray, slots: FloatArray) -> tuple[FreeSpace, NDArray[np.int32],
-                                                                         tuple[float, float]] | None:
-        """The grid and the way (:meth:`_room_way`) on which the team at ``points`` (n, 2) is
-        led to the centre of ``slots`` (n, 2), and that centre, or None: when the team's straight
+    def _lead_way(self, points: FloatArray, slots: FloatArray) -> tuple[float, float] | None:
+        """The centre of ``slots`` (n, 2) when the team at ``points`` (n, 2) is led there along a
+        way with room for its formation (:meth:`_room_way`), or None: when the team's straight
         way from its barycenter to the centre keeps R + d from every obstacle (R: the formation's
         radius; it passes whole as it is), or either end has less than R + d + margin, or no way
         with that room leads there, or the way is more than :attr:`lead_ratio` times longer."""
@@ -470,12 +469,10 @@ class Guide:
         if self._has_room(centre, target, R):
             return None
         key = (float(target[0]), float(target[1]))
-        space, parent, dist = self._room_way(key, R)
+        space, _, dist = self._room_way(key, R)
         here = space.cell(centre)
         way = float(dist[here[0] * space.clearance.shape[1] + here[1]])
-        if not way <= self.lead_ratio * straight:
-            return None
-        return space, parent, key
+        return key if way <= self.lead_ratio * straight else None
 
     def _has_room(self, centre: FloatArray, target: FloatArray, R: float) -> bool:
         """Whether the straight way from ``centre`` to ``target`` keeps R + d from every obstacle
@@ -518,10 +515,7 @@ class Guide:
         not led. The reference is the point ``look_ahead`` along the way from the team's
         barycenter (the centre when nearer)."""
         if first:
-            found = self._lead_way(points, slots)
-            self.leading = None if found is None else found[2]
-            if self.leading is None:
-                return None
+            self.leading = self._lead_way(points, slots)
         if self.leading is None:
             return None
         room, centre = self.room(slots), self._centre(points, slots)
@@ -536,7 +530,7 @@ class Guide:
         # a formation still forming, or pressed by a robot, drifts out of the room: its way
         # starts at the nearest cell with room
         here: tuple[int, int] | None = space.cell(centre)
-        if here is not None and space.clearance[here] < R + self.d + self.margin:
+        if space.clearance[here] < R + self.d + self.margin:
             here = space.nearest_free(centre, R + self.d + self.margin)
         if here is None:
             self.leading = None
