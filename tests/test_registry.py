@@ -59,22 +59,22 @@ def test_a_plug_in_installed_after_the_registries_loaded_is_found_when_its_name_
     knows reads them again, so a distribution installed since (a notebook's ``pip install``) is
     found without a restart."""
     assert "obstacle_avoidance" in TASKS.names()          # loaded, the entry points read
-    assert "leader_installed_late" not in TASKS.names()
-    before = set(TASKS.names()), "custom_task" in sys.modules
+    assert "late_barycenter" not in TASKS.names()
+    (tmp_path / "late_plugin.py").write_text(
+        "from nsbcontrol.tasks.barycenter import Barycenter\n\n\n"
+        "class LateBarycenter(Barycenter):\n    kind = 'late_barycenter'\n")
     dist = tmp_path / "late_plugin-1.0.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: late-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text("[nsbcontrol.tasks]\nleader_installed_late = custom_task:LeaderX\n")
-    monkeypatch.syspath_prepend(str(EXAMPLES))
+    (dist / "entry_points.txt").write_text("[nsbcontrol.tasks]\nlate_barycenter = late_plugin:LateBarycenter\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "late_plugin", raising=False)
     try:
-        assert TASKS.get("leader_installed_late").name == "leader_installed_late"
-        assert "leader_installed_late" in TASKS.names()
-    finally:        # the tasks the plug-in's module registered, and the module, gone again
-        for name in set(TASKS.names()) - before[0]:
-            TASKS.remove(name)
-        if not before[1]:
-            sys.modules.pop("custom_task", None)
+        entry = TASKS.get("late_barycenter")
+        assert entry.target.__name__ == "LateBarycenter" and "late_barycenter" in TASKS.names()
+    finally:
+        if "late_barycenter" in TASKS.names():
+            TASKS.remove("late_barycenter")
 
 
 def test_plugin_listed_in_the_mission_file_is_imported_relative_to_it() -> None:
