@@ -243,10 +243,7 @@ class MissionController:
         # target): the barycenter target moves, nobody is guided alone; else each robot that needs it
         lead = guide.update_lead(not len(errors), points, slots) if self.slots_fixed() else None
         refs: dict[int, FloatArray] = {}
-        if lead is not None:
-            guide.guided.clear()
-            guide.yielding.clear()
-        else:
+        if lead is None:
             known = slots[np.isfinite(slots).all(axis=1)]
             around = np.vstack([points, known])
             guide.update(errors, positions, slots, points, around)
@@ -468,7 +465,7 @@ class MissionController:
         trap escapes); the tasks of ``stale`` that do not read guidance's references kept, when
         only those changed since it was built."""
         kept = {} if stale is None else {task.name: task for task in stale if task is not self.barrier}
-        stack = [kept[name] if name in kept and not getattr(self.specs[name].spec, "reads_references", True)
+        stack = [kept[name] if name in kept and not self.specs[name].spec.reads_references
                  else self.specs[name].build(ctx) for name in self.order]
         if self.barrier is not None:
             # failed robots stay where they stopped: bodies of the robots' radius

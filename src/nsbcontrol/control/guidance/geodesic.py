@@ -44,6 +44,15 @@ FloatArray = NDArray[np.float64]
 TIGHT = 1000.0
 
 
+def _shortest(graph: Any, home: int) -> tuple[NDArray[np.int32], FloatArray]:
+    """Each node's next node on its shortest way to node ``home`` of the grid's ``graph`` (−9999
+    where none leads there) and that way's length (inf where none)."""
+    from scipy.sparse.csgraph import dijkstra  # only when a way is planned (0.3 s to import)
+
+    dist, pred = dijkstra(graph, directed=False, indices=np.array([home]), return_predecessors=True)
+    return np.asarray(pred[0], dtype=np.int32), np.asarray(dist[0], dtype=np.float64)
+
+
 def guided_offsets(offsets: FloatArray, active: NDArray[np.intp],
                    departures: dict[int, FloatArray]) -> tuple[FloatArray, FloatArray]:
     """The formation offsets (k, 2) of the working robots ``active`` and the barycenter target's
@@ -201,14 +210,21 @@ class Guide:
     #: there and its length (:meth:`_room_way`).
     _rooms: dict[tuple[float, float, float], tuple[FreeSpace, NDArray[np.int32], FloatArray]] = field(
         default_factory=dict, repr=False)
-    _field: ObstacleField | None = field(default=None, repr=False)
     #: (centre, radius, cell) -> the barycenter's reference from that cell.
     _lead_refs: dict[tuple[float, float, float, tuple[int, int]], FloatArray | None] = field(
         default_factory=dict, repr=False)
+    #: The obstacles' field, for the exact clearance of the team's straight way.
+    _field: ObstacleField | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.obstacles:
             self._field = ObstacleField(list(self.obstacles))
+
+    def adopt(self, other: Guide) -> None:
+        """Use the grids and ways ``other`` has planned (a guide of the same environment: the
+        same obstacles, clearance and extent), instead of planning them again."""
+        self._space, self._ways, self._graph = other._space, other._ways, other._graph
+        self._rooms = other._rooms
 
     def space(self, around: FloatArray) -> FreeSpace:
         """The grid of the environment (made once): around :attr:`extent` where it is given, so that
@@ -501,23 +517,21 @@ class Guide:
         home = space.cell(target)
         passable = space.clearance.ravel() >= need
         passable[home[0] * nx + home[1]] = True
-        from scipy.sparse.csgraph import dijkstra  # only when a way is planned (0.3 s to import)
-
-        dist, pred = dijkstra(self._grid_graph(space, passable), directed=False,
-                              indices=home[0] * nx + home[1], return_predecessors=True)
-        self._rooms[key] = (space, np.asarray(pred, dtype=np.int32), np.asarray(dist, dtype=np.float64))
+        self._rooms[key] = (space, *_shortest(self._grid_graph(space, passable), home[0] * nx + home[1]))
         return self._rooms[key]
 
     def update_lead(self, first: bool, points: FloatArray, slots: FloatArray) -> FloatArray | None:
         """How far the barycenter target moves at this step while the team at ``points`` (n, 2)
         is led whole to the centre of its ``slots`` (n, 2): from the phase's ``first`` step, when
-        :meth:`_lead_way` finds a way, until the team's straight way keeps R + d; None when it is
-        not led. The reference is the point ``look_ahead`` along the way from the team's
-        barycenter (the centre when nearer)."""
+        :meth:`_lead_way` finds a way, until the team's straight way keeps R + d (meanwhile no
+        robot is guided alone); None when it is not led. The reference is the point
+        ``look_ahead`` along the way from the team's barycenter (the centre when nearer)."""
         if first:
             self.leading = self._lead_way(points, slots)
         if self.leading is None:
             return None
+        self.guided.clear()             # led whole: nobody is guided alone, nor makes way
+        self.yielding.clear()
         room, centre = self.room(slots), self._centre(points, slots)
         if room is None or centre is None or (float(room[0][0]), float(room[0][1])) != self.leading:
             self.leading = None         # the slots moved (or the team is gone): led no more
@@ -616,7 +630,6 @@ class Guide:
         if found is not None:
             return found
         nx = space.clearance.shape[1]
-        from scipy.sparse.csgraph import dijkstra  # only when a way is planned (0.3 s to import)
 
         home = slot[0] * nx + slot[1]
         passable = space.clearance.ravel() > space.h
@@ -627,9 +640,7 @@ class Guide:
         else:                           # the slot itself, even near a wall
             passable[home] = True
             graph = self._grid_graph(space, passable)
-        dist, pred = dijkstra(graph, directed=False, indices=home, return_predecessors=True)
-        parent: NDArray[np.int32] = np.asarray(pred, dtype=np.int32)
-        self._ways[slot] = (parent, np.asarray(dist, dtype=np.float64))
+        self._ways[slot] = _shortest(graph, home)
         return self._ways[slot]
 
     def _grid_graph(self, space: FreeSpace, passable: NDArray[np.bool_]) -> Any:

@@ -511,7 +511,7 @@ def _guided_run(plan: _Plan, mission: Mission, streams: list[np.random.Generator
     if guide is None or plan.guide is None or level is None or len(plan.offsets) > G:
         return simulate_streams(mission, copy.deepcopy(streams))
     # the mission's grid and ways, made already
-    guide._space, guide._ways, guide._graph = plan.guide._space, plan.guide._ways, plan.guide._graph
+    guide.adopt(plan.guide)
     b = _batch_arrays(plan, [mission], [copy.deepcopy(streams)])
     scal, off_rows = plan.scal.copy(), plan.off_rows.copy()
     offsets = np.concatenate([plan.offsets, np.zeros((J, n, 2))])      # row G + j: step j's, when guided
